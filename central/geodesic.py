@@ -1,0 +1,151 @@
+"""Geodesic distances on the merged map: where a robot fits, and shortest 8-connected paths.
+
+Used by central to check that frontier points are reachable (MISSION change to Algorithm 5) and by the
+backup choice (thesis Algorithm 7), which needs each frontier point's shortest collision-free path to
+the source and relay poses placed along it.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from protocol.grid import FREE, UNKNOWN, GridMeta, cell_to_world
+
+__all__ = ["traversable", "DistanceField", "distance_field", "coarse_path"]
+
+
+def traversable(grid: np.ndarray, resolution: float, robot_radius: float) -> np.ndarray:
+    """Cells a robot centre may occupy: FREE and farther than ``robot_radius`` (metres) from every
+    obstacle cell (centre to centre). Unknown cells are never traversable.
+
+    Obstacles are the cells that are neither FREE nor UNKNOWN (normally OCCUPIED = 100).
+    """
+    grid = np.asarray(grid)
+    free = grid == FREE
+    obstacle = (grid != FREE) & (grid != UNKNOWN)
+    if not obstacle.any():
+        # No obstacle at all: the distance transform would have no zero to measure from.
+        return free
+    clearance = ndimage.distance_transform_edt(~obstacle) * float(resolution)
+    return free & (clearance > robot_radius)
+
+
+def _nearest_true(mask: np.ndarray, cell):
+    """The True cell nearest ``cell`` (Euclidean, ties: smallest flat index), or None."""
+    r, c = int(cell[0]), int(cell[1])
+    h, w = mask.shape
+    if 0 <= r < h and 0 <= c < w and mask[r, c]:
+        return r, c
+    flat = np.flatnonzero(mask)
+    if flat.size == 0:
+        return None
+    rows, cols = np.divmod(flat, w)
+    i = int(np.argmin((rows - r) ** 2 + (cols - c) ** 2))
+    return int(rows[i]), int(cols[i])
+
+
+@dataclass
+class DistanceField:
+    """Shortest-path distances (metres) from ``source`` over a passable grid.
+
+    ``dist[row, col]`` is inf where unreachable. ``source`` is the seed actually used (the passable
+    cell nearest the requested source), or None if nothing is passable. ``pred`` holds, for each cell,
+    the flat index of the previous cell on its shortest path (-1 at the source and where unreachable).
+    """
+
+    dist: np.ndarray
+    pred: np.ndarray
+    source: tuple[int, int] | None
+
+    def path_to_source(self, cell) -> list[tuple[int, int]]:
+        """Cells from ``cell`` to the source, both included; [] if ``cell`` is unreachable."""
+        r, c = int(cell[0]), int(cell[1])
+        h, w = self.dist.shape
+        if not (0 <= r < h and 0 <= c < w) or not np.isfinite(self.dist[r, c]):
+            return []
+        path = [(r, c)]
+        i = r * w + c
+        pred = self.pred.ravel()
+        while pred[i] >= 0:
+            i = int(pred[i])
+            path.append(divmod(i, w))
+        return path
+
+
+def distance_field(passable: np.ndarray, source_cell, resolution: float, *,
+                   corner_cutting: bool = False) -> DistanceField:
+    """8-connected Dijkstra from ``source_cell`` over ``passable`` (straight step = resolution,
+    diagonal step = sqrt(2) * resolution), for the shortest collision-free paths of thesis Algorithm 7.
+
+    A diagonal step needs both cells it squeezes between to be passable unless ``corner_cutting`` is
+    True, so a path never slips through the corner where two blocked cells touch. If the source is not
+    passable the search is seeded from the nearest passable cell.
+    """
+    passable = np.asarray(passable, dtype=bool)
+    h, w = passable.shape
+    n_cells = h * w
+    dist = np.full((h, w), np.inf)
+    pred = np.full((h, w), -1, dtype=np.int64)
+    seed = _nearest_true(passable, source_cell)
+    if seed is None:
+        return DistanceField(dist, pred, None)
+
+    # Compact node ids for passable cells only, so the graph stays small on mostly-blocked maps.
+    node_of = np.full(n_cells, -1, dtype=np.int64)
+    cells = np.flatnonzero(passable.ravel())
+    node_of[cells] = np.arange(cells.size)
+    node_grid = node_of.reshape(h, w)
+
+    res = float(resolution)
+    src, dst, wt = [], [], []
+    # Half of the 8 directions; each edge is then added both ways.
+    for dr, dc, cost in ((0, 1, res), (1, 0, res), (1, 1, res * math.sqrt(2)), (1, -1, res * math.sqrt(2))):
+        r0, r1 = 0, h - dr
+        c0, c1 = max(0, -dc), w - max(0, dc)
+        a = passable[r0:r1, c0:c1]
+        b = passable[r0 + dr:r1 + dr, c0 + dc:c1 + dc]
+        ok = a & b
+        if dr and dc and not corner_cutting:
+            ok &= passable[r0 + dr:r1 + dr, c0:c1] & passable[r0:r1, c0 + dc:c1 + dc]
+        na = node_grid[r0:r1, c0:c1][ok]
+        nb = node_grid[r0 + dr:r1 + dr, c0 + dc:c1 + dc][ok]
+        src += [na, nb]
+        dst += [nb, na]
+        wt.append(np.full(2 * na.size, cost))
+    src = np.concatenate(src)
+    dst = np.concatenate(dst)
+    wt = np.concatenate(wt)
+    graph = csr_matrix((wt, (src, dst)), shape=(cells.size, cells.size))
+
+    d, p = dijkstra(graph, directed=True, indices=int(node_grid[seed]), return_predecessors=True)
+    dist.ravel()[cells] = d
+    reached = p >= 0
+    pflat = np.full(cells.size, -1, dtype=np.int64)
+    pflat[reached] = cells[p[reached]]
+    pred.ravel()[cells] = pflat
+    return DistanceField(dist, pred, seed)
+
+
+def coarse_path(cells, meta: GridMeta, spacing_m: float = 0.5) -> list[tuple[float, float]]:
+    """World waypoints (cell centres) along a cell path, about every ``spacing_m`` metres of path
+    length; the first and last cells are always included. Used to place relay poses (Algorithm 7)."""
+    cells = np.asarray(cells, dtype=float).reshape(-1, 2)
+    if cells.shape[0] == 0:
+        return []
+    xs, ys = cell_to_world(meta, cells[:, 0], cells[:, 1])
+    xs, ys = np.atleast_1d(xs), np.atleast_1d(ys)
+    steps = np.hypot(np.diff(xs), np.diff(ys))
+    along = np.r_[0.0, np.cumsum(steps)]
+    keep = [0]
+    for i in range(1, len(along) - 1):
+        if along[i] - along[keep[-1]] >= spacing_m - 1e-9:
+            keep.append(i)
+    last = len(along) - 1
+    if last != keep[-1]:
+        keep.append(last)
+    return [(float(xs[i]), float(ys[i])) for i in keep]

@@ -1,0 +1,45 @@
+"""Occupancy grids: cell values, metadata and world/cell conversions.
+
+Conventions (docs/design.md): ``grid[row, col]`` is int8, row = y index, cell (0, 0) is the lower-left
+cell, values -1 unknown, 0 free, 100 occupied (ROS OccupancyGrid).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+UNKNOWN = -1
+FREE = 0
+OCCUPIED = 100
+
+
+@dataclass(frozen=True)
+class GridMeta:
+    """Resolution (m/cell) and the world position of the lower-left corner of cell (0, 0)."""
+
+    resolution: float
+    origin_x: float
+    origin_y: float
+
+
+def world_to_cell(meta: GridMeta, x, y):
+    """World coordinates to (row, col), floored. Accepts scalars or numpy arrays."""
+    col = np.floor((np.asarray(x, dtype=float) - meta.origin_x) / meta.resolution).astype(np.int64)
+    row = np.floor((np.asarray(y, dtype=float) - meta.origin_y) / meta.resolution).astype(np.int64)
+    if col.ndim == 0:
+        return int(row), int(col)
+    return row, col
+
+
+def cell_to_world(meta: GridMeta, row, col):
+    """(row, col) to the world position of the cell centre. Accepts scalars or numpy arrays."""
+    x = meta.origin_x + (np.asarray(col, dtype=float) + 0.5) * meta.resolution
+    y = meta.origin_y + (np.asarray(row, dtype=float) + 0.5) * meta.resolution
+    if x.ndim == 0:
+        return float(x), float(y)
+    return x, y
+
+
+def in_bounds(shape, row, col) -> bool:
+    return 0 <= row < shape[0] and 0 <= col < shape[1]

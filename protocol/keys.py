@@ -1,0 +1,65 @@
+"""Key expressions: the only place key strings are spelled.
+
+Three planes:
+- ``sim``: the world's lockstep clock and each robot's own hardware (sensors in, motor commands out).
+- ``radio``: frames a node transmits (``tx``) and frames the world delivers to it (``rx``). Nodes talk to
+  each other only through these; the world decides what arrives.
+- ``eval`` and ``control``: ground truth and metrics for the evaluator, and run control. No decision code
+  in a robot or in central subscribes to ``eval``.
+"""
+from __future__ import annotations
+
+PREFIX = "relaymap"
+
+CLOCK = f"{PREFIX}/sim/clock"
+CONTROL_END = f"{PREFIX}/control/end"
+CONTROL_SHUTDOWN = f"{PREFIX}/control/shutdown"
+EVAL_TRUTH = f"{PREFIX}/eval/truth"
+EVAL_MAP = f"{PREFIX}/eval/map"
+EVAL_ITERATION = f"{PREFIX}/eval/iteration"
+EVAL_STATS_ALL = f"{PREFIX}/eval/stats/*"
+EVAL_ESTIMATE_ALL = f"{PREFIX}/eval/estimate/*"
+ALIVE_ALL = f"{PREFIX}/alive/*"
+RADIO_TX_ALL = f"{PREFIX}/radio/tx/*"
+CMD_ALL = f"{PREFIX}/sim/cmd/*"
+
+
+def radio_tx(node: int) -> str:
+    """Frames node ``node`` transmits; the world reads them."""
+    return f"{PREFIX}/radio/tx/{node}"
+
+
+def radio_rx(node: int) -> str:
+    """Frames the world delivers to ``node`` (one batch per tick)."""
+    return f"{PREFIX}/radio/rx/{node}"
+
+
+def sensors(node: int) -> str:
+    """A robot's own odometry and lidar, from the world."""
+    return f"{PREFIX}/sim/sensors/{node}"
+
+
+def cmd(node: int) -> str:
+    """A robot's velocity command, to the world."""
+    return f"{PREFIX}/sim/cmd/{node}"
+
+
+def alive(node: int) -> str:
+    """Liveliness token of a node."""
+    return f"{PREFIX}/alive/{node}"
+
+
+def eval_stats(node: int) -> str:
+    return f"{PREFIX}/eval/stats/{node}"
+
+
+def eval_estimate(node: int) -> str:
+    return f"{PREFIX}/eval/estimate/{node}"
+
+
+def node_from_key(key: str) -> int | None:
+    """The trailing node id of a per-node key, or None if it is not a non-negative integer."""
+    tail = str(key).rsplit("/", 1)[-1]
+    if not tail.isdigit() or len(tail) > 6:
+        return None
+    return int(tail)

@@ -1,0 +1,210 @@
+"""Wire messages (schema version ``codec.VERSION``). Field validators are the schema.
+
+Sim plane: Tick, RxBatch, Sensors, Cmd, TxBatch. Radio plane: Frame (link layer) carrying one of
+MapUpdate, FrontierList, PassDown, Completion, Ack as payload. Eval/control plane: EvalMap,
+EvalIteration, EvalStats, EvalEstimate, End, Shutdown.
+"""
+from __future__ import annotations
+
+from protocol.codec import (BOOL, BYTES, FINITE, FLOAT, INT, STR, dict_of, floats, list_of, message,
+                            optional)
+
+MAX_FRAMES_PER_TICK = 4096
+MAX_FRAME_BYTES = 512 * 1024
+
+# ---------------------------------------------------------------- sim plane
+
+
+@message("tick", tick=INT, t=FINITE)
+class Tick:
+    """The world's clock: tick ``tick`` begins at sim time ``t``."""
+
+    tick: int
+    t: float
+
+
+@message("rx", tick=INT, frames=list_of(BYTES, MAX_FRAMES_PER_TICK))
+class RxBatch:
+    """The radio frames the world delivers to one node at the start of a tick (possibly none)."""
+
+    tick: int
+    frames: list
+
+
+@message("sensors", tick=INT, t=FINITE, odom=floats(3), scan=optional(BYTES))
+class Sensors:
+    """A robot's own sensors: odometry pose (robot frame) and, every lidar period, float32 ranges."""
+
+    tick: int
+    t: float
+    odom: tuple
+    scan: bytes | None
+
+
+@message("cmd", tick=INT, v=FINITE, w=FINITE)
+class Cmd:
+    tick: int
+    v: float
+    w: float
+
+
+@message("tx", tick=INT, frames=list_of(BYTES, MAX_FRAMES_PER_TICK))
+class TxBatch:
+    """The frames a node transmits in a tick. Always sent, also empty: it tells the world the node is done."""
+
+    tick: int
+    frames: list
+
+
+# ---------------------------------------------------------------- radio plane
+
+KIND_BEACON = "beacon"
+KIND_DATA = "data"
+BROADCAST = -1
+
+
+@message("frame", src=INT, dst=INT, kind=STR, origin=INT, target=INT, seq=INT, ttl=INT, hops=INT,
+         ptype=STR, payload=BYTES)
+class Frame:
+    """Link-layer radio frame.
+
+    ``src``/``dst`` are this hop's sender and receiver (``dst = -1``: broadcast). ``origin``/``target``
+    are the end points, ``seq`` the origin's sequence number, ``hops`` the links traversed including
+    this one, ``ptype`` the payload type (for accounting), ``payload`` an encoded payload message.
+    """
+
+    src: int
+    dst: int
+    kind: str
+    origin: int
+    target: int
+    seq: int
+    ttl: int
+    hops: int
+    ptype: str
+    payload: bytes
+
+
+@message("map", robot=INT, version=INT, t=FINITE, rows=INT, cols=INT, resolution=FINITE,
+         origin=floats(2), cells=BYTES)
+class MapUpdate:
+    """A robot's occupancy grid in its own frame, cropped to its known area; cells = zlib(int8)."""
+
+    robot: int
+    version: int
+    t: float
+    rows: int
+    cols: int
+    resolution: float
+    origin: tuple
+    cells: bytes
+
+
+FRONTIER_POINT = list_of(FLOAT, 4096)  # [x, y, size, geo_dist (-1 unknown), px0, py0, px1, py1, ...]
+
+
+@message("frontiers", iteration=INT, order=list_of(INT, 1024), source=floats(2), range_m=FINITE,
+         points=list_of(FRONTIER_POINT, 4096), transforms=dict_of(INT, floats(3)), w_r=FINITE,
+         w_n=FINITE)
+class FrontierList:
+    """Algorithm 6 input: the frontier list (common frame), the hierarchy order and robot transforms."""
+
+    iteration: int
+    order: list
+    source: tuple
+    range_m: float
+    points: list
+    transforms: dict
+    w_r: float
+    w_n: float
+
+
+@message("passdown", iteration=INT, poses=list_of(floats(2), 1024))
+class PassDown:
+    """Algorithm 6/7: the PassDownPathList for the next robot (common frame)."""
+
+    iteration: int
+    poses: list
+
+
+@message("completion", iteration=INT, robot=INT, status=STR, kind=STR, map_version=INT,
+         goal=floats(2))
+class Completion:
+    """A robot finished its goal for ``iteration`` ("arrived" or "failed"); ``kind`` is its choice."""
+
+    iteration: int
+    robot: int
+    status: str
+    kind: str
+    map_version: int
+    goal: tuple
+
+
+@message("ack", seq=INT)
+class Ack:
+    """End-to-end acknowledgement of the origin's data frame ``seq``."""
+
+    seq: int
+
+
+# ---------------------------------------------------------------- eval / control plane
+
+
+@message("eval_map", iteration=INT, t=FINITE, rows=INT, cols=INT, resolution=FINITE, origin=floats(2),
+         cells=BYTES, final=BOOL)
+class EvalMap:
+    """Central's merged map after an iteration, for the evaluator only."""
+
+    iteration: int
+    t: float
+    rows: int
+    cols: int
+    resolution: float
+    origin: tuple
+    cells: bytes
+    final: bool
+
+
+@message("eval_iteration", iteration=INT, t=FINITE, frontiers=INT, choices=dict_of(INT, STR))
+class EvalIteration:
+    iteration: int
+    t: float
+    frontiers: int
+    choices: dict
+
+
+@message("eval_stats", node=INT, rejected=dict_of(STR, INT), max_hops=INT, delivered=INT,
+         extra=dict_of(STR, FLOAT))
+class EvalStats:
+    """A node's counters: rejected frames by reason, most hops of a delivered frame, and extras."""
+
+    node: int
+    rejected: dict
+    max_hops: int
+    delivered: int
+    extra: dict
+
+
+@message("eval_estimate", robot=INT, tick=INT, pose=floats(3))
+class EvalEstimate:
+    """A robot's own pose estimate (robot frame), reported to the evaluator only."""
+
+    robot: int
+    tick: int
+    pose: tuple
+
+
+@message("end", reason=STR, iteration=INT, t=FINITE)
+class End:
+    """Central ends the run."""
+
+    reason: str
+    iteration: int
+    t: float
+
+
+@message("shutdown", reason=STR)
+class Shutdown:
+    """The world tells every process to exit."""
+
+    reason: str

@@ -1,0 +1,250 @@
+"""The routing layer every node runs: beacons, next hops, forwarding and reliable delivery.
+
+Zenoh does not relay between peers (REFERENCE.md), so multi-hop relaying is ours. The design follows
+B.A.T.M.A.N. at the robots' timescale:
+
+- Every node broadcasts an originator beacon every ``beacon_period`` sim seconds. A node that hears a
+  beacon of origin O with a newer sequence number (or the same one over fewer hops) takes the sender as
+  its next hop toward O, and re-broadcasts it once with one more hop. Routes and neighbours expire
+  after ``route_timeout`` / ``neighbour_timeout`` without news.
+- Data frames go hop by hop to the next hop toward their target, with a TTL, and relays suppress
+  duplicates by (origin, sequence number) within ``forward_hold``. A relay with no route holds a frame
+  for up to ``buffer_s`` (store and forward).
+- Data that must arrive sits in the origin's outbox and is retransmitted every ``rto`` while a route
+  exists, until the target's end-to-end Ack comes back. Receivers deliver each (origin, seq) once and
+  acknowledge every copy, so a lost Ack only costs a retransmission. Queued data therefore survives a
+  robot being out of range: it leaves as soon as a route exists.
+
+The class is pure: it takes sim time and decoded frames, and returns frames to transmit and payloads to
+deliver. ``hops`` in a delivered payload counts the radio links it crossed.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from protocol.codec import FrameError, decode, encode
+from protocol.messages import BROADCAST, KIND_BEACON, KIND_DATA, Ack, Frame
+
+PTYPE_ACK = "ack"
+PTYPE_BEACON = "beacon"
+
+
+@dataclass
+class Delivered:
+    origin: int
+    ptype: str
+    payload: bytes
+    hops: int
+    seq: int
+
+
+@dataclass
+class Route:
+    next_hop: int
+    hops: int
+    seq: int
+    t: float
+
+
+@dataclass
+class _Pending:
+    target: int
+    ptype: str
+    payload: bytes
+    key: str | None
+    last_tx: float = float("-inf")
+    attempts: int = 0
+
+
+class Router:
+    def __init__(self, node_id: int, *, beacon_period: float = 0.5, neighbour_timeout: float = 1.5,
+                 route_timeout: float = 1.5, ttl: int = 16, rto: float = 1.0, forward_hold: float = 0.5,
+                 buffer_s: float = 2.0, buffer_max: int = 64):
+        self.id = node_id
+        self.beacon_period = beacon_period
+        self.neighbour_timeout = neighbour_timeout
+        self.route_timeout = route_timeout
+        self.ttl = ttl
+        self.rto = rto
+        self.forward_hold = forward_hold
+        self.buffer_s = buffer_s
+        self.buffer_max = buffer_max
+        self.neighbours: dict[int, float] = {}
+        self.routes: dict[int, Route] = {}
+        self._beacon_seq = 0
+        # stagger beacons so that nodes do not all transmit in the same tick
+        self._next_beacon = (node_id % 5) * beacon_period / 5
+        self._rebroadcast: dict[int, int] = {}
+        self._seq = 0
+        self._outbox: dict[int, _Pending] = {}
+        self._out: list[Frame] = []
+        self._held: list[tuple[float, Frame]] = []
+        self._forwarded: dict[tuple[int, int], float] = {}
+        self._seen: dict[int, set[int]] = {}
+        self._seen_floor: dict[int, int] = {}
+        self.stats = {"delivered": 0, "max_hops": 0, "forwarded": 0, "retransmissions": 0,
+                      "duplicates": 0, "dropped_ttl": 0, "dropped_noroute": 0, "bad_ack": 0}
+
+    # ------------------------------------------------------------ queries
+
+    def next_hop(self, target: int, t: float) -> int | None:
+        """The neighbour to send to for ``target``, or None if no live route exists."""
+        if self._alive(target, t):
+            return target
+        r = self.routes.get(target)
+        if r is None or t - r.t > self.route_timeout or not self._alive(r.next_hop, t):
+            return None
+        return r.next_hop
+
+    def live_neighbours(self, t: float) -> list[int]:
+        return sorted(n for n in self.neighbours if self._alive(n, t))
+
+    def pending(self) -> int:
+        """Reliable messages not yet acknowledged."""
+        return len(self._outbox)
+
+    def _alive(self, node: int, t: float) -> bool:
+        seen = self.neighbours.get(node)
+        return seen is not None and t - seen <= self.neighbour_timeout
+
+    # ------------------------------------------------------------ sending
+
+    def send(self, target: int, ptype: str, payload: bytes, key: str | None = None) -> int:
+        """Queue ``payload`` for reliable delivery to ``target``; a new message with the same ``key``
+        replaces an unacknowledged older one (a newer map supersedes the old)."""
+        if key is not None:
+            for s in [s for s, p in self._outbox.items() if p.key == key and p.target == target]:
+                del self._outbox[s]
+        self._seq += 1
+        self._outbox[self._seq] = _Pending(target, ptype, payload, key)
+        return self._seq
+
+    def _send_unreliable(self, target: int, ptype: str, payload: bytes, t: float, fallback: int | None):
+        self._seq += 1
+        hop = self.next_hop(target, t)
+        if hop is None:
+            hop = fallback
+        if hop is None:
+            self.stats["dropped_noroute"] += 1
+            return
+        self._out.append(Frame(self.id, hop, KIND_DATA, self.id, target, self._seq, self.ttl, 1, ptype,
+                               payload))
+
+    def poll(self, t: float) -> list[Frame]:
+        """Frames to transmit now: due beacons, forwards, acks, and (re)transmissions of the outbox."""
+        if t + 1e-9 >= self._next_beacon:
+            self._beacon_seq += 1
+            self._out.append(Frame(self.id, BROADCAST, KIND_BEACON, self.id, BROADCAST, self._beacon_seq,
+                                   self.ttl, 1, PTYPE_BEACON, b""))
+            self._next_beacon = max(self._next_beacon + self.beacon_period, t)
+        if self._held:
+            keep = []
+            for expiry, f in self._held:
+                hop = self.next_hop(f.target, t)
+                if hop is not None:
+                    self._out.append(_relay(f, self.id, hop))
+                    self.stats["forwarded"] += 1
+                elif expiry > t:
+                    keep.append((expiry, f))
+                else:
+                    self.stats["dropped_noroute"] += 1
+            self._held = keep
+        for seq, p in self._outbox.items():
+            if t - p.last_tx < self.rto - 1e-9:
+                continue
+            hop = self.next_hop(p.target, t)
+            if hop is None:
+                continue
+            if p.attempts:
+                self.stats["retransmissions"] += 1
+            p.attempts += 1
+            p.last_tx = t
+            self._out.append(Frame(self.id, hop, KIND_DATA, self.id, p.target, seq, self.ttl, 1, p.ptype,
+                                   p.payload))
+        if self._forwarded:
+            self._forwarded = {k: v for k, v in self._forwarded.items() if t - v < self.forward_hold}
+        out, self._out = self._out, []
+        return out
+
+    # ------------------------------------------------------------ receiving
+
+    def receive(self, f: Frame, t: float) -> list[Delivered]:
+        """Process one frame heard on the radio; returns payloads addressed to this node."""
+        if f.src == self.id or f.dst not in (self.id, BROADCAST):
+            return []
+        self.neighbours[f.src] = t
+        if f.kind == KIND_BEACON:
+            self._on_beacon(f, t)
+            return []
+        if f.kind != KIND_DATA:
+            return []
+        if f.target != self.id:
+            self._forward(f, t)
+            return []
+        self.stats["max_hops"] = max(self.stats["max_hops"], f.hops)
+        if f.ptype == PTYPE_ACK:
+            try:
+                seq = decode(f.payload, Ack).seq
+            except FrameError:
+                self.stats["bad_ack"] += 1
+                return []
+            p = self._outbox.get(seq)
+            if p is not None and p.target == f.origin:
+                del self._outbox[seq]
+            return []
+        self._send_unreliable(f.origin, PTYPE_ACK, encode(Ack(f.seq)), t, fallback=f.src)
+        if self._is_duplicate(f.origin, f.seq):
+            self.stats["duplicates"] += 1
+            return []
+        self.stats["delivered"] += 1
+        return [Delivered(f.origin, f.ptype, f.payload, f.hops, f.seq)]
+
+    def _on_beacon(self, f: Frame, t: float) -> None:
+        if f.origin == self.id:
+            return
+        r = self.routes.get(f.origin)
+        if (r is None or f.seq > r.seq or (f.seq == r.seq and f.hops < r.hops)
+                or t - r.t > self.route_timeout):
+            self.routes[f.origin] = Route(f.src, f.hops, f.seq, t)
+        elif f.seq == r.seq and f.src == r.next_hop:
+            r.t = t
+        if f.seq > self._rebroadcast.get(f.origin, 0) and f.ttl > 1:
+            self._rebroadcast[f.origin] = f.seq
+            self._out.append(Frame(self.id, BROADCAST, KIND_BEACON, f.origin, BROADCAST, f.seq, f.ttl - 1,
+                                   f.hops + 1, PTYPE_BEACON, b""))
+
+    def _forward(self, f: Frame, t: float) -> None:
+        if f.ttl <= 1:
+            self.stats["dropped_ttl"] += 1
+            return
+        key = (f.origin, f.seq)
+        if key in self._forwarded:
+            self.stats["duplicates"] += 1
+            return
+        self._forwarded[key] = t
+        hop = self.next_hop(f.target, t)
+        if hop is None:
+            if len(self._held) < self.buffer_max:
+                self._held.append((t + self.buffer_s, f))
+            else:
+                self.stats["dropped_noroute"] += 1
+            return
+        self._out.append(_relay(f, self.id, hop))
+        self.stats["forwarded"] += 1
+
+    def _is_duplicate(self, origin: int, seq: int) -> bool:
+        """Exact duplicate check over a sliding window of 8192 sequence numbers per origin."""
+        seen = self._seen.setdefault(origin, set())
+        floor = self._seen_floor.get(origin, 0)
+        if seq <= floor or seq in seen:
+            return True
+        seen.add(seq)
+        if len(seen) > 8192:
+            new_floor = sorted(seen)[len(seen) - 8192]
+            self._seen[origin] = {s for s in seen if s > new_floor}
+            self._seen_floor[origin] = new_floor
+        return False
+
+
+def _relay(f: Frame, me: int, hop: int) -> Frame:
+    return Frame(me, hop, f.kind, f.origin, f.target, f.seq, f.ttl - 1, f.hops + 1, f.ptype, f.payload)

@@ -1,0 +1,66 @@
+"""Zenoh session set-up: one router (in the world process) and clients with explicit endpoints.
+
+Multicast scouting and gossip are off everywhere, so no process can discover another around the world's
+radio medium (REFERENCE.md, "Discovery bypasses the simulator").
+"""
+from __future__ import annotations
+
+import json
+import logging
+import time
+
+import zenoh
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+log = logging.getLogger("protocol.session")
+
+
+def _base(mode: str) -> zenoh.Config:
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/gossip/enabled", "false")
+    return conf
+
+
+def router_config(listen: str = DEFAULT_ENDPOINT) -> zenoh.Config:
+    conf = _base("router")
+    conf.insert_json5("listen/endpoints", json.dumps([listen]))
+    return conf
+
+
+def client_config(connect: str = DEFAULT_ENDPOINT, lease_ms: int | None = None) -> zenoh.Config:
+    conf = _base("client")
+    conf.insert_json5("connect/endpoints", json.dumps([connect]))
+    if lease_ms:
+        conf.insert_json5("transport/link/tx/lease", json.dumps(int(lease_ms)))
+    return conf
+
+
+def validate_endpoint(endpoint: str) -> str:
+    """Raise ValueError naming the problem if ``endpoint`` is not ``tcp/HOST:PORT`` or ``udp/HOST:PORT``."""
+    proto, sep, rest = endpoint.partition("/")
+    host, colon, port = rest.rpartition(":")
+    if not sep or proto not in ("tcp", "udp", "tls", "quic") or not colon or not host or not port.isdigit():
+        raise ValueError(f"expected an endpoint like tcp/127.0.0.1:7447, got {endpoint!r}")
+    if not 0 < int(port) < 65536:
+        raise ValueError(f"port out of range in {endpoint!r}")
+    return endpoint
+
+
+def open_router(listen: str = DEFAULT_ENDPOINT) -> zenoh.Session:
+    return zenoh.open(router_config(listen))
+
+
+def open_client(connect: str = DEFAULT_ENDPOINT, timeout_s: float = 30.0) -> zenoh.Session:
+    """Open a client session, retrying while the router is not up yet (a client fails at once otherwise)."""
+    deadline = time.monotonic() + timeout_s
+    delay = 0.05
+    while True:
+        try:
+            return zenoh.open(client_config(connect))
+        except Exception as e:  # zenoh raises ZError when the router is not reachable
+            if time.monotonic() > deadline:
+                raise ConnectionError(f"no Zenoh router at {connect} after {timeout_s:.0f} s: {e}") from e
+            time.sleep(delay)
+            delay = min(delay * 2, 0.5)

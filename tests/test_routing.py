@@ -1,0 +1,142 @@
+"""The routing layer as pure code: a tiny disk medium moves frames between Routers tick by tick."""
+import math
+
+import pytest
+
+from protocol.codec import decode, encode
+from protocol.messages import BROADCAST, Frame
+from protocol.routing import Router
+
+DT = 0.1
+
+
+class Net:
+    """Nodes at fixed positions; frames sent in a tick are heard in the next, within range ``r``."""
+
+    def __init__(self, positions, r=4.0):
+        self.pos = dict(positions)
+        self.r = r
+        self.routers = {n: Router(n) for n in self.pos}
+        self.inbox = {n: [] for n in self.pos}
+        self.t = 0.0
+        self.delivered = {n: [] for n in self.pos}
+        self.transmissions = []
+
+    def step(self, n=1):
+        for _ in range(n):
+            outgoing = []
+            for nid in sorted(self.routers):
+                rt = self.routers[nid]
+                for raw in self.inbox[nid]:
+                    self.delivered[nid] += rt.receive(decode(raw, Frame), self.t)
+                self.inbox[nid] = []
+                for f in rt.poll(self.t):
+                    assert f.src == nid
+                    outgoing.append(f)
+            for f in outgoing:
+                self.transmissions.append(f)
+                for rid in sorted(self.routers):
+                    if rid == f.src or (f.dst != BROADCAST and f.dst != rid):
+                        continue
+                    if math.dist(self.pos[f.src], self.pos[rid]) <= self.r:
+                        self.inbox[rid].append(encode(f))
+            self.t = round(self.t + DT, 6)
+
+
+def chain():
+    # 0 -- 1 -- 2 -- 3, 3 m apart, range 4: only neighbours hear each other
+    return Net({0: (0, 0), 1: (3, 0), 2: (6, 0), 3: (9, 0)})
+
+
+def test_next_hop_toward_central_and_back():
+    net = chain()
+    net.step(20)
+    assert net.routers[3].next_hop(0, net.t) == 2
+    assert net.routers[2].next_hop(0, net.t) == 1
+    assert net.routers[1].next_hop(0, net.t) == 0
+    assert net.routers[0].next_hop(3, net.t) == 1
+    assert net.routers[0].routes[3].hops == 3
+    assert net.routers[1].live_neighbours(net.t) == [0, 2]
+
+
+def test_reliable_delivery_over_three_hops_records_hops():
+    net = chain()
+    net.step(20)
+    net.routers[3].send(0, "map", b"hello")
+    net.step(10)
+    got = [d for d in net.delivered[0] if d.ptype == "map"]
+    assert len(got) == 1 and got[0].payload == b"hello" and got[0].origin == 3
+    assert got[0].hops == 3
+    assert net.routers[3].pending() == 0  # acknowledged end to end
+    assert net.routers[1].stats["forwarded"] >= 2  # data one way, ack the other
+
+
+def test_route_expires_when_a_node_vanishes_and_comes_back():
+    net = chain()
+    net.step(20)
+    relay = net.pos.pop(2)  # node 2 leaves the medium
+    net.routers[2]._out.clear()
+    del net.routers[2]
+    net.inbox.pop(2)
+    net.step(20)
+    assert net.routers[3].next_hop(0, net.t) is None
+    assert net.routers[1].next_hop(3, net.t) is None
+    net.pos[2] = relay
+    net.routers[2] = Router(2)
+    net.inbox[2] = []
+    net.step(20)
+    assert net.routers[3].next_hop(0, net.t) == 2
+
+
+def test_queued_data_waits_for_a_route_and_is_not_lost():
+    net = Net({0: (0, 0), 1: (3, 0), 2: (20, 0)})
+    net.step(10)
+    net.routers[2].send(0, "completion", b"c1")
+    net.routers[2].send(0, "map", b"m1", key="map")
+    net.routers[2].send(0, "map", b"m2", key="map")  # supersedes m1
+    net.step(30)
+    assert not net.delivered[0]
+    net.pos[2] = (6, 0)  # robot drives back into range of robot 1
+    net.step(30)
+    payloads = sorted(d.payload for d in net.delivered[0])
+    assert payloads == [b"c1", b"m2"]
+    assert net.routers[2].pending() == 0
+
+
+def test_duplicates_are_delivered_once():
+    net = Net({0: (0, 0), 1: (2, 1), 2: (2, -1), 3: (4, 0)}, r=2.5)
+    net.step(20)
+    for i in range(5):
+        net.routers[3].send(0, "map", bytes([i]))
+    net.step(40)
+    got = [d.payload for d in net.delivered[0]]
+    assert sorted(got) == [bytes([i]) for i in range(5)]
+
+
+def test_lost_ack_causes_retransmission_but_single_delivery():
+    net = Net({0: (0, 0), 1: (3, 0)})
+    net.step(10)
+    net.routers[1].send(0, "map", b"x")
+    # drop everything node 0 sends for a while: its acks are lost
+    real = net.routers[0].poll
+    net.routers[0].poll = lambda t: [f for f in real(t) if f.ptype != "ack"]
+    net.step(25)
+    assert net.routers[1].pending() == 1
+    assert net.routers[1].stats["retransmissions"] >= 1
+    net.routers[0].poll = real
+    net.step(15)
+    assert net.routers[1].pending() == 0
+    assert [d.payload for d in net.delivered[0]] == [b"x"]
+
+
+def test_ttl_limits_forwarding():
+    rt = Router(5)
+    f = Frame(4, 5, "data", 1, 9, 7, 1, 3, "map", b"")
+    rt.receive(f, 0.0)
+    assert rt.stats["dropped_ttl"] == 1 and not rt.poll(0.0)[1:]
+
+
+def test_frames_for_other_link_destinations_are_ignored():
+    rt = Router(5)
+    rt.receive(Frame(4, 6, "data", 4, 5, 1, 8, 1, "map", b"z"), 0.0)
+    assert 4 not in rt.neighbours
