@@ -51,6 +51,7 @@ class Frontier:
 _N8 = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
 _N4 = ((-1, 0), (0, -1), (0, 1), (1, 0))
 _K3 = np.ones((3, 3), np.uint8)
+_CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8)
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -79,15 +80,13 @@ def _dilate8(mask: np.ndarray) -> np.ndarray:
     return cv2.dilate(mask.view(np.uint8), _K3, borderType=cv2.BORDER_CONSTANT, borderValue=0).view(bool)
 
 
-def frontier_mask(grid: np.ndarray) -> np.ndarray:
+def frontier_mask(grid: np.ndarray, free: np.ndarray | None = None) -> np.ndarray:
     """Bool grid of frontier cells: UNKNOWN with at least one FREE 4-neighbour."""
-    free = grid == FREE
-    near_free = np.zeros_like(free)
-    near_free[1:, :] |= free[:-1, :]
-    near_free[:-1, :] |= free[1:, :]
-    near_free[:, 1:] |= free[:, :-1]
-    near_free[:, :-1] |= free[:, 1:]
-    return (grid == UNKNOWN) & near_free
+    if free is None:
+        free = np.asarray(grid) == FREE
+    near_free = cv2.dilate(np.ascontiguousarray(free).view(np.uint8), _CROSS,
+                           borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return (np.asarray(grid) == UNKNOWN) & near_free.view(bool)
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -97,94 +96,77 @@ def frontier_mask(grid: np.ndarray) -> np.ndarray:
 def extract_reference(grid: np.ndarray, source_cell, min_size: int) -> list[Frontier]:
     """Thesis Algorithm 5 (Frontier Points Search Algorithm), transcribed literally in pure Python.
 
-    Explicit MapQueue / FrontierQueue and the four flag arrays MapOpen, MapClosed, FrontierOpen,
-    FrontierClosed, as in the thesis. Slow; it exists as the oracle for :func:`extract`.
+    Cells are (row, col) tuples; MapQueue and FrontierQueue are explicit FIFO queues and MapOpen,
+    MapClosed, FrontierOpen, FrontierClosed are flag arrays, as in the thesis. It is written for
+    obviousness, not speed: it is the oracle that :func:`extract` is tested against.
     """
     grid = np.asarray(grid)
     h, w = grid.shape
     start = _nearest_true(grid == FREE, source_cell)
     if start is None:
         return []
+    value = grid.tolist()
+    map_open = np.zeros((h, w), bool)
+    map_closed = np.zeros((h, w), bool)
+    frontier_open = np.zeros((h, w), bool)
+    frontier_closed = np.zeros((h, w), bool)
 
-    # Work on a padded flat list so neighbour lookups need no bounds checks. The padding cells are
-    # marked closed for both searches from the start, which is the same as "not part of the map".
-    pw = w + 2
-    n = (h + 2) * pw
-    OUTSIDE = 1  # a value that is neither FREE nor UNKNOWN
-    val = [OUTSIDE] * n
-    rows = grid.tolist()
-    for r in range(h):
-        base = (r + 1) * pw + 1
-        val[base:base + w] = rows[r]
-    map_open = bytearray(n)
-    map_closed = bytearray(n)
-    frontier_open = bytearray(n)
-    frontier_closed = bytearray(n)
-    for i in range(pw):
-        map_closed[i] = map_closed[n - pw + i] = 1
-        frontier_closed[i] = frontier_closed[n - pw + i] = 1
-    for r in range(h + 2):
-        for i in (r * pw, r * pw + pw - 1):
-            map_closed[i] = frontier_closed[i] = 1
-    n8 = [dr * pw + dc for dr, dc in _N8]
-    n4 = [dr * pw + dc for dr, dc in _N4]
+    def neighbours(cell, offsets):
+        r, c = cell
+        for dr, dc in offsets:
+            rr, cc = r + dr, c + dc
+            if 0 <= rr < h and 0 <= cc < w:
+                yield rr, cc
 
-    def is_frontier_point(i: int) -> bool:
-        if val[i] != UNKNOWN:
-            return False
-        for d in n4:
-            if val[i + d] == FREE:
-                return True
-        return False
+    def is_free(cell) -> bool:
+        return value[cell[0]][cell[1]] == FREE
 
-    def has_open_space_neighbour(i: int) -> bool:
-        for d in n8:
-            if val[i + d] == FREE:
-                return True
-        return False
+    def is_frontier_point(cell) -> bool:
+        return value[cell[0]][cell[1]] == UNKNOWN and any(is_free(n) for n in neighbours(cell, _N4))
 
-    found: list[list[int]] = []
+    def has_open_space_neighbour(cell) -> bool:
+        return any(is_free(n) for n in neighbours(cell, _N8))
+
+    found: list[list[tuple[int, int]]] = []
     map_queue = deque()
-    s = (start[0] + 1) * pw + start[1] + 1
-    map_queue.append(s)
-    map_open[s] = 1
+    map_queue.append(start)
+    map_open[start] = True
     while map_queue:
         current_m = map_queue.popleft()
         if map_closed[current_m]:
             continue
         if is_frontier_point(current_m):
             frontier_queue = deque()
-            new_frontier: list[int] = []
+            new_frontier: list[tuple[int, int]] = []
             frontier_queue.append(current_m)
-            frontier_open[current_m] = 1
+            frontier_open[current_m] = True
             while frontier_queue:
                 current_f = frontier_queue.popleft()
                 if map_closed[current_f] or frontier_closed[current_f]:
                     continue
                 if is_frontier_point(current_f):
                     new_frontier.append(current_f)
-                    for d in n8:
-                        nb = current_f + d
-                        if not (frontier_open[nb] or frontier_closed[nb] or map_closed[nb]):
-                            frontier_queue.append(nb)
-                            frontier_open[nb] = 1
-                frontier_closed[current_f] = 1
+                    for neighbour_f in neighbours(current_f, _N8):
+                        if not (frontier_open[neighbour_f] or frontier_closed[neighbour_f]
+                                or map_closed[neighbour_f]):
+                            frontier_queue.append(neighbour_f)
+                            frontier_open[neighbour_f] = True
+                frontier_closed[current_f] = True
             if new_frontier and len(new_frontier) >= min_size:
                 found.append(new_frontier)
         # Only FREE cells expand: the search stays in known open space and its one-cell rim, so it
         # reaches the frontier cells bordering that space but never crosses walls or unknown cells.
-        if val[current_m] == FREE:
-            for d in n8:
-                nb = current_m + d
-                if not (map_open[nb] or map_closed[nb]) and has_open_space_neighbour(nb):
-                    map_queue.append(nb)
-                    map_open[nb] = 1
-        map_closed[current_m] = 1
+        if is_free(current_m):
+            for neighbour_m in neighbours(current_m, _N8):
+                if (not (map_open[neighbour_m] or map_closed[neighbour_m])
+                        and has_open_space_neighbour(neighbour_m)):
+                    map_queue.append(neighbour_m)
+                    map_open[neighbour_m] = True
+        map_closed[current_m] = True
 
     out = []
-    for padded in found:
-        flat = sorted((p // pw - 1) * w + (p % pw - 1) for p in padded)
-        cells = [(f // w, f % w) for f in flat]
+    for frontier in found:
+        cells = sorted(frontier, key=lambda rc: rc[0] * w + rc[1])
         k = len(cells)
         mr = sum(r for r, _ in cells) / k
         mc = sum(c for _, c in cells) / k
@@ -194,8 +176,9 @@ def extract_reference(grid: np.ndarray, source_cell, min_size: int) -> list[Fron
             d2 = dr * dr + dc * dc  # plain products, as in extract, so both round identically
             if best is None or d2 < best[0]:
                 best = (d2, r, c)
-        out.append((k, flat[0], Frontier(np.array(cells, dtype=np.int64).reshape(k, 2), k,
-                                         (mr, mc), (best[1], best[2]))))
+        first = cells[0][0] * w + cells[0][1]
+        out.append((k, first, Frontier(np.array(cells, dtype=np.int64).reshape(k, 2), k,
+                                       (mr, mc), (best[1], best[2]))))
     out.sort(key=lambda t: (-t[0], t[1]))
     return [f for _, _, f in out]
 
@@ -221,28 +204,30 @@ def extract(grid: np.ndarray, source_cell, min_size: int) -> list[Frontier]:
     if start is None:
         return []
 
-    # R: flood fill the free space from the start (8-connected). floodFill wants a mask 2 px larger.
-    fill = free.astype(np.uint8)
-    ff_mask = np.zeros((h + 2, w + 2), np.uint8)
-    cv2.floodFill(fill, ff_mask, (start[1], start[0]), 2, 0, 0, flags=8 | cv2.FLOODFILL_FIXED_RANGE)
-    reach = fill == 2
-    rim = _dilate8(reach)
+    # R: the free component holding the start (8-connected). Labelling all free space with a parallel
+    # block-based labeller is faster than a scanline flood fill from the start.
+    _, free_lab = cv2.connectedComponentsWithAlgorithm(free.view(np.uint8), 8, cv2.CV_32S,
+                                                       cv2.CCL_SPAGHETTI)
+    reach = cv2.compare(free_lab, int(free_lab[start]), cv2.CMP_EQ)
+    rim = cv2.dilate(reach, _K3, borderType=cv2.BORDER_CONSTANT, borderValue=0)
 
-    fmask = frontier_mask(grid)
-    nlab, labels = cv2.connectedComponents(fmask.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)
+    fmask = frontier_mask(grid, free)
+    nlab, labels = cv2.connectedComponentsWithAlgorithm(fmask.view(np.uint8), 8, cv2.CV_32S,
+                                                        cv2.CCL_SPAGHETTI)
     if nlab <= 1:
         return []
+    # From here on only the (few) frontier cells are touched, never the whole grid.
+    flat = np.flatnonzero(fmask)                      # ascending flat index
+    lab = labels.ravel()[flat]
     touched = np.zeros(nlab, bool)
-    touched[labels[rim & fmask]] = True
-    touched[0] = False
-    size_all = np.bincount(labels.ravel(), minlength=nlab)
+    touched[lab[rim.ravel()[flat] != 0]] = True
+    size_all = np.bincount(lab, minlength=nlab)
     keep_lab = touched & (size_all >= max(1, min_size))
     if not keep_lab.any():
         return []
-
-    keep = keep_lab[labels]
-    flat = np.flatnonzero(keep)                       # ascending flat index
-    lab = labels.ravel()[flat]
+    sel = keep_lab[lab]
+    flat = flat[sel]
+    lab = lab[sel]
     order = np.argsort(lab, kind="stable")            # group by label, flat order kept inside a group
     flat = flat[order]
     lab = lab[order]

@@ -63,3 +63,11 @@ def node_from_key(key: str) -> int | None:
     if not tail.isdigit() or len(tail) > 6:
         return None
     return int(tail)
+
+
+def config(node: int) -> str:
+    """Queryable in the world: a node's start-up configuration (RobotConfig or MissionConfig)."""
+    return f"{PREFIX}/sim/config/{node}"
+
+
+CONFIG_ALL = f"{PREFIX}/sim/config/*"

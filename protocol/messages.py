@@ -208,3 +208,40 @@ class Shutdown:
     """The world tells every process to exit."""
 
     reason: str
+
+
+# ---------------------------------------------------------------- configuration (from the world at start-up)
+
+
+@message("robot_config", robot=INT, radius=FINITE, max_v=FINITE, max_w=FINITE, lidar_beams=INT,
+         lidar_range_max=FINITE, dt=FINITE)
+class RobotConfig:
+    """What a robot's own hardware description would say: footprint, speed limits, lidar."""
+
+    robot: int
+    radius: float
+    max_v: float
+    max_w: float
+    lidar_beams: int
+    lidar_range_max: float
+    dt: float
+
+
+@message("mission_config", source=floats(2), robots=list_of(INT, 1024), start_poses=dict_of(INT, floats(3)),
+         range_m=FINITE, max_iterations=INT, max_sim_time_s=FINITE, min_frontier_cells=INT,
+         robot_radius=FINITE, merge=STR, dt=FINITE, w_r=FINITE, w_n=FINITE)
+class MissionConfig:
+    """What central's mission file says: where it stands, the team, known start poses, radio range, caps."""
+
+    source: tuple
+    robots: list
+    start_poses: dict
+    range_m: float
+    max_iterations: int
+    max_sim_time_s: float
+    min_frontier_cells: int
+    robot_radius: float
+    merge: str
+    dt: float
+    w_r: float
+    w_n: float

@@ -64,3 +64,15 @@ def open_client(connect: str = DEFAULT_ENDPOINT, timeout_s: float = 30.0) -> zen
                 raise ConnectionError(f"no Zenoh router at {connect} after {timeout_s:.0f} s: {e}") from e
             time.sleep(delay)
             delay = min(delay * 2, 0.5)
+
+
+def fetch(session: zenoh.Session, key: str, timeout_s: float = 60.0) -> bytes:
+    """Query ``key`` until a reply arrives (the world may not be serving yet)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        for reply in session.get(key, timeout=2.0):
+            if reply.ok is not None:
+                return reply.ok.payload.to_bytes()
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"no reply on {key} after {timeout_s:.0f} s")
+        time.sleep(0.2)

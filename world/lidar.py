@@ -69,6 +69,41 @@ class Lidar:
             keep &= (sg[:, 2] - sg[:, 0]) * (y - sg[:, 1]) - (sg[:, 3] - sg[:, 1]) * (x - sg[:, 0]) < 0.0
         return idx[keep]
 
+    def _cast_segments(self, x, y, theta, dx, dy, idx, best) -> None:
+        n = self.n_beams
+        seg = self.segments[idx]
+        ax, ay = seg[:, 0] - x, seg[:, 1] - y
+        bx, by = seg[:, 2] - x, seg[:, 3] - y
+        ex, ey = bx - ax, by - ay
+        # Only test each segment against the beams inside the angle it subtends (plus one beam of
+        # margin either side): far fewer (beam, segment) pairs than all n_beams x K.
+        unit = n / (2.0 * math.pi)
+        fa = ((np.arctan2(ay, ax) - theta) * unit) % n
+        fb = ((np.arctan2(by, bx) - theta) * unit) % n
+        delta = (fb - fa + n / 2.0) % n - n / 2.0
+        lo = fa + np.minimum(delta, 0.0)
+        i0 = np.floor(lo).astype(np.int64)
+        counts = np.ceil(lo + np.abs(delta)).astype(np.int64) - i0 + 1
+        total = int(counts.sum())
+        first = np.cumsum(counts) - counts
+        k = np.repeat(np.arange(idx.size), counts)
+        beam = (np.repeat(i0 - first, counts) + np.arange(total)) % n
+        pdx, pdy = dx[beam], dy[beam]
+        pax, pay = ax[k], ay[k]
+        # Ray p + t d meets segment a + u e where t = (a x e) / (d x e), u = (a x d) / (d x e).
+        denom = pdx * ey[k] - pdy * ex[k]
+        u_num = pdy * pax - pdx * pay
+        t_num = (ax * ey - ay * ex)[k]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if self.one_sided:
+                # Kept segments have the pose on their right, so t_num < 0: a hit needs denom < 0 and
+                # 0 <= u <= 1 becomes denom <= u_num <= 0.
+                ok = (denom < 0.0) & (u_num <= 0.0) & (u_num >= denom)
+            else:
+                u = u_num / denom
+                ok = (u >= 0.0) & (u <= 1.0) & (t_num / denom >= 0.0)
+            np.minimum.at(best, beam[ok], t_num[ok] / denom[ok])
+
     def ranges(self, pose, others=()) -> np.ndarray:
         """Exact noise-free distance to the first hit per beam (float64, inf when nothing is hit)."""
         x, y, theta = (float(p) for p in pose)
@@ -78,24 +113,7 @@ class Lidar:
         best = np.full(self.n_beams, np.inf)
         idx = self.candidates(x, y)
         if idx.size:
-            seg = self.segments[idx]
-            ax, ay = seg[:, 0] - x, seg[:, 1] - y
-            ex, ey = seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]
-            # Ray p + t d meets segment a + u e where t = (a x e) / (d x e), u = (a x d) / (d x e).
-            denom = np.outer(dx, ey) - np.outer(dy, ex)
-            u_num = np.outer(dy, ax) - np.outer(dx, ay)
-            t_num = ax * ey - ay * ex
-            if self.one_sided:
-                # Kept segments have the pose on their right, so t_num < 0: a hit needs denom < 0 and
-                # 0 <= u <= 1 becomes denom <= u_num <= 0, with no division until the survivors.
-                ok = (denom < 0.0) & (u_num <= 0.0) & (u_num >= denom)
-            else:
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    u = u_num / denom
-                    ok = (u >= 0.0) & (u <= 1.0) & (t_num / denom >= 0.0)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t = np.where(ok, t_num / np.where(ok, denom, 1.0), np.inf)
-            best = t.min(axis=1)
+            self._cast_segments(x, y, theta, dx, dy, idx, best)
         for ox, oy, r in others:
             fx, fy = x - float(ox), y - float(oy)
             # |f + t d|^2 = r^2 with |d| = 1: t = -b -/+ sqrt(b^2 - cc).

@@ -6,16 +6,10 @@ import math
 import numpy as np
 import pymunk
 
+from world.odometry import wrap_angle
+
 WALL_TYPE = 1
 ROBOT_TYPE = 2
-
-
-def wrap_angle(a: float) -> float:
-    """Angle wrapped to (-pi, pi]."""
-    a = math.fmod(a + math.pi, 2.0 * math.pi)
-    if a <= 0.0:
-        a += 2.0 * math.pi
-    return a - math.pi
 
 
 class Physics:

@@ -1,0 +1,165 @@
+"""Central's logic, stepped once per sim tick: receive maps, merge, extract frontiers, run iterations.
+
+Thesis 3.4: central merges the local maps, extracts frontier points (Algorithm 5), sends the sorted list
+to robot 1 and waits until every robot has completed before the next iteration. It ends the run when no
+frontiers remain, when every robot defaults to its start (Algorithm 7's last case), or at a cap.
+"""
+from __future__ import annotations
+
+import logging
+import zlib
+
+import numpy as np
+
+from central.merge import merge_known
+from central.planning import frontier_points
+from protocol import keys
+from protocol.codec import RejectLog, encode
+from protocol.grid import GridMeta
+from protocol.messages import (Completion, End, EvalIteration, EvalMap, FrontierList, MapUpdate, MissionConfig,
+                               PassDown)
+from protocol.node import TickInput, TickOutput
+from protocol.routing import Router
+
+log = logging.getLogger("central")
+
+
+class Station:
+    INITIAL_WAIT_S = 10.0
+    ITERATION_TIMEOUT_S = 420.0
+    SETTLE_TIMEOUT_S = 15.0
+
+    def __init__(self, mission: MissionConfig, out_dir=None):
+        self.m = mission
+        self.out_dir = out_dir
+        self.rejects = RejectLog("central")
+        self.router = Router(0)
+        self.maps: dict[int, tuple[np.ndarray, GridMeta, int]] = {}
+        self.iteration = 0
+        self.state = "initial"
+        self.state_t = 0.0
+        self.completions: dict[int, Completion] = {}
+        self.ended: str | None = None
+        self.merged = None
+        self.map_hops: dict[int, int] = {}
+        self.last_order: list[int] = []
+
+    def stats(self) -> dict:
+        st = dict(self.router.stats)
+        st["iterations"] = self.iteration
+        for r, h in self.map_hops.items():
+            st[f"map_max_hops_{r}"] = h
+        return st
+
+    # ------------------------------------------------------------------ tick
+
+    def step(self, inp: TickInput) -> TickOutput:
+        t = inp.t
+        out = TickOutput()
+        for f in inp.frames:
+            for d in self.router.receive(f, t):
+                self._on_payload(d)
+        if self.ended is None:
+            self._advance(t, out)
+        out.frames = self.router.poll(t)
+        return out
+
+    def _on_payload(self, d) -> None:
+        key = f"radio/rx/0 from {d.origin}"
+        if d.ptype == "map":
+            msg = self.rejects.decode(key, d.payload, MapUpdate)
+            if msg is None:
+                return
+            if msg.robot != d.origin or msg.robot not in self.m.start_poses:
+                self.rejects.reject(key, "map from a robot not in the mission")
+                return
+            try:
+                grid = np.frombuffer(zlib.decompress(msg.cells), dtype=np.int8).reshape(msg.rows, msg.cols)
+            except (zlib.error, ValueError):
+                self.rejects.reject(key, "map cells do not decode")
+                return
+            old = self.maps.get(msg.robot)
+            if old is None or msg.version > old[2]:
+                self.maps[msg.robot] = (grid, GridMeta(msg.resolution, msg.origin[0], msg.origin[1]), msg.version)
+            self.map_hops[msg.robot] = max(self.map_hops.get(msg.robot, 0), d.hops)
+        elif d.ptype == "completion":
+            msg = self.rejects.decode(key, d.payload, Completion)
+            if msg is not None and msg.robot == d.origin and msg.iteration == self.iteration:
+                self.completions[msg.robot] = msg
+        else:
+            self.rejects.reject(key, f"unexpected payload type {d.ptype!r}")
+
+    def _advance(self, t: float, out: TickOutput) -> None:
+        robots = list(self.m.robots)
+        if self.state == "initial":
+            if len(self.maps) == len(robots) or t - self.state_t > self.INITIAL_WAIT_S:
+                self._start_iteration(t, out)
+        elif self.state == "running":
+            done = all(r in self.completions for r in self.last_order)
+            if done or t - self.state_t > self.ITERATION_TIMEOUT_S:
+                if not done:
+                    log.warning("iteration %d timed out waiting for robots %s", self.iteration,
+                                [r for r in self.last_order if r not in self.completions])
+                self.state, self.state_t = "settle", t
+        elif self.state == "settle":
+            # the map each robot sent with its completion must be in before the next frontiers
+            settled = all(self.maps.get(r, (None, None, -1))[2] >= c.map_version for r, c in self.completions.items())
+            if settled or t - self.state_t > self.SETTLE_TIMEOUT_S:
+                self._end_iteration(t, out)
+
+    def _merged(self):
+        inputs = [(g, meta, self.m.start_poses[r]) for r, (g, meta, _) in sorted(self.maps.items())]
+        if not inputs:
+            return None
+        self.merged = merge_known(inputs)
+        return self.merged
+
+    def _eval_map(self, t: float, final: bool) -> bytes:
+        grid, meta = self.merged
+        return encode(EvalMap(self.iteration, t, grid.shape[0], grid.shape[1], meta.resolution,
+                              (meta.origin_x, meta.origin_y), zlib.compress(grid.astype(np.int8).tobytes(), 6), final))
+
+    def _start_iteration(self, t: float, out: TickOutput) -> None:
+        if self.iteration >= self.m.max_iterations:
+            return self._end(t, out, f"iteration cap {self.m.max_iterations}")
+        merged = self._merged()
+        if merged is None:
+            return self._end(t, out, "no robot map reached central")
+        grid, meta = merged
+        points = frontier_points(grid, meta, self.m.source, self.m.robot_radius, self.m.min_frontier_cells)
+        if not points:
+            return self._end(t, out, "no frontiers left")
+        self.iteration += 1
+        self.completions = {}
+        order = sorted(self.m.robots)
+        self.last_order = order
+        fl = FrontierList(self.iteration, order, self.m.source, self.m.range_m, points,
+                          {r: tuple(p) for r, p in self.m.start_poses.items()}, self.m.w_r, self.m.w_n)
+        self.router.send(order[0], "frontiers", encode(fl))
+        self.router.send(order[0], "passdown", encode(PassDown(self.iteration, [])))
+        self.state, self.state_t = "running", t
+        log.info("iteration %d: %d frontier points sent to robot %d", self.iteration, len(points), order[0])
+        out.publish.append((keys.EVAL_ITERATION, encode(EvalIteration(self.iteration, t, len(points), {}))))
+
+    def _end_iteration(self, t: float, out: TickOutput) -> None:
+        self._merged()
+        out.publish.append((keys.EVAL_MAP, self._eval_map(t, final=False)))
+        kinds = {r: c.kind for r, c in self.completions.items()}
+        out.publish.append((keys.EVAL_ITERATION, encode(EvalIteration(self.iteration, t, -1, kinds))))
+        log.info("iteration %d done at sim %.1f s: %s", self.iteration, t, kinds)
+        if self.last_order and all(kinds.get(r) == "start" for r in self.last_order):
+            return self._end(t, out, "every robot defaulted to its start")
+        self._start_iteration(t, out)
+
+    def _end(self, t: float, out: TickOutput, reason: str) -> None:
+        self.ended = reason
+        log.info("run ends at sim %.1f s after %d iterations: %s", t, self.iteration, reason)
+        if self.merged is None:
+            self._merged()
+        if self.merged is not None:
+            out.publish.append((keys.EVAL_MAP, self._eval_map(t, final=True)))
+            if self.out_dir is not None:
+                from protocol.mapio import save_map
+                self.out_dir.mkdir(parents=True, exist_ok=True)
+                save_map(self.out_dir / "map.yaml", self.merged[0], self.merged[1])
+        out.publish.append((keys.CONTROL_END, encode(End(reason, self.iteration, t))))

@@ -1,0 +1,68 @@
+"""Command-line value parsers shared by every process: a bad value stops with a message naming the flag."""
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+
+from protocol.session import DEFAULT_ENDPOINT, validate_endpoint
+
+
+def positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return v
+
+
+def non_negative_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
+    return v
+
+
+def positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}") from None
+    if not math.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return v
+
+
+def point(text: str) -> tuple[float, float]:
+    parts = text.split(",")
+    try:
+        x, y = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be x,y in metres, got {text!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise argparse.ArgumentTypeError(f"must be finite x,y, got {text!r}")
+    return (x, y)
+
+
+def endpoint(text: str) -> str:
+    try:
+        return validate_endpoint(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def add_common(parser: argparse.ArgumentParser, connect: bool = True) -> None:
+    if connect:
+        parser.add_argument("--connect", type=endpoint, default=DEFAULT_ENDPOINT, metavar="ENDPOINT",
+                            help=f"Zenoh router to connect to (default {DEFAULT_ENDPOINT})")
+    parser.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
+                        help="log verbosity (default INFO)")
+
+
+def setup_logging(level: str, who: str) -> None:
+    logging.basicConfig(level=getattr(logging, level), format=f"%(asctime)s {who} %(levelname)s %(message)s")

@@ -1,0 +1,15 @@
+# TurtleBot3 house (thesis chapter 4, house map). Map: house_map.yaml, built by build_house.py.
+name: house
+map: house_map.yaml          # map_server yaml, path relative to this file
+unknown_is_solid: true
+source: [-3.0, 1.0]          # where central stands (radio source)
+robots:
+  count: 3                   # default; --robots overrides
+  placement: near_source     # or: explicit, with poses: [[x, y, theta], ...]
+  spacing_m: 0.6
+radio: {range_m: 4.0, occlusion: false, drop_prob: 0.0}
+robot: {radius: 0.2, max_v: 0.26, max_w: 1.82}
+lidar: {beams: 360, range_min: 0.12, range_max: 3.5, rate_hz: 5.0, sigma: 0.01}
+odometry: {alpha_trans: 0.0, alpha_rot: 0.0, drift_rad_per_m: 0.0, slip_prob_per_m: 0.0, slip_max_m: 0.0, slip_max_deg: 0.0}
+limits: {max_iterations: 40, max_sim_time_s: 3600}
+frontiers: {min_size_cells: 8}

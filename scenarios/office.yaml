@@ -1,0 +1,15 @@
+# relaymap office (thesis chapter 4, office map): 22 x 14 m, corridor and 11 rooms, built by build_office.py.
+name: office
+map: office_map.yaml         # map_server yaml, path relative to this file
+unknown_is_solid: true
+source: [1.0, 7.0]           # in the corridor near the west end
+robots:
+  count: 4
+  placement: near_source
+  spacing_m: 0.6
+radio: {range_m: 2.0, occlusion: false, drop_prob: 0.0}
+robot: {radius: 0.2, max_v: 0.26, max_w: 1.82}
+lidar: {beams: 360, range_min: 0.12, range_max: 3.5, rate_hz: 5.0, sigma: 0.01}
+odometry: {alpha_trans: 0.0, alpha_rot: 0.0, drift_rad_per_m: 0.0, slip_prob_per_m: 0.0, slip_max_m: 0.0, slip_max_deg: 0.0}
+limits: {max_iterations: 40, max_sim_time_s: 3600}
+frontiers: {min_size_cells: 8}

@@ -1,0 +1,101 @@
+"""python -m world: the simulator, the radio medium and (by default) the Zenoh router."""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+from protocol import keys
+from protocol.cli import add_common, non_negative_int, point, positive_float, positive_int, setup_logging
+from protocol.codec import encode
+from protocol.messages import MissionConfig, RobotConfig
+from protocol.session import DEFAULT_ENDPOINT, open_client, open_router
+from protocol.cli import endpoint
+from world.recorder import Recorder
+from world.scenario import ScenarioError, load_scenario
+from world.server import WorldServer
+from world.sim import World
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog="python -m world", description=__doc__)
+    p.add_argument("--scenario", default="house",
+                   help="built-in scenario name (house, office), a scenario YAML, or a map_server YAML (needs --source)")
+    p.add_argument("--robots", type=positive_int, default=None, help="number of robots (default: the scenario's)")
+    p.add_argument("--range", dest="range_m", type=positive_float, default=None,
+                   help="radio range r in metres (default: the scenario's)")
+    p.add_argument("--seed", type=non_negative_int, default=1, help="random seed for noise and radio (default 1)")
+    p.add_argument("--source", type=point, default=None, help="x,y of the radio source, for a bare map YAML")
+    p.add_argument("--merge", choices=["known"], default="known", help="how central merges maps (default known)")
+    p.add_argument("--listen", type=endpoint, default=DEFAULT_ENDPOINT,
+                   help=f"endpoint the world's Zenoh router listens on (default {DEFAULT_ENDPOINT})")
+    p.add_argument("--connect", type=endpoint, default=None,
+                   help="connect to an existing Zenoh router instead of hosting one")
+    p.add_argument("--out", type=Path, default=None, help="write result.json and final.png here")
+    p.add_argument("--rtf", type=positive_float, default=None,
+                   help="tick at this real-time factor instead of lockstep (demos; not reproducible)")
+    p.add_argument("--liveness", type=positive_float, default=20.0,
+                   help="wall seconds a node may stay silent before the world drops it (default 20)")
+    p.add_argument("--startup-timeout", type=positive_float, default=180.0,
+                   help="wall seconds to wait for every node to come up (default 180)")
+    p.add_argument("--max-sim-time", type=positive_float, default=None, help="override the scenario's sim-time cap (s)")
+    p.add_argument("--max-iterations", type=positive_int, default=None, help="override the scenario's iteration cap")
+    add_common(p, connect=False)
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    setup_logging(args.log_level, "world")
+    try:
+        scenario = load_scenario(args.scenario, robots=args.robots, range_m=args.range_m, seed=args.seed,
+                                 source=args.source, max_sim_time_s=args.max_sim_time,
+                                 max_iterations=args.max_iterations)
+    except ScenarioError as e:
+        print(f"python -m world: error: {e}", file=sys.stderr)
+        return 2
+    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    world = World(scenario, seed=args.seed)
+    session = open_client(args.connect) if args.connect else open_router(args.listen)
+    try:
+        mission = encode(MissionConfig(
+            tuple(scenario.source), sorted(world.robots),
+            {i: tuple(p) for i, p in enumerate(scenario.start_poses, start=1)}, scenario.radio.range_m,
+            scenario.limits.max_iterations, scenario.limits.max_sim_time_s, scenario.frontiers.min_size_cells,
+            scenario.robot.radius, args.merge, world.dt, 1.0, 1.0))
+        robot_cfg = {i: encode(RobotConfig(i, scenario.robot.radius, scenario.robot.max_v, scenario.robot.max_w,
+                                           scenario.lidar.beams, scenario.lidar.range_max, world.dt))
+                     for i in world.robots}
+
+        def serve(query):
+            node = keys.node_from_key(str(query.key_expr))
+            if node == 0:
+                query.reply(query.key_expr, mission)
+            elif node in robot_cfg:
+                query.reply(query.key_expr, robot_cfg[node])
+
+        queryable = session.declare_queryable(keys.CONFIG_ALL, serve)
+        print(f"world: scenario {scenario.name}, {len(world.robots)} robots, range {scenario.radio.range_m} m, "
+              f"seed {args.seed}; router on {args.connect or args.listen}", flush=True)
+        recorder = Recorder(scenario, world, args.seed)
+        server = WorldServer(session, world, recorder, out_dir=args.out, liveness_s=args.liveness,
+                             startup_s=args.startup_timeout, rtf=args.rtf)
+        result = server.run()
+        queryable.undeclare()
+        if result is None:
+            return 1
+        print(f"world: done after {result['iterations']} iterations, completion {result['completion_pct']:.1f} %, "
+              f"sim {result['sim_time_s']:.0f} s, wall {result['wall_time_s']:.0f} s", flush=True)
+        if args.out:
+            print(f"world: results in {args.out}", flush=True)
+        return 0
+    except KeyboardInterrupt:
+        print("world: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        session.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

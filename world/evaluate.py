@@ -1,0 +1,276 @@
+"""Ground-truth metrics: reachable space, what a lidar can see (m_complete), completion, rendering.
+
+Used only by the world process; agents and central never see the true map.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+
+from protocol.grid import FREE, UNKNOWN, GridMeta, world_to_cell
+
+_EIGHT = np.ones((3, 3), dtype=bool)
+
+
+def solid_mask(grid: np.ndarray) -> np.ndarray:
+    """Occupied or unknown (anything that is not free) is solid."""
+    return np.asarray(grid) != FREE
+
+
+def clearance_m(grid: np.ndarray, meta: GridMeta) -> np.ndarray:
+    """Distance (m) from each cell centre to the nearest solid cell's boundary; 0 on solid cells.
+
+    Outside the grid counts as solid.
+    """
+    free = np.pad(~solid_mask(grid), 1, constant_values=False)
+    d = ndimage.distance_transform_edt(free)[1:-1, 1:-1]
+    # The transform measures centre to centre; the solid cell's face is half a cell nearer.
+    return np.where(d > 0, (d - 0.5) * meta.resolution, 0.0)
+
+
+def reachable_free(grid: np.ndarray, meta: GridMeta, source_xy, robot_radius: float) -> np.ndarray:
+    """Free cells with clearance > robot_radius, 8-connected to the source cell.
+
+    If the source cell itself is too close to a wall, the clear cells within robot_radius + one cell of
+    it seed the search instead (a wall cannot lie between them); no such cell gives an empty mask.
+    """
+    clear = clearance_m(grid, meta) > robot_radius
+    r, c = world_to_cell(meta, source_xy[0], source_xy[1])
+    h, w = clear.shape
+    if not (0 <= r < h and 0 <= c < w):
+        return np.zeros_like(clear)
+    lab, _ = ndimage.label(clear, structure=_EIGHT)
+    if clear[r, c]:
+        return lab == lab[r, c]
+    k = int(math.ceil(robot_radius / meta.resolution)) + 1
+    win = lab[max(0, r - k):r + k + 1, max(0, c - k):c + k + 1]
+    yy, xx = np.mgrid[max(0, r - k):r + k + 1, max(0, c - k):c + k + 1]
+    near = (np.hypot(yy - r, xx - c) * meta.resolution <= robot_radius + meta.resolution) & (win > 0)
+    return np.isin(lab, np.unique(win[near])) & clear
+
+
+def sample_positions(reachable: np.ndarray, meta: GridMeta, stride_m: float) -> np.ndarray:
+    """One reachable cell per stride x stride block (the one nearest the block centre): (K, 2) rows, cols."""
+    k = max(1, int(round(stride_m / meta.resolution)))
+    rr, cc = np.nonzero(reachable)
+    if rr.size == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    br, bc = rr // k, cc // k
+    # A lattice alone would skip reachable strips narrower than the stride; per-block picks cannot.
+    d = (rr - (br * k + (k - 1) / 2)) ** 2 + (cc - (bc * k + (k - 1) / 2)) ** 2
+    block = br * (reachable.shape[1] // k + 1) + bc
+    order = np.lexsort((d, block))
+    first = np.ones(order.size, dtype=bool)
+    first[1:] = block[order][1:] != block[order][:-1]
+    pick = order[first]
+    return np.stack([rr[pick], cc[pick]], axis=1)
+
+
+def visible_cells(grid: np.ndarray, meta: GridMeta, reachable: np.ndarray, range_max: float = 3.5,
+                  stride_m: float = 0.25, n_beams: int = 360) -> np.ndarray:
+    """m_complete: cells a lidar sees from sample positions on ``reachable`` (every ``stride_m``).
+
+    Each ray marks the free cells it crosses up to and including the first solid cell; it stops there
+    or at the grid edge. Rays march at half-cell steps.
+    """
+    solid = solid_mask(grid)
+    h, w = solid.shape
+    seen = np.zeros((h, w), dtype=bool)
+    pos = sample_positions(reachable, meta, stride_m)
+    if pos.shape[0] == 0:
+        return seen
+    step = 0.5  # cells
+    n_steps = int(math.ceil(range_max / meta.resolution / step)) + 1
+    t = np.arange(n_steps) * step
+    ang = np.arange(n_beams) * (2 * math.pi / n_beams)
+    dr = np.sin(ang)[:, None] * t[None, :]  # (beams, steps), in cells
+    dc = np.cos(ang)[:, None] * t[None, :]
+    chunk = max(1, 3_000_000 // (n_beams * n_steps))
+    for i in range(0, pos.shape[0], chunk):
+        p = pos[i:i + chunk]
+        fr = np.floor(p[:, 0, None, None] + 0.5 + dr[None]).astype(np.int32)
+        fc = np.floor(p[:, 1, None, None] + 0.5 + dc[None]).astype(np.int32)
+        inside = (fr >= 0) & (fr < h) & (fc >= 0) & (fc < w)
+        frc, fcc = np.clip(fr, 0, h - 1), np.clip(fc, 0, w - 1)
+        blocked = solid[frc, fcc] | ~inside
+        # Samples before the first blocked one, plus that one if it is a real (in-grid) cell.
+        before = np.cumsum(blocked, axis=2) - blocked == 0
+        keep = before & inside
+        seen[frc[keep], fcc[keep]] = True
+    return seen
+
+
+def _cache_dir(cache_dir) -> Path:
+    if cache_dir is not None:
+        return Path(cache_dir)
+    return Path(os.environ.get("RELAYMAP_CACHE", Path.home() / ".cache" / "relaymap"))
+
+
+def complete_mask_cached(scenario_key: str, grid: np.ndarray, meta: GridMeta, source_xy, robot_radius: float,
+                         range_max: float = 3.5, stride_m: float = 0.25, n_beams: int = 360,
+                         cache_dir=None) -> np.ndarray:
+    """``visible_cells`` of ``reachable_free``, cached on disk by a hash of the grid and every parameter.
+
+    The cache lives in ``cache_dir``, else $RELAYMAP_CACHE, else ~/.cache/relaymap.
+    """
+    g = np.ascontiguousarray(grid, dtype=np.int8)
+    hsh = hashlib.sha256()
+    hsh.update(g.tobytes())
+    hsh.update(repr((g.shape, meta.resolution, meta.origin_x, meta.origin_y, float(source_xy[0]),
+                     float(source_xy[1]), float(robot_radius), float(range_max), float(stride_m),
+                     int(n_beams), "v1")).encode())
+    safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in str(scenario_key)) or "map"
+    path = _cache_dir(cache_dir) / f"complete_{safe}_{hsh.hexdigest()[:20]}.npy"
+    if path.is_file():
+        try:
+            mask = np.load(path, allow_pickle=False)
+            if mask.shape == g.shape and mask.dtype == bool:
+                return mask
+        except (OSError, ValueError):
+            pass  # a corrupt cache entry is recomputed and overwritten
+    reach = reachable_free(g, meta, source_xy, robot_radius)
+    mask = visible_cells(g, meta, reach, range_max=range_max, stride_m=stride_m, n_beams=n_beams)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
+        with open(tmp, "wb") as f:
+            np.save(f, mask, allow_pickle=False)
+        os.replace(tmp, path)
+    except OSError:
+        pass  # caching is an optimisation; a read-only home must not break evaluation
+    return mask
+
+
+def known_on_true_grid(merged_grid: np.ndarray, merged_meta: GridMeta, true_shape, true_meta: GridMeta) -> np.ndarray:
+    """For each true-grid cell, whether its centre falls in a known cell of the merged map."""
+    h, w = true_shape
+    xs = true_meta.origin_x + (np.arange(w) + 0.5) * true_meta.resolution
+    ys = true_meta.origin_y + (np.arange(h) + 0.5) * true_meta.resolution
+    _, cols = world_to_cell(merged_meta, xs, np.zeros_like(xs))
+    rows, _ = world_to_cell(merged_meta, np.zeros_like(ys), ys)
+    mg = np.asarray(merged_grid)
+    mh, mw = mg.shape
+    rin = (rows >= 0) & (rows < mh)
+    cin = (cols >= 0) & (cols < mw)
+    sub = mg[np.clip(rows, 0, mh - 1)][:, np.clip(cols, 0, mw - 1)]
+    return (sub != UNKNOWN) & rin[:, None] & cin[None, :]
+
+
+def completion_pct(merged_grid: np.ndarray, merged_meta: GridMeta, complete_mask: np.ndarray,
+                   true_meta: GridMeta) -> float:
+    """P = m_partial / m_complete * 100, counted on the true grid (only inside ``complete_mask``)."""
+    total = int(np.count_nonzero(complete_mask))
+    if total == 0:
+        return 0.0
+    known = known_on_true_grid(merged_grid, merged_meta, complete_mask.shape, true_meta)
+    return 100.0 * int(np.count_nonzero(known & complete_mask)) / total
+
+
+def path_length(poses) -> float:
+    """Total length of a polyline of (x, y) or (x, y, theta) poses."""
+    if len(poses) < 2:
+        return 0.0
+    xy = np.asarray([(p[0], p[1]) for p in poses], dtype=float)
+    return float(np.hypot(*np.diff(xy, axis=0).T).sum())
+
+
+# BGR, distinguishable on white and grey.
+PALETTE = [(180, 119, 31), (14, 127, 255), (44, 160, 44), (40, 39, 214), (189, 103, 148),
+           (75, 86, 140), (194, 119, 227), (34, 189, 188), (207, 190, 23), (127, 127, 127)]
+
+
+def render_final(path_png, merged_grid, merged_meta: GridMeta, true_grid, true_meta: GridMeta,
+                 paths: dict, source_xy, final_poses: dict, links: list, robot_radius: float = 0.2,
+                 title: str | None = None) -> Path:
+    """Draw the merged map over faint true walls, robot paths, robots, the source and radio links."""
+    import cv2
+
+    tg = np.asarray(true_grid)
+    h, w = tg.shape
+    scale = max(1, int(math.ceil(800 / w)))
+    known = known_on_true_grid(merged_grid, merged_meta, tg.shape, true_meta)
+    # Merged values sampled at true cell centres, so both layers share one raster.
+    xs = true_meta.origin_x + (np.arange(w) + 0.5) * true_meta.resolution
+    ys = true_meta.origin_y + (np.arange(h) + 0.5) * true_meta.resolution
+    mg = np.asarray(merged_grid)
+    _, cols = world_to_cell(merged_meta, xs, np.zeros_like(xs))
+    rows, _ = world_to_cell(merged_meta, np.zeros_like(ys), ys)
+    sub = mg[np.clip(rows, 0, mg.shape[0] - 1)][:, np.clip(cols, 0, mg.shape[1] - 1)]
+    img = np.full((h, w, 3), 205, dtype=np.uint8)
+    img[tg == 100] = (170, 170, 170)
+    img[known & (sub == FREE)] = (255, 255, 255)
+    img[known & (sub >= 50)] = (0, 0, 0)
+    img = np.ascontiguousarray(img[::-1])  # north up: image row 0 is the largest y
+    img = cv2.resize(img, (w * scale, h * scale), interpolation=cv2.INTER_NEAREST)
+    H = h * scale
+    px_per_m = scale / true_meta.resolution
+
+    def px(x, y):
+        return (int(round((x - true_meta.origin_x) * px_per_m)), int(round(H - (y - true_meta.origin_y) * px_per_m)))
+
+    for a, b in links:
+        cv2.line(img, px(*a[:2]), px(*b[:2]), (60, 200, 60), 1, cv2.LINE_AA)
+    for rid in sorted(paths):
+        pts = paths[rid]
+        if len(pts) >= 2:
+            arr = np.array([px(p[0], p[1]) for p in pts], dtype=np.int32).reshape(-1, 1, 2)
+            cv2.polylines(img, [arr], False, PALETTE[int(rid) % len(PALETTE)], 2, cv2.LINE_AA)
+    rad = max(4, int(round(robot_radius * px_per_m)))
+    for rid in sorted(final_poses):
+        x, y, th = final_poses[rid]
+        col = PALETTE[int(rid) % len(PALETTE)]
+        c = px(x, y)
+        cv2.circle(img, c, rad, col, -1, cv2.LINE_AA)
+        cv2.circle(img, c, rad, (0, 0, 0), 1, cv2.LINE_AA)
+        tip = (int(round(c[0] + rad * math.cos(th))), int(round(c[1] - rad * math.sin(th))))
+        cv2.line(img, c, tip, (255, 255, 255), 2, cv2.LINE_AA)
+        cv2.putText(img, str(rid), (c[0] + rad + 2, c[1] - rad), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+    cv2.drawMarker(img, px(*source_xy[:2]), (0, 0, 230), cv2.MARKER_STAR, max(14, 2 * rad), 2, cv2.LINE_AA)
+    if title:
+        cv2.putText(img, title, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 2, cv2.LINE_AA)
+    path_png = Path(path_png)
+    path_png.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path_png), img):
+        raise OSError(f"cannot write {path_png}")
+    return path_png
+
+
+def _jsonable(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (set, frozenset)):
+        return sorted(o)
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _finite(o):
+    # JSON has no NaN or infinity; an undefined metric is written as null.
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v) for v in o]
+    return o
+
+
+def write_result(path, result: dict) -> Path:
+    """Write ``result`` as JSON (indent 2), keys in insertion order, atomically; NaN becomes null."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(_finite(result), indent=2, default=_jsonable, allow_nan=False)
+    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
+    tmp.write_text(text + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+    return path

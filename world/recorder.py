@@ -1,0 +1,111 @@
+"""The evaluator's bookkeeping: ground truth over the run, central's maps, node stats, result.json.
+
+It sits in the world process because that is where ground truth is; no robot or central decision reads it.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from protocol.grid import GridMeta
+from world import evaluate
+
+log = logging.getLogger("world.recorder")
+
+
+def decode_cells(rows: int, cols: int, cells: bytes) -> np.ndarray:
+    grid = np.frombuffer(zlib.decompress(cells), dtype=np.int8)
+    if grid.size != rows * cols:
+        raise ValueError("map size mismatch")
+    return grid.reshape(rows, cols)
+
+
+class Recorder:
+    def __init__(self, scenario, world, seed: int):
+        self.scenario = scenario
+        self.world = world
+        self.seed = seed
+        self.complete = evaluate.complete_mask_cached(scenario)
+        self.paths: dict[int, list[tuple[float, float]]] = {i: [r.pose[:2]] for i, r in world.robots.items()}
+        self.completion_per_iteration: list[float] = []
+        self.iterations = 0
+        self.last_map: tuple[np.ndarray, GridMeta] | None = None
+        self.coverage = 0.0
+        self.stats: dict[int, dict] = {}
+        self.end_reason = None
+        self.choices: list[dict] = []
+
+    def on_tick(self) -> None:
+        if self.world.tick % 5 == 0:
+            for i, r in self.world.robots.items():
+                self.paths[i].append(r.pose[:2])
+
+    def on_map(self, msg) -> None:
+        try:
+            grid = decode_cells(msg.rows, msg.cols, msg.cells)
+        except Exception as e:  # zlib or size errors: central sent something broken
+            self.world.rejects.reject("eval/map", f"bad map: {e}")
+            return
+        meta = GridMeta(msg.resolution, msg.origin[0], msg.origin[1])
+        self.last_map = (grid, meta)
+        self.coverage = evaluate.completion_pct(grid, meta, self.complete, self.scenario.meta)
+        if not msg.final and msg.iteration >= 1:
+            while len(self.completion_per_iteration) < msg.iteration:
+                self.completion_per_iteration.append(round(self.coverage, 2))
+            self.completion_per_iteration[msg.iteration - 1] = round(self.coverage, 2)
+            self.iterations = max(self.iterations, msg.iteration)
+
+    def on_iteration(self, msg) -> None:
+        self.choices.append({"iteration": msg.iteration, "t": msg.t, "frontiers": msg.frontiers,
+                             "choices": {str(k): v for k, v in sorted(msg.choices.items())}})
+
+    def on_stats(self, msg) -> None:
+        self.stats[msg.node] = {"rejected": msg.rejected, "max_hops": msg.max_hops, "delivered": msg.delivered,
+                                **msg.extra}
+
+    def result(self, wall_time_s: float) -> dict:
+        counts = self.world.medium.counts
+        max_hops = max([s.get("max_hops", 0) for s in self.stats.values()] + [0])
+        rejected = {("central" if n == 0 else str(n)): sum(s["rejected"].values())
+                    for n, s in sorted(self.stats.items())}
+        rejected["world"] = self.world.rejects.total
+        sim_t = self.world.t
+        bytes_by_type = {k: 0 for k in ("map", "frontiers", "passdown", "completion", "beacon", "ack")}
+        bytes_by_type.update(counts.get("bytes_by_type", {}))
+        return {
+            "scenario": self.scenario.name,
+            "robots": len(self.world.robots),
+            "range_m": self.scenario.radio.range_m,
+            "seed": self.seed,
+            "iterations": self.iterations,
+            "completion_pct": round(self.coverage, 2),
+            "completion_per_iteration": self.completion_per_iteration,
+            "sim_time_s": round(sim_t, 2),
+            "wall_time_s": round(wall_time_s, 2),
+            "real_time_factor": round(sim_t / wall_time_s, 2) if wall_time_s > 0 else None,
+            "path_length_m": {str(i): round(r.path_m, 2) for i, r in sorted(self.world.robots.items())},
+            "radio": {"sent": counts["sent"], "delivered": counts["delivered"],
+                      "dropped_range": counts["dropped_range"], "dropped_random": counts.get("dropped_random", 0),
+                      "relayed": counts["relayed"], "max_hops": max_hops},
+            "bytes_by_type": bytes_by_type,
+            "rejected_frames": rejected,
+            "end_reason": self.end_reason,
+            "iteration_log": self.choices,
+        }
+
+    def write(self, out_dir: Path, wall_time_s: float, links) -> dict:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        res = self.result(wall_time_s)
+        evaluate.write_result(out_dir / "result.json", res)
+        if self.last_map is not None:
+            grid, meta = self.last_map
+        else:
+            grid, meta = np.full((1, 1), -1, np.int8), self.scenario.meta
+        final_poses = {i: r.pose for i, r in self.world.robots.items()}
+        evaluate.render_final(out_dir / "final.png", grid, meta, self.scenario.grid, self.scenario.meta,
+                              self.paths, self.scenario.source, final_poses, links)
+        return res

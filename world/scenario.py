@@ -1,0 +1,435 @@
+"""Scenario files: the true map, the source, robot start poses and every simulation parameter.
+
+``load_scenario(name_or_path, ...)`` accepts a built-in name (``house``, ``office``), a scenario YAML, or a
+bare map_server YAML plus ``source`` (defaults for everything else). Validation errors raise
+``ScenarioError`` naming the file and the field path.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from protocol.grid import FREE, UNKNOWN, GridMeta, world_to_cell
+from protocol.mapio import MapFormatError, load_map
+from world.evaluate import clearance_m, reachable_free
+
+# Extra clearance (m) beyond the robot radius for start poses, so no robot starts touching a wall.
+START_CLEARANCE_M = 0.05
+
+
+class ScenarioError(ValueError):
+    """A scenario is invalid; the message names the file and the field path."""
+
+
+@dataclass(frozen=True)
+class Radio:
+    range_m: float = 4.0
+    occlusion: bool = False
+    drop_prob: float = 0.0
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    radius: float = 0.2
+    max_v: float = 0.26
+    max_w: float = 1.82
+
+
+@dataclass(frozen=True)
+class LidarSpec:
+    beams: int = 360
+    range_min: float = 0.12
+    range_max: float = 3.5
+    rate_hz: float = 5.0
+    sigma: float = 0.01
+
+
+@dataclass(frozen=True)
+class OdometrySpec:
+    alpha_trans: float = 0.0
+    alpha_rot: float = 0.0
+    drift_rad_per_m: float = 0.0
+    slip_prob_per_m: float = 0.0
+    slip_max_m: float = 0.0
+    slip_max_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class Limits:
+    max_iterations: int = 40
+    max_sim_time_s: float = 3600.0
+
+
+@dataclass(frozen=True)
+class FrontierSpec:
+    min_size_cells: int = 8
+
+
+@dataclass(frozen=True)
+class RobotsSpec:
+    count: int = 3
+    placement: str = "near_source"
+    spacing_m: float = 0.6
+    poses: tuple = ()
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A loaded scenario. ``grid``/``meta`` are the ground truth: only the world may use them."""
+
+    name: str
+    file: str
+    map_file: str
+    grid: np.ndarray = field(repr=False)
+    meta: GridMeta
+    unknown_is_solid: bool
+    source: tuple
+    robots: RobotsSpec
+    radio: Radio
+    robot: RobotSpec
+    lidar: LidarSpec
+    odometry: OdometrySpec
+    limits: Limits
+    frontiers: FrontierSpec
+    start_poses: list
+    seed: int
+
+    @property
+    def n_robots(self) -> int:
+        return len(self.start_poses)
+
+    def to_dict(self) -> dict:
+        """Everything but the grid itself, for logs and result files."""
+        return {
+            "name": self.name,
+            "file": self.file,
+            "map": self.map_file,
+            "map_shape": list(self.grid.shape),
+            "map_resolution": self.meta.resolution,
+            "map_origin": [self.meta.origin_x, self.meta.origin_y],
+            "unknown_is_solid": self.unknown_is_solid,
+            "seed": self.seed,
+            "source": list(self.source),
+            "robots": {"count": self.robots.count, "placement": self.robots.placement,
+                       "spacing_m": self.robots.spacing_m, "poses": [list(p) for p in self.robots.poses]},
+            "start_poses": [list(p) for p in self.start_poses],
+            "radio": dataclasses.asdict(self.radio),
+            "robot": dataclasses.asdict(self.robot),
+            "lidar": dataclasses.asdict(self.lidar),
+            "odometry": dataclasses.asdict(self.odometry),
+            "limits": dataclasses.asdict(self.limits),
+            "frontiers": dataclasses.asdict(self.frontiers),
+        }
+
+    def public_dict(self) -> dict:
+        """What central and the agents may be told: never the map, radio loss model or odometry noise."""
+        return {
+            "name": self.name,
+            "seed": self.seed,
+            "source": list(self.source),
+            "n_robots": self.n_robots,
+            "start_poses": [list(p) for p in self.start_poses],
+            "radio": {"range_m": self.radio.range_m},
+            "robot": dataclasses.asdict(self.robot),
+            "lidar": dataclasses.asdict(self.lidar),
+            "limits": dataclasses.asdict(self.limits),
+            "frontiers": dataclasses.asdict(self.frontiers),
+        }
+
+
+# ---------------------------------------------------------------- validation helpers
+
+def _is_num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _pos_num(v):
+    return (None if _is_num(v) and v > 0 else "must be a positive number"), (float(v) if _is_num(v) else v)
+
+
+def _nonneg_num(v):
+    return (None if _is_num(v) and v >= 0 else "must be a non-negative number"), (float(v) if _is_num(v) else v)
+
+
+def _prob(v):
+    return (None if _is_num(v) and 0 <= v <= 1 else "must be a number in [0, 1]"), (float(v) if _is_num(v) else v)
+
+
+def _pos_int(v):
+    ok = isinstance(v, int) and not isinstance(v, bool) and v > 0
+    return (None if ok else "must be a positive integer"), v
+
+
+def _bool(v):
+    return (None if isinstance(v, bool) else "must be true or false"), v
+
+
+_SECTIONS = {
+    "radio": (Radio, {"range_m": _pos_num, "occlusion": _bool, "drop_prob": _prob}),
+    "robot": (RobotSpec, {"radius": _pos_num, "max_v": _pos_num, "max_w": _pos_num}),
+    "lidar": (LidarSpec, {"beams": _pos_int, "range_min": _nonneg_num, "range_max": _pos_num,
+                          "rate_hz": _pos_num, "sigma": _nonneg_num}),
+    "odometry": (OdometrySpec, {k.name: _nonneg_num for k in dataclasses.fields(OdometrySpec)}),
+    "limits": (Limits, {"max_iterations": _pos_int, "max_sim_time_s": _pos_num}),
+    "frontiers": (FrontierSpec, {"min_size_cells": _pos_int}),
+}
+_TOP_KEYS = {"name", "description", "map", "unknown_is_solid", "source", "robots", *_SECTIONS}
+
+
+class _Ctx:
+    def __init__(self, label: str):
+        self.label = label
+
+    def fail(self, path: str, msg: str):
+        raise ScenarioError(f"scenario {self.label}: {path}: {msg}")
+
+    def check(self, path: str, value, validator):
+        err, out = validator(value)
+        if err:
+            self.fail(path, f"{err}, got {value!r}")
+        return out
+
+    def mapping(self, path: str, value) -> dict:
+        if value is None:
+            return {}
+        if not isinstance(value, dict):
+            self.fail(path, f"must be a mapping, got {value!r}")
+        return value
+
+    def no_unknown(self, path: str, d: dict, allowed) -> None:
+        extra = sorted(str(k) for k in d if k not in allowed)
+        if extra:
+            where = f"{path}.{extra[0]}" if path else extra[0]
+            self.fail(where, f"unknown key (allowed: {', '.join(sorted(allowed))})")
+
+    def xy(self, path: str, v, n: int = 2) -> tuple:
+        if not isinstance(v, (list, tuple)) or len(v) != n or not all(_is_num(a) for a in v):
+            self.fail(path, f"must be a list of {n} numbers, got {v!r}")
+        return tuple(float(a) for a in v)
+
+
+def _section(ctx: _Ctx, name: str, raw) -> object:
+    cls, validators = _SECTIONS[name]
+    d = ctx.mapping(name, raw)
+    ctx.no_unknown(name, d, validators)
+    vals = {k: ctx.check(f"{name}.{k}", v, validators[k]) for k, v in d.items()}
+    obj = cls(**vals)
+    if name == "lidar" and obj.range_min >= obj.range_max:
+        ctx.fail("lidar.range_min", f"must be less than lidar.range_max ({obj.range_max}), got {obj.range_min}")
+    return obj
+
+
+def _wrap_angle(a: float) -> float:
+    """To (-pi, pi]."""
+    a = math.atan2(math.sin(a), math.cos(a))
+    return math.pi if a <= -math.pi else a
+
+
+def _on_free(grid: np.ndarray, meta: GridMeta, x: float, y: float) -> bool:
+    r, c = world_to_cell(meta, x, y)
+    return 0 <= r < grid.shape[0] and 0 <= c < grid.shape[1] and grid[r, c] == FREE
+
+
+# ---------------------------------------------------------------- placement
+
+def _geodesic(mask: np.ndarray, start_rc, res: float) -> np.ndarray:
+    """8-connected path length (m) over ``mask`` from ``start_rc``; inf where unreachable."""
+    h, w = mask.shape
+    idx = -np.ones(mask.shape, dtype=np.int64)
+    rr, cc = np.nonzero(mask)
+    idx[rr, cc] = np.arange(rr.size)
+    rows, cols, wts = [], [], []
+    for dr, dc, cost in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2)), (1, -1, math.sqrt(2))):
+        r2, c2 = rr + dr, cc + dc
+        ok = (r2 >= 0) & (r2 < h) & (c2 >= 0) & (c2 < w)
+        ok[ok] &= mask[r2[ok], c2[ok]]
+        rows.append(idx[rr[ok], cc[ok]])
+        cols.append(idx[r2[ok], c2[ok]])
+        wts.append(np.full(int(ok.sum()), cost * res))
+    n = rr.size
+    g = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
+    d = dijkstra(g, directed=False, indices=int(idx[start_rc]))
+    out = np.full(mask.shape, np.inf)
+    out[rr, cc] = d
+    return out
+
+
+def place_robots(grid: np.ndarray, meta: GridMeta, source, n: int, spacing_m: float, radius: float) -> list:
+    """n start poses on free cells near ``source``, deterministic.
+
+    Poses are cell centres reachable from the source by a robot of ``radius``, clear of solid cells by
+    radius + 0.05 m, at least ``spacing_m`` from the source and from each other, chosen nearest first
+    along the free space, each facing away from the source. Raises ScenarioError if n do not fit.
+    """
+    if n <= 0:
+        return []
+    sx, sy = float(source[0]), float(source[1])
+    reach = reachable_free(grid, meta, (sx, sy), radius)
+    if not reach.any():
+        raise ScenarioError(f"robots: no free space around the source ({sx}, {sy}) fits a robot of radius {radius}")
+    # Start the geodesic from the reachable cell nearest to the source (the source cell when clear).
+    rr, cc = np.nonzero(reach)
+    sr, sc = world_to_cell(meta, sx, sy)
+    k = int(np.argmin((rr - sr) ** 2 + (cc - sc) ** 2))
+    dist = _geodesic(reach, (int(rr[k]), int(cc[k])), meta.resolution)
+    ok = reach & (clearance_m(grid, meta) > radius + START_CLEARANCE_M) & np.isfinite(dist)
+    cr, cc2 = np.nonzero(ok)
+    xs = meta.origin_x + (cc2 + 0.5) * meta.resolution
+    ys = meta.origin_y + (cr + 0.5) * meta.resolution
+    far = np.hypot(xs - sx, ys - sy) >= spacing_m - 1e-9
+    cr, cc2, xs, ys = cr[far], cc2[far], xs[far], ys[far]
+    order = np.lexsort((cc2, cr, dist[cr, cc2]))
+    chosen: list[tuple[float, float]] = []
+    for i in order:
+        x, y = float(xs[i]), float(ys[i])
+        if all((x - px) ** 2 + (y - py) ** 2 >= spacing_m ** 2 - 1e-9 for px, py in chosen):
+            chosen.append((x, y))
+            if len(chosen) == n:
+                break
+    if len(chosen) < n:
+        raise ScenarioError(f"robots: only {len(chosen)} of {n} robots fit near the source ({sx}, {sy}) "
+                            f"with spacing {spacing_m} m and radius {radius} m")
+    return [(x, y, _wrap_angle(math.atan2(y - sy, x - sx))) for x, y in chosen]
+
+
+# ---------------------------------------------------------------- loading
+
+def builtin_dir() -> Path:
+    import scenarios
+
+    return Path(scenarios.__file__).resolve().parent
+
+
+def builtin_names() -> list[str]:
+    return sorted(p.stem for p in builtin_dir().glob("*.yaml") if not p.stem.endswith("_map"))
+
+
+def _resolve(name_or_path: str) -> Path:
+    p = Path(name_or_path)
+    if p.is_file():
+        return p
+    s = str(name_or_path)
+    if "/" not in s and "\\" not in s and not s.endswith((".yaml", ".yml")):
+        cand = builtin_dir() / f"{s}.yaml"
+        if cand.is_file():
+            return cand
+        raise ScenarioError(f"scenario {s}: not a built-in scenario (built-in: {', '.join(builtin_names())}) "
+                            f"and no such file")
+    raise ScenarioError(f"scenario {s}: file not found")
+
+
+def load_scenario(name_or_path: str, robots: int | None = None, range_m: float | None = None, seed: int = 1,
+                  source: tuple | None = None) -> Scenario:
+    """Load and validate a scenario; ``robots``, ``range_m`` and ``source`` override the file."""
+    path = _resolve(str(name_or_path))
+    ctx = _Ctx(path.name)
+    try:
+        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"scenario {path.name}: cannot read: {e}") from e
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"scenario {path.name}: not valid YAML: {e}") from e
+    if not isinstance(doc, dict):
+        raise ScenarioError(f"scenario {path.name}: expected a mapping of fields, got {type(doc).__name__}")
+    if not isinstance(seed, int) or isinstance(seed, bool):
+        ctx.fail("seed", f"must be an integer, got {seed!r}")
+
+    if "image" in doc and "map" not in doc:
+        # A bare map_server file: everything but the map and the source takes its default.
+        if source is None:
+            ctx.fail("source", "required when loading a bare map file (give source=(x, y))")
+        doc = {"name": path.stem, "map": path.name, "source": list(source)}
+        source = None
+    ctx.no_unknown("", doc, _TOP_KEYS)
+
+    name = doc.get("name", path.stem)
+    if not isinstance(name, str) or not name:
+        ctx.fail("name", f"must be a non-empty string, got {name!r}")
+    if "description" in doc and not isinstance(doc["description"], str):
+        ctx.fail("description", f"must be a string, got {doc['description']!r}")
+    if "map" not in doc:
+        ctx.fail("map", "required field missing")
+    map_rel = doc["map"]
+    if not isinstance(map_rel, str) or not map_rel:
+        ctx.fail("map", f"must be a path to a map_server yaml, got {map_rel!r}")
+    map_path = Path(map_rel) if Path(map_rel).is_absolute() else path.parent / map_rel
+    if not map_path.is_file():
+        ctx.fail("map", f"file not found: {map_path}")
+    try:
+        grid, meta = load_map(map_path)
+    except MapFormatError as e:
+        ctx.fail("map", str(e))
+    unknown_is_solid = ctx.check("unknown_is_solid", doc.get("unknown_is_solid", True), _bool)
+    if not unknown_is_solid:
+        # The grid is the world's truth: unknown cells that are not solid are open floor.
+        grid = grid.copy()
+        grid[grid == UNKNOWN] = FREE
+
+    if source is not None:
+        src = ctx.xy("source (override)", source)
+    elif "source" in doc:
+        src = ctx.xy("source", doc["source"])
+    else:
+        ctx.fail("source", "required field missing")
+    if not _on_free(grid, meta, *src):
+        ctx.fail("source", f"{list(src)} is not on a free cell of the map")
+
+    sections = {k: _section(ctx, k, doc.get(k)) for k in _SECTIONS}
+    if range_m is not None:
+        err, _ = _pos_num(range_m)
+        if err:
+            ctx.fail("radio.range_m (override)", f"{err}, got {range_m!r}")
+        sections["radio"] = dataclasses.replace(sections["radio"], range_m=float(range_m))
+
+    rspec = _robots(ctx, doc.get("robots"), grid, meta)
+    if robots is not None:
+        err, _ = _pos_int(robots)
+        if err:
+            ctx.fail("robots.count (override)", f"{err}, got {robots!r}")
+        if rspec.placement == "explicit" and robots > len(rspec.poses):
+            ctx.fail("robots.count (override)",
+                     f"{robots} robots asked for but robots.poses lists only {len(rspec.poses)}")
+        rspec = dataclasses.replace(rspec, count=robots)
+    if rspec.placement == "explicit":
+        starts = [tuple(p) for p in rspec.poses[:rspec.count]]
+    else:
+        starts = place_robots(grid, meta, src, rspec.count, rspec.spacing_m, sections["robot"].radius)
+
+    return Scenario(name=name, file=str(path), map_file=str(map_path), grid=grid, meta=meta,
+                    unknown_is_solid=unknown_is_solid, source=src, robots=rspec, start_poses=starts, seed=seed,
+                    **sections)
+
+
+def _robots(ctx: _Ctx, raw, grid: np.ndarray, meta: GridMeta) -> RobotsSpec:
+    d = ctx.mapping("robots", raw)
+    ctx.no_unknown("robots", d, {"count", "placement", "spacing_m", "poses"})
+    placement = d.get("placement", "near_source")
+    if placement not in ("near_source", "explicit"):
+        ctx.fail("robots.placement", f"must be near_source or explicit, got {placement!r}")
+    spacing = ctx.check("robots.spacing_m", d.get("spacing_m", RobotsSpec.spacing_m), _pos_num)
+    poses: tuple = ()
+    if placement == "explicit":
+        raw_poses = d.get("poses")
+        if not isinstance(raw_poses, list) or not raw_poses:
+            ctx.fail("robots.poses", f"must be a non-empty list of [x, y, theta] with placement explicit, "
+                                     f"got {raw_poses!r}")
+        out = []
+        for i, p in enumerate(raw_poses):
+            x, y, th = ctx.xy(f"robots.poses[{i}]", p, 3)
+            if not _on_free(grid, meta, x, y):
+                ctx.fail(f"robots.poses[{i}]", f"({x}, {y}) is not on a free cell of the map")
+            out.append((x, y, _wrap_angle(th)))
+        poses = tuple(out)
+    elif "poses" in d:
+        ctx.fail("robots.poses", "only allowed with placement: explicit")
+    count = ctx.check("robots.count", d.get("count", len(poses) or RobotsSpec.count), _pos_int)
+    if placement == "explicit" and count != len(poses):
+        ctx.fail("robots.count", f"must equal the number of robots.poses ({len(poses)}), got {count}")
+    return RobotsSpec(count=count, placement=placement, spacing_m=spacing, poses=poses)
