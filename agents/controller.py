@@ -30,7 +30,7 @@ class PathFollower:
 
     ``compute`` returns ``(v, w, status)``: status is "arrived" once the robot is within
     ``goal_tolerance`` of the last waypoint (or has no path), "blocked" once the forward sector has
-    been obstructed for ``blocked_after`` consecutive calls, else "following". The state (progress
+    been obstructed on ``blocked_after`` calls without forward motion in between, else "following". The state (progress
     along the path, the blocked counter) changes only through ``set_path`` and ``compute``; nothing
     reads a clock, so the same inputs give the same commands.
     """
@@ -114,8 +114,9 @@ class PathFollower:
         Pure pursuit toward a lookahead point on the path (curvature 2 sin(alpha) / distance), rotate in
         place when the heading error exceeds ``rotate_threshold``, slow down within ``slow_radius`` of the
         goal. Reactive layer: if a beam in the forward sector reads less than the safety distance, forward
-        motion stops and the robot turns toward the more open side; staying obstructed for
-        ``blocked_after`` calls reports "blocked" with a zero command so the caller replans.
+        motion stops and the robot turns toward the more open side. ``blocked_after`` obstructed calls
+        with no forward motion in between (rotating in place does not count as progress) report
+        "blocked" with a zero command so the caller replans.
         """
         x, y, theta = float(pose[0]), float(pose[1]), float(pose[2])
         if len(self._path) == 0:
@@ -132,8 +133,9 @@ class PathFollower:
 
         if abs(alpha) > self.rotate_threshold:
             # Turning on the spot first avoids wide arcs into walls when the path starts behind us.
+            # The blocked count is kept, not reset: turning away from an obstacle and then back toward
+            # the path would otherwise reset it every cycle and the robot would dither forever.
             w = math.copysign(min(self.max_w, self.turn_gain * abs(alpha)), alpha)
-            self.blocked_count = 0
             return 0.0, w, FOLLOWING
 
         v = self.max_v * min(1.0, dist_goal / self.slow_radius)
@@ -163,7 +165,7 @@ class PathFollower:
                 if slow < 1.0:
                     v *= max(slow, 0.25)
                     w = v * curvature  # v only shrank, so |w| stays within max_w
-        self.blocked_count = 0
+        self.blocked_count = 0  # only real forward motion clears a blockage
         return float(v), float(w), FOLLOWING
 
     def _turn_away(self, ang: np.ndarray, rng: np.ndarray) -> float:

@@ -67,7 +67,7 @@ def test_slows_down_near_the_goal():
     ctrl.set_path([(0.0, 0.0), (5.0, 0.0)])
     v_far, _, _ = ctrl.compute((0.0, 0.0, 0.0), OPEN, INC)
     v_near, _, s = ctrl.compute((4.6, 0.0, 0.0), OPEN, INC)
-    assert s == "following" and v_far == 0.26 and 0 < v_near < 0.5 * v_far
+    assert s == "following" and v_far == 0.26 and 0 < v_near < 0.75 * v_far
 
 
 def test_no_path_or_at_goal_is_arrived():

@@ -26,7 +26,7 @@ def _runs(mask: np.ndarray):
     m[:, 1:-1] = mask
     d = np.diff(m, axis=1)
     rs, cs = np.nonzero(d == 1)
-    re, ce = np.nonzero(d == -1)
+    _, ce = np.nonzero(d == -1)
     # nonzero is row-major, so starts and ends pair up in order within each row.
     return rs, cs, ce
 

@@ -53,7 +53,7 @@ class Lidar:
                 self._index.append(np.flatnonzero(ok))
 
     def candidates(self, x: float, y: float) -> np.ndarray:
-        """Indices of segments whose bbox lies within range_max of (x, y)."""
+        """Indices of segments whose bbox lies within range_max of (x, y) (front faces only if one_sided)."""
         i = int(math.floor((x - self._lo[0]) / self._cell)) if self._shape[0] else -1
         j = int(math.floor((y - self._lo[1]) / self._cell)) if self._shape[1] else -1
         if 0 <= i < self._shape[0] and 0 <= j < self._shape[1]:
@@ -134,7 +134,8 @@ class Lidar:
     def scan(self, pose, others=(), rng: np.random.Generator | None = None) -> np.ndarray:
         """Ranges (float32, n_beams); inf when nothing is within [range_min, range_max].
 
-        ``others`` are (x, y, radius) discs of other robots. With ``rng``, hits get Gaussian noise sigma.
+        ``others`` are (x, y, radius) discs of the other robots (not this one). With ``rng``, hits get
+        Gaussian noise sigma; the rng draws n_beams normals per scan whatever is hit.
         """
         r = self.ranges(pose, others)
         valid = (r >= self.range_min) & (r <= self.range_max)

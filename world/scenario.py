@@ -296,7 +296,8 @@ def place_robots(grid: np.ndarray, meta: GridMeta, source, n: int, spacing_m: fl
     if len(chosen) < n:
         raise ScenarioError(f"robots: only {len(chosen)} of {n} robots fit near the source ({sx}, {sy}) "
                             f"with spacing {spacing_m} m and radius {radius} m")
-    return [(x, y, _wrap_angle(math.atan2(y - sy, x - sx))) for x, y in chosen]
+    # Rounding hides float noise of cell-centre arithmetic in logs and result files.
+    return [(round(x, 6), round(y, 6), round(_wrap_angle(math.atan2(y - sy, x - sx)), 9)) for x, y in chosen]
 
 
 # ---------------------------------------------------------------- loading

@@ -1,0 +1,143 @@
+"""Start the world, central and N robots as OS processes, follow the run, and stop them all cleanly."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_port(port: int, proc: subprocess.Popen, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            return False
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.settimeout(0.2)
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return True
+        time.sleep(0.1)
+    return False
+
+
+class Launcher:
+    def __init__(self, world_args: list[str], robots: int, out_dir: Path, port: int | None = None,
+                 log_level: str = "INFO", print_fn=print):
+        self.world_args = world_args
+        self.robots = robots
+        self.out = out_dir
+        self.port = port or free_port()
+        self.log_level = log_level
+        self.print = print_fn
+        self.procs: dict[str, subprocess.Popen] = {}
+        self._logs = []
+
+    def _spawn(self, name: str, module: str, args: list[str], capture: bool = False) -> subprocess.Popen:
+        logs = self.out / "logs"
+        logs.mkdir(parents=True, exist_ok=True)
+        log = open(logs / f"{name}.log", "w")
+        self._logs.append(log)
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        cmd = [sys.executable, "-m", module, *args, "--log-level", self.log_level]
+        p = subprocess.Popen(cmd, stdout=subprocess.PIPE if capture else log, stderr=log, env=env,
+                             start_new_session=True, text=True)
+        self.procs[name] = p
+        return p
+
+    def stop_all(self, grace_s: float = 8.0) -> None:
+        """SIGTERM every child still running, then SIGKILL what is left: no orphans."""
+        for p in self.procs.values():
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGTERM)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + grace_s
+        for p in self.procs.values():
+            try:
+                p.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                try:
+                    os.killpg(p.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                p.wait()
+        for f in self._logs:
+            f.close()
+
+    def run(self) -> int:
+        endpoint = f"tcp/127.0.0.1:{self.port}"
+        interrupted = {"flag": False}
+
+        def on_signal(signum, frame):
+            interrupted["flag"] = True
+            raise KeyboardInterrupt
+
+        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        t0 = time.monotonic()
+        try:
+            world = self._spawn("world", "world", [*self.world_args, "--listen", endpoint, "--out", str(self.out)],
+                                capture=True)
+            if not wait_port(self.port, world, 60.0):
+                self.print(f"relaymap: the world did not start; see {self.out / 'logs' / 'world.log'}")
+                self._echo_world(world)
+                return 1
+            self._spawn("central", "central", ["--connect", endpoint, "--out", str(self.out)])
+            for i in range(1, self.robots + 1):
+                self._spawn(f"robot{i}", "agents", ["--id", str(i), "--connect", endpoint])
+            self._echo_world(world)
+            rc = world.wait()
+            if rc != 0:
+                self.print(f"relaymap: the world exited with code {rc}; see {self.out / 'logs'}")
+                return rc
+            # give the others a moment to exit on the world's shutdown message
+            deadline = time.monotonic() + 10.0
+            while time.monotonic() < deadline and any(p.poll() is None for p in self.procs.values()):
+                time.sleep(0.1)
+            crashed = [n for n, p in self.procs.items() if p.poll() not in (None, 0)]
+            if crashed:
+                self.print(f"relaymap: these processes failed during the run: {', '.join(crashed)} "
+                           f"(logs in {self.out / 'logs'})")
+            return self._summary(time.monotonic() - t0)
+        except KeyboardInterrupt:
+            self.print("relaymap: interrupted, stopping every process")
+            return 130
+        finally:
+            self.stop_all()
+            for s, h in old.items():
+                signal.signal(s, h)
+
+    def _echo_world(self, world: subprocess.Popen) -> None:
+        """Pass the world's stdout (progress lines) through while it runs."""
+        assert world.stdout is not None
+        for line in world.stdout:
+            self.print(line.rstrip())
+            if any(p.poll() not in (None, 0) for n, p in self.procs.items() if n == "central"):
+                pass
+
+    def _summary(self, wall: float) -> int:
+        path = self.out / "result.json"
+        if not path.exists():
+            self.print(f"relaymap: no result was written; see {self.out / 'logs'}")
+            return 1
+        r = json.loads(path.read_text())
+        radio = r["radio"]
+        self.print("")
+        self.print(f"relaymap: {r['scenario']}, {r['robots']} robots, range {r['range_m']} m, seed {r['seed']}: "
+                   f"{r['iterations']} iterations, completion {r['completion_pct']:.1f} %")
+        self.print(f"  ended: {r.get('end_reason')}; sim {r['sim_time_s']:.0f} s in {r['wall_time_s']:.0f} s wall "
+                   f"(real-time factor {r.get('real_time_factor')})")
+        self.print(f"  radio: {radio['sent']} frames sent, {radio['delivered']} delivered, "
+                   f"{radio['dropped_range']} dropped for range, {radio['relayed']} relayed, max hops {radio['max_hops']}")
+        self.print(f"  results: {path}, {self.out / 'map.yaml'}, {self.out / 'final.png'}")
+        return 0
