@@ -35,12 +35,13 @@ class World:
         self.dt = dt
         self.seed = seed
         rects = geometry.walls_from_grid(scenario.grid, scenario.meta, scenario.unknown_is_solid)
-        self.segments = geometry.rect_edges(rects)
+        # solid/free cell faces, solid on the left: same hits as the boxes, fewer segments, one-sided tests
+        self.segments = geometry.boundary_segments(scenario.grid, scenario.meta, scenario.unknown_is_solid)
         rs = scenario.robot
         self.physics = Physics(rects, robot_radius=rs.radius, max_v=rs.max_v, max_w=rs.max_w)
         ls = scenario.lidar
         self.lidar = Lidar(self.segments, n_beams=ls.beams, range_min=ls.range_min, range_max=ls.range_max,
-                           sigma=ls.sigma)
+                           sigma=ls.sigma, one_sided=True)
         self.lidar_every = max(1, int(round(1.0 / (ls.rate_hz * dt))))
         o = scenario.odometry
         noise = OdometryNoise(alpha_trans=o.alpha_trans, alpha_rot=o.alpha_rot, drift_rad_per_m=o.drift_rad_per_m,

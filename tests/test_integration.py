@@ -1,0 +1,131 @@
+"""End to end: real processes, real Zenoh sessions, real radio frames through the world.
+
+A corridor longer than the radio range forces relaying: the far robot's map must reach central through the
+other robot. A garbage injector publishes junk on every key the processes subscribe to while they run.
+"""
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from protocol import keys
+from protocol.grid import GridMeta
+from protocol.mapio import save_map
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def corridor_scenario(tmp: Path) -> Path:
+    """A 14 m x 2.4 m corridor with two side rooms; the source at the west end."""
+    res = 0.05
+    W, H = int(15.0 / res), int(5.0 / res)
+    g = np.full((H, W), 100, np.int8)
+    meta = GridMeta(res, 0.0, 0.0)
+
+    def free(x0, y0, x1, y1):
+        g[int(y0 / res):int(y1 / res), int(x0 / res):int(x1 / res)] = 0
+
+    free(0.5, 1.0, 14.5, 3.4)  # corridor
+    free(5.0, 3.5, 7.0, 4.6)  # room north
+    free(5.6, 3.3, 6.5, 3.6)  # its door
+    save_map(tmp / "corridor_map.yaml", g, meta)
+    sc = {
+        "name": "corridor",
+        "map": "corridor_map.yaml",
+        "source": [1.2, 2.2],
+        "robots": {"count": 2, "placement": "near_source", "spacing_m": 0.6},
+        "radio": {"range_m": 3.0},
+        "limits": {"max_iterations": 8, "max_sim_time_s": 900},
+    }
+    path = tmp / "corridor.yaml"
+    path.write_text(yaml.safe_dump(sc))
+    return path
+
+
+def inject_garbage(port: int, stop: threading.Event, counts: dict):
+    import zenoh
+    from protocol.session import open_client
+
+    s = open_client(f"tcp/127.0.0.1:{port}", timeout_s=60)
+    try:
+        targets = [keys.CLOCK, keys.CONTROL_SHUTDOWN, keys.CONTROL_END, keys.EVAL_MAP, keys.EVAL_ITERATION,
+                   keys.eval_stats(0)]
+        for n in range(0, 3):
+            targets += [keys.radio_rx(n), keys.radio_tx(n)]
+        for n in range(1, 3):
+            targets += [keys.sensors(n), keys.cmd(n)]
+        junk = [b"\xc1\xc1\xc1", b"", b"\x93\x01\x02\x03", os.urandom(64),
+                __import__("msgpack").packb({"_v": 1, "_t": "tick", "tick": "x", "t": 0})]
+        time.sleep(3.0)
+        for rnd in range(3):
+            for k in targets:
+                for j in junk:
+                    s.put(k, j)
+                    counts["sent"] = counts.get("sent", 0) + 1
+            if stop.wait(2.0):
+                break
+    finally:
+        s.close()
+
+
+@pytest.fixture(scope="module")
+def corridor_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("corridor")
+    scenario = corridor_scenario(tmp)
+    out = tmp / "out"
+    from relaymap.launcher import free_port
+    port = free_port()
+    stop = threading.Event()
+    counts = {}
+    th = threading.Thread(target=inject_garbage, args=(port, stop, counts), daemon=True)
+    th.start()
+    t0 = time.monotonic()
+    proc = subprocess.run(
+        [sys.executable, "-m", "relaymap.cli", "run", "--scenario", str(scenario), "--robots", "2", "--range", "3",
+         "--seed", "3", "--out", str(out), "--port", str(port)],
+        cwd=ROOT, capture_output=True, text=True, timeout=1200)
+    stop.set()
+    th.join(10)
+    result = json.loads((out / "result.json").read_text()) if (out / "result.json").exists() else None
+    return proc, result, out, counts, time.monotonic() - t0
+
+
+def test_run_ends_with_a_result(corridor_run):
+    proc, result, out, _, wall = corridor_run
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert result is not None
+    assert result["iterations"] >= 1
+    assert result["completion_pct"] > 30.0
+    assert (out / "map.yaml").exists() and (out / "map.pgm").exists() and (out / "final.png").exists()
+    assert "results" in proc.stdout
+
+
+def test_far_robot_map_was_relayed(corridor_run):
+    _, result, _, _, _ = corridor_run
+    assert result["radio"]["max_hops"] >= 2
+    assert result["radio"]["relayed"] > 0
+    assert max(result["map_max_hops"].values()) >= 2, result["map_max_hops"]
+
+
+def test_out_of_range_frames_were_dropped(corridor_run):
+    _, result, _, _, _ = corridor_run
+    assert result["radio"]["dropped_range"] > 0
+    assert result["radio"]["delivered"] > 0
+
+
+def test_garbage_is_counted_and_crashes_nothing(corridor_run):
+    proc, result, out, counts, _ = corridor_run
+    assert counts.get("sent", 0) > 0
+    rej = result["rejected_frames"]
+    for node in ("central", "1", "2", "world"):
+        assert rej.get(node, 0) > 0, rej
+    for name in ("world", "central", "robot1", "robot2"):
+        log = (out / "logs" / f"{name}.log").read_text()
+        assert "Traceback" not in log, f"{name} crashed:\n{log[-2000:]}"
