@@ -171,10 +171,9 @@ class Robot:
         self.nav.clear()
 
     def _send_map(self, t: float) -> None:
-        crop = self.grid.crop_known(margin=1)
-        if crop is None:
+        grid, meta = self.grid.crop_known(margin=1)
+        if grid.size == 0:
             return
-        grid, meta = crop
         self.map_version += 1
         msg = MapUpdate(self.id, self.map_version, t, grid.shape[0], grid.shape[1], meta.resolution,
                         (meta.origin_x, meta.origin_y), zlib.compress(np.ascontiguousarray(grid, np.int8).tobytes(), 6))

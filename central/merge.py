@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
 from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
@@ -20,28 +21,26 @@ MARGIN_CELLS = 2
 _EPS = 1e-9
 
 
-def _known_box(grid: np.ndarray, meta: GridMeta):
-    """Robot-frame rectangle (x0, y0, x1, y1) spanned by the known cells (cell edges), or None."""
-    known = grid != UNKNOWN
-    rows = np.flatnonzero(known.any(axis=1))
-    if rows.size == 0:
+def _known_box(grid: np.ndarray, meta: GridMeta, transform):
+    """Common-frame axis-aligned bounds (x0, y0, x1, y1) of a map's known cells after the transform,
+    or None if nothing is known.
+
+    The bounds of a rotated set equal those of its rotated convex hull, so only the corners of the
+    cells on the hull of the known cells are transformed (a rotated bounding box would overshoot).
+    """
+    known = np.ascontiguousarray(grid != UNKNOWN).view(np.uint8)
+    pts = cv2.findNonZero(known)
+    if pts is None:
         return None
-    cols = np.flatnonzero(known.any(axis=0))
+    hull = cv2.convexHull(pts).reshape(-1, 2).astype(np.float64)       # (col, row) of cell corners
     res = meta.resolution
-    return (meta.origin_x + cols[0] * res, meta.origin_y + rows[0] * res,
-            meta.origin_x + (cols[-1] + 1) * res, meta.origin_y + (rows[-1] + 1) * res)
-
-
-def _common_box(box, transform):
-    """Common-frame axis-aligned bounds (x0, y0, x1, y1) of a transformed robot-frame box, or None."""
-    if box is None:
-        return None
+    corners = np.concatenate([hull + d for d in ((0, 0), (1, 0), (0, 1), (1, 1))])
+    x = meta.origin_x + corners[:, 0] * res
+    y = meta.origin_y + corners[:, 1] * res
     tx, ty, th = transform
-    x0, y0, x1, y1 = box
     c, s = math.cos(th), math.sin(th)
-    corners = np.array([[x0, y0], [x1, y0], [x0, y1], [x1, y1]])
-    xs = c * corners[:, 0] - s * corners[:, 1] + tx
-    ys = s * corners[:, 0] + c * corners[:, 1] + ty
+    xs = c * x - s * y + tx
+    ys = s * x + c * y + ty
     return xs.min(), ys.min(), xs.max(), ys.max()
 
 
@@ -66,7 +65,7 @@ def merge_known(maps, resolution: float | None = None):
     res = float(resolution)
 
     # Common-frame bounding box of every map's transformed known rectangle.
-    boxes = [_common_box(_known_box(np.asarray(g), m), t) for g, m, t in maps]
+    boxes = [_known_box(np.asarray(g), m, t) for g, m, t in maps]
     present = [b for b in boxes if b is not None]
     if not present:
         return np.zeros((0, 0), np.int8), GridMeta(res, 0.0, 0.0)
