@@ -198,7 +198,7 @@ def extract(grid: np.ndarray, source_cell, min_size: int) -> list[Frontier]:
     frontiers are exactly the components C that intersect the 8-dilation of R.
     """
     grid = np.asarray(grid)
-    h, w = grid.shape
+    w = grid.shape[1]
     free = grid == FREE
     start = _nearest_true(free, source_cell)
     if start is None:

@@ -32,7 +32,7 @@ def _known_box(grid: np.ndarray, meta: GridMeta, transform):
     pts = cv2.findNonZero(known)
     if pts is None:
         return None
-    hull = cv2.convexHull(pts).reshape(-1, 2).astype(np.float64)       # (col, row) of cell corners
+    hull = cv2.convexHull(pts).reshape(-1, 2).astype(np.float64)       # (col, row) of hull cells
     res = meta.resolution
     corners = np.concatenate([hull + d for d in ((0, 0), (1, 0), (0, 1), (1, 1))])
     x = meta.origin_x + corners[:, 0] * res

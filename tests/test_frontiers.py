@@ -1,7 +1,6 @@
 """Frontier extraction (Algorithm 5): hand-made cases with known answers, and the vectorised
 ``extract`` against the literal ``extract_reference`` on many small grids."""
 import numpy as np
-import pytest
 
 from central.frontiers import Frontier, extract, extract_reference, frontier_mask, select_points
 from protocol.grid import FREE, OCCUPIED, UNKNOWN

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import signal
 import sys
 from pathlib import Path
@@ -50,11 +51,16 @@ def main(argv=None) -> int:
     setup_logging(args.log_level, "world")
     try:
         scenario = load_scenario(args.scenario, robots=args.robots, range_m=args.range_m, seed=args.seed,
-                                 source=args.source, max_sim_time_s=args.max_sim_time,
-                                 max_iterations=args.max_iterations)
+                                 source=args.source)
     except ScenarioError as e:
         print(f"python -m world: error: {e}", file=sys.stderr)
         return 2
+    limits = scenario.limits
+    if args.max_sim_time is not None:
+        limits = dataclasses.replace(limits, max_sim_time_s=args.max_sim_time)
+    if args.max_iterations is not None:
+        limits = dataclasses.replace(limits, max_iterations=args.max_iterations)
+    scenario = dataclasses.replace(scenario, limits=limits)
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     world = World(scenario, seed=args.seed)
     session = open_client(args.connect) if args.connect else open_router(args.listen)

@@ -230,6 +230,8 @@ def render_final(path_png, merged_grid, merged_meta: GridMeta, true_grid, true_m
         cv2.circle(img, c, rad, (0, 0, 0), 1, cv2.LINE_AA)
         tip = (int(round(c[0] + rad * math.cos(th))), int(round(c[1] - rad * math.sin(th))))
         cv2.line(img, c, tip, (255, 255, 255), 2, cv2.LINE_AA)
+    for rid in sorted(final_poses):  # labels last, so no robot disc covers another's label
+        c = px(*final_poses[rid][:2])
         cv2.putText(img, str(rid), (c[0] + rad + 2, c[1] - rad), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1,
                     cv2.LINE_AA)
     cv2.drawMarker(img, px(*source_xy[:2]), (0, 0, 230), cv2.MARKER_STAR, max(14, 2 * rad), 2, cv2.LINE_AA)

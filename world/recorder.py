@@ -29,7 +29,9 @@ class Recorder:
         self.scenario = scenario
         self.world = world
         self.seed = seed
-        self.complete = evaluate.complete_mask_cached(scenario)
+        self.complete = evaluate.complete_mask_cached(
+            scenario.name, scenario.grid, scenario.meta, scenario.source, scenario.robot.radius,
+            range_max=scenario.lidar.range_max)
         self.paths: dict[int, list[tuple[float, float]]] = {i: [r.pose[:2]] for i, r in world.robots.items()}
         self.completion_per_iteration: list[float] = []
         self.iterations = 0
@@ -91,6 +93,8 @@ class Recorder:
             "radio": {"sent": counts["sent"], "delivered": counts["delivered"],
                       "dropped_range": counts["dropped_range"], "dropped_random": counts.get("dropped_random", 0),
                       "relayed": counts["relayed"], "max_hops": max_hops},
+            "map_max_hops": {k[len("map_max_hops_"):]: int(v) for k, v in sorted(self.stats.get(0, {}).items())
+                             if k.startswith("map_max_hops_")},
             "bytes_by_type": bytes_by_type,
             "rejected_frames": rejected,
             "end_reason": self.end_reason,

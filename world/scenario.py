@@ -401,7 +401,10 @@ def load_scenario(name_or_path: str, robots: int | None = None, range_m: float |
     if rspec.placement == "explicit":
         starts = [tuple(p) for p in rspec.poses[:rspec.count]]
     else:
-        starts = place_robots(grid, meta, src, rspec.count, rspec.spacing_m, sections["robot"].radius)
+        try:
+            starts = place_robots(grid, meta, src, rspec.count, rspec.spacing_m, sections["robot"].radius)
+        except ScenarioError as e:
+            raise ScenarioError(f"scenario {ctx.label}: {e}") from None
 
     return Scenario(name=name, file=str(path), map_file=str(map_path), grid=grid, meta=meta,
                     unknown_is_solid=unknown_is_solid, source=src, robots=rspec, start_poses=starts, seed=seed,
