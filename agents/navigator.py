@@ -14,6 +14,7 @@ from agents.planner import plan
 class Navigator:
     REPLAN_S = 3.0
     MAX_PLAN_FAILURES = 4
+    MAX_BLOCKED = 8  # replans forced by an obstacle the map does not show before the goal fails
 
     def __init__(self, cfg):
         self.cfg = cfg
@@ -27,6 +28,7 @@ class Navigator:
         self.next_plan = 0.0
         self.deadline = 0.0
         self.plan_failures = 0
+        self.blocked = 0
 
     def set_goal(self, goal_xy, t: float, pose=(0.0, 0.0, 0.0)) -> None:
         self.clear()
@@ -65,5 +67,8 @@ class Navigator:
         if status == "arrived":
             return 0.0, 0.0, "arrived"
         if status == "blocked":
+            self.blocked += 1
+            if self.blocked >= self.MAX_BLOCKED:
+                return 0.0, 0.0, "failed"
             self.next_plan = t  # replan around whatever blocks us
         return v, w, "following"

@@ -17,7 +17,9 @@ from agents.mapping import LogOddsGrid
 from agents.navigator import Navigator
 from protocol import keys
 from protocol.codec import RejectLog, encode
-from protocol.messages import Completion, EvalEstimate, FrontierList, MapUpdate, PassDown, RobotConfig
+from protocol.codec import FrameError, decode
+from protocol.messages import (BeaconInfo, Completion, EvalEstimate, FrontierList, MapUpdate, PassDown,
+                               RobotConfig)
 from protocol.node import TickInput, TickOutput
 from protocol.routing import Router
 
@@ -61,6 +63,9 @@ def encode_points(points: list[FrontierPoint]) -> list[list[float]]:
 
 class Robot:
     MAP_PERIOD_S = 2.0
+    TEAMMATE_MASK_M = 0.45  # lidar hits this close to a teammate's beaconed position are the teammate
+    TEAMMATE_FRESH_S = 1.5
+    STRANDED_S = 15.0  # idle this long without a route to central: drive back toward the start
 
     def __init__(self, cfg: RobotConfig):
         self.id = cfg.robot
@@ -80,6 +85,8 @@ class Robot:
         self.goal_common = (0.0, 0.0)
         self.transform = None
         self.last_choice = None
+        self.no_route_since = None
+        self.regrouping = False
 
     # ------------------------------------------------------------------ tick
 
@@ -91,8 +98,11 @@ class Robot:
                 self._on_payload(d, t)
         if inp.odom is not None:
             self.pose = tuple(inp.odom)  # this issue: the estimate is integrated odometry
+        if self.transform is not None:
+            self.router.beacon_payload = encode(BeaconInfo(*from_frame(self.transform, self.pose[0], self.pose[1])))
         if inp.scan is not None:
-            self.grid.update(self.pose, inp.scan, range_max=self.cfg.lidar_range_max)
+            scan = self._mask_teammates(inp.scan, t)
+            self.grid.update(self.pose, scan, range_max=self.cfg.lidar_range_max)
             self.map_dirty = True
             self.nav.on_scan(inp.scan)
             out.publish.append((keys.eval_estimate(self.id), encode(EvalEstimate(self.id, inp.tick, self.pose))))
@@ -103,7 +113,7 @@ class Robot:
             if status in ("arrived", "failed"):
                 self._complete(status, t)
         else:
-            out.cmd = (0.0, 0.0)
+            out.cmd = self._regroup(t)
         if self.map_dirty and t >= self.next_map_t:
             self._send_map(t)
         out.frames = self.router.poll(t)
@@ -113,6 +123,63 @@ class Robot:
         st = dict(self.router.stats)
         st["map_version"] = self.map_version
         return st
+
+    def teammates(self, t: float) -> list[tuple[float, float]]:
+        """Teammates' positions in this robot's frame, from their beacons (no ground truth)."""
+        if self.transform is None:
+            return []
+        out = []
+        for origin, (payload, heard) in sorted(self.router.heard.items()):
+            if origin in (self.id, CENTRAL) or t - heard > self.TEAMMATE_FRESH_S or not payload:
+                continue
+            try:
+                info = decode(payload, BeaconInfo)
+            except FrameError as e:
+                self.rejects.reject(f"beacon from {origin}", e.reason)
+                continue
+            out.append(to_frame(self.transform, info.x, info.y))
+        return out
+
+    def _mask_teammates(self, scan: np.ndarray, t: float) -> np.ndarray:
+        """Drop beams that end on a teammate, so robots do not map each other as walls."""
+        mates = self.teammates(t)
+        if not mates:
+            return scan
+        x, y, th = self.pose
+        ang = th + np.arange(len(scan)) * (2 * math.pi / len(scan))
+        hit = np.isfinite(scan)
+        ex = x + np.where(hit, scan, 0) * np.cos(ang)
+        ey = y + np.where(hit, scan, 0) * np.sin(ang)
+        mask = np.zeros(len(scan), bool)
+        for mx, my in mates:
+            mask |= hit & (np.hypot(ex - mx, ey - my) < self.TEAMMATE_MASK_M)
+        if not mask.any():
+            return scan
+        scan = scan.copy()
+        scan[mask] = np.nan
+        return scan
+
+    def _regroup(self, t: float):
+        """Idle with no route to central for a while: head back toward the start, where central is."""
+        if self.router.next_hop(CENTRAL, t) is not None:
+            self.no_route_since = None
+            if self.regrouping:
+                self.regrouping = False
+                self.nav.clear()
+            return (0.0, 0.0)
+        if self.no_route_since is None:
+            self.no_route_since = t
+        if not self.regrouping and t - self.no_route_since > self.STRANDED_S:
+            log.info("robot %d has had no route to central for %.0f s: driving back toward its start", self.id,
+                     t - self.no_route_since)
+            self.regrouping = True
+            self.nav.set_goal((0.0, 0.0), t)
+        if self.regrouping:
+            v, w, status = self.nav.step(self.pose, self.grid, t)
+            if status in ("arrived", "failed"):
+                self.nav.clear()
+            return (v, w)
+        return (0.0, 0.0)
 
     # ------------------------------------------------------------------ radio payloads
 
@@ -156,6 +223,7 @@ class Robot:
                                fl.w_r, fl.w_n)
             self.router.send(nxt, "frontiers", encode(fl2))
             self.router.send(nxt, "passdown", encode(PassDown(it, [tuple(p) for p in choice.passdown])))
+        self.regrouping = False
         self.goal_iteration = it
         self.goal_kind = choice.kind
         self.goal_common = tuple(choice.pose)

@@ -129,9 +129,14 @@ class Station:
         points = frontier_points(grid, meta, self.m.source, self.m.robot_radius, self.m.min_frontier_cells)
         if not points:
             return self._end(t, out, "no frontiers left")
+        # robots central cannot reach now sit this iteration out (they drive back toward the source)
+        order = [r for r in sorted(self.m.robots) if self.router.next_hop(r, t) is not None]
+        if not order:
+            self.state, self.state_t = "initial", t
+            log.warning("no robot reachable at sim %.1f s; waiting", t)
+            return
         self.iteration += 1
         self.completions = {}
-        order = sorted(self.m.robots)
         self.last_order = order
         fl = FrontierList(self.iteration, order, self.m.source, self.m.range_m, points,
                           {r: tuple(p) for r, p in self.m.start_poses.items()}, self.m.w_r, self.m.w_n)

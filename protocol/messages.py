@@ -140,6 +140,14 @@ class Completion:
     goal: tuple
 
 
+@message("beacon_info", x=FINITE, y=FINITE)
+class BeaconInfo:
+    """What a robot says about itself in its beacons: its estimated position in the common frame."""
+
+    x: float
+    y: float
+
+
 @message("ack", seq=INT)
 class Ack:
     """End-to-end acknowledgement of the origin's data frame ``seq``."""

@@ -82,6 +82,10 @@ class Router:
         self._forwarded: dict[tuple[int, int], float] = {}
         self._seen: dict[int, set[int]] = {}
         self._seen_floor: dict[int, int] = {}
+        # the application may put a small payload (e.g. its position) into its own beacons; what others
+        # put in theirs is kept here as origin -> (payload, sim time heard)
+        self.beacon_payload = b""
+        self.heard: dict[int, tuple[bytes, float]] = {}
         self.stats = {"delivered": 0, "max_hops": 0, "forwarded": 0, "retransmissions": 0,
                       "duplicates": 0, "dropped_ttl": 0, "dropped_noroute": 0, "bad_ack": 0}
 
@@ -135,7 +139,7 @@ class Router:
         if t + 1e-9 >= self._next_beacon:
             self._beacon_seq += 1
             self._out.append(Frame(self.id, BROADCAST, KIND_BEACON, self.id, BROADCAST, self._beacon_seq,
-                                   self.ttl, 1, PTYPE_BEACON, b""))
+                                   self.ttl, 1, PTYPE_BEACON, self.beacon_payload))
             self._next_beacon = max(self._next_beacon + self.beacon_period, t)
         if self._held:
             keep = []
@@ -208,10 +212,12 @@ class Router:
             self.routes[f.origin] = Route(f.src, f.hops, f.seq, t)
         elif f.seq == r.seq and f.src == r.next_hop:
             r.t = t
-        if f.seq > self._rebroadcast.get(f.origin, 0) and f.ttl > 1:
+        if f.seq > self._rebroadcast.get(f.origin, 0):
             self._rebroadcast[f.origin] = f.seq
-            self._out.append(Frame(self.id, BROADCAST, KIND_BEACON, f.origin, BROADCAST, f.seq, f.ttl - 1,
-                                   f.hops + 1, PTYPE_BEACON, b""))
+            self.heard[f.origin] = (f.payload, t)
+            if f.ttl > 1:
+                self._out.append(Frame(self.id, BROADCAST, KIND_BEACON, f.origin, BROADCAST, f.seq, f.ttl - 1,
+                                       f.hops + 1, PTYPE_BEACON, f.payload))
 
     def _forward(self, f: Frame, t: float) -> None:
         if f.ttl <= 1:

@@ -140,3 +140,11 @@ def test_frames_for_other_link_destinations_are_ignored():
     rt = Router(5)
     rt.receive(Frame(4, 6, "data", 4, 5, 1, 8, 1, "map", b"z"), 0.0)
     assert 4 not in rt.neighbours
+
+
+def test_beacon_payload_reaches_nodes_beyond_one_hop():
+    net = chain()
+    net.routers[3].beacon_payload = b"pose3"
+    net.step(20)
+    payload, t_heard = net.routers[0].heard[3]
+    assert payload == b"pose3" and net.t - t_heard < 1.0
