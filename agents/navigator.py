@@ -14,7 +14,7 @@ from agents.planner import plan
 class Navigator:
     REPLAN_S = 3.0
     MAX_PLAN_FAILURES = 4
-    MAX_BLOCKED = 8  # replans forced by an obstacle the map does not show before the goal fails
+    MAX_BLOCKED = 20  # replans forced by an obstacle the map does not show before the goal fails
 
     def __init__(self, cfg):
         self.cfg = cfg

@@ -15,6 +15,7 @@ import numpy as np
 from agents.choice import FrontierPoint, backup, choose  # noqa: F401  (backup is used inside choose)
 from agents.mapping import LogOddsGrid
 from agents.navigator import Navigator
+from agents.yielding import Mate, in_the_way, refuge, upcoming
 from protocol import keys
 from protocol.codec import RejectLog, encode
 from protocol.codec import FrameError, decode
@@ -66,6 +67,7 @@ class Robot:
     TEAMMATE_MASK_M = 0.45  # lidar hits this close to a teammate's beaconed position are the teammate
     TEAMMATE_FRESH_S = 1.5
     STRANDED_S = 15.0  # idle this long without a route to central: drive back toward the start
+    YIELD_WAIT_S = 4.0  # after yielding, the way must stay clear this long before going back
 
     def __init__(self, cfg: RobotConfig):
         self.id = cfg.robot
@@ -86,7 +88,9 @@ class Robot:
         self.transform = None
         self.last_choice = None
         self.no_route_since = None
-        self.regrouping = False
+        self.mode = None  # between goals: None | regroup | yield | wait | return
+        self.home = (0.0, 0.0)  # where this robot completed its last goal (its post)
+        self.clear_since = 0.0
 
     # ------------------------------------------------------------------ tick
 
@@ -98,8 +102,7 @@ class Robot:
                 self._on_payload(d, t)
         if inp.odom is not None:
             self.pose = tuple(inp.odom)  # this issue: the estimate is integrated odometry
-        if self.transform is not None:
-            self.router.beacon_payload = encode(BeaconInfo(*from_frame(self.transform, self.pose[0], self.pose[1])))
+        self._set_beacon()
         if inp.scan is not None:
             scan = self._mask_teammates(inp.scan, t)
             self.grid.update(self.pose, scan, range_max=self.cfg.lidar_range_max)
@@ -113,7 +116,7 @@ class Robot:
             if status in ("arrived", "failed"):
                 self._complete(status, t)
         else:
-            out.cmd = self._regroup(t)
+            out.cmd = self._idle(t)
         if self.map_dirty and t >= self.next_map_t:
             self._send_map(t)
         out.frames = self.router.poll(t)
@@ -124,8 +127,20 @@ class Robot:
         st["map_version"] = self.map_version
         return st
 
-    def teammates(self, t: float) -> list[tuple[float, float]]:
-        """Teammates' positions in this robot's frame, from their beacons (no ground truth)."""
+    def _set_beacon(self) -> None:
+        """Tell the others, in every beacon, where this robot is and where it is about to drive."""
+        if self.transform is None:
+            return
+        moving = self.nav.goal is not None
+        path = []
+        if moving and self.nav.path:
+            for x, y in upcoming(self.nav.path, self.pose):
+                path += list(from_frame(self.transform, x, y))
+        x, y = from_frame(self.transform, self.pose[0], self.pose[1])
+        self.router.beacon_payload = encode(BeaconInfo(x, y, moving, path[:64]))
+
+    def teammates(self, t: float) -> list[Mate]:
+        """Teammates in this robot's frame, from their beacons (no ground truth)."""
         if self.transform is None:
             return []
         out = []
@@ -137,7 +152,9 @@ class Robot:
             except FrameError as e:
                 self.rejects.reject(f"beacon from {origin}", e.reason)
                 continue
-            out.append(to_frame(self.transform, info.x, info.y))
+            T = self.transform
+            path = [to_frame(T, info.path[i], info.path[i + 1]) for i in range(0, len(info.path) - 1, 2)]
+            out.append(Mate(origin, *to_frame(T, info.x, info.y), info.moving, path))
         return out
 
     def _mask_teammates(self, scan: np.ndarray, t: float) -> np.ndarray:
@@ -151,35 +168,53 @@ class Robot:
         ex = x + np.where(hit, scan, 0) * np.cos(ang)
         ey = y + np.where(hit, scan, 0) * np.sin(ang)
         mask = np.zeros(len(scan), bool)
-        for mx, my in mates:
-            mask |= hit & (np.hypot(ex - mx, ey - my) < self.TEAMMATE_MASK_M)
+        for m in mates:
+            mask |= hit & (np.hypot(ex - m.x, ey - m.y) < self.TEAMMATE_MASK_M)
         if not mask.any():
             return scan
         scan = scan.copy()
         scan[mask] = np.nan
         return scan
 
-    def _regroup(self, t: float):
-        """Idle with no route to central for a while: head back toward the start, where central is."""
+    def _idle(self, t: float):
+        """Between goals: regroup if cut off from central, else keep out of moving teammates' way."""
         if self.router.next_hop(CENTRAL, t) is not None:
             self.no_route_since = None
-            if self.regrouping:
-                self.regrouping = False
-                self.nav.clear()
-            return (0.0, 0.0)
-        if self.no_route_since is None:
-            self.no_route_since = t
-        if not self.regrouping and t - self.no_route_since > self.STRANDED_S:
-            log.info("robot %d has had no route to central for %.0f s: driving back toward its start", self.id,
-                     t - self.no_route_since)
-            self.regrouping = True
-            self.nav.set_goal((0.0, 0.0), t)
-        if self.regrouping:
+            if self.mode == "regroup":
+                self._set_mode(None)
+        else:
+            if self.no_route_since is None:
+                self.no_route_since = t
+            if self.mode != "regroup" and t - self.no_route_since > self.STRANDED_S:
+                log.info("robot %d has had no route to central for %.0f s: driving back toward its start",
+                         self.id, t - self.no_route_since)
+                self._set_mode("regroup", (0.0, 0.0), t)
+        if self.mode != "regroup":
+            mates = self.teammates(t)
+            blocking = in_the_way(self.pose, mates)
+            if blocking and self.mode in (None, "return"):
+                spot = refuge(self.grid.to_grid(), self.grid.meta, self.pose, mates, self.cfg.radius)
+                if spot is not None:
+                    self._set_mode("yield", spot, t)
+            elif self.mode == "wait":
+                if blocking:
+                    self.clear_since = t
+                elif t - self.clear_since > self.YIELD_WAIT_S:
+                    self._set_mode("return", self.home, t)
+        if self.mode in ("regroup", "yield", "return"):
             v, w, status = self.nav.step(self.pose, self.grid, t)
             if status in ("arrived", "failed"):
-                self.nav.clear()
+                self._set_mode("wait" if self.mode == "yield" else None)
+                self.clear_since = t
+                return (0.0, 0.0)
             return (v, w)
         return (0.0, 0.0)
+
+    def _set_mode(self, mode, goal=None, t: float = 0.0) -> None:
+        self.mode = mode
+        self.nav.clear()
+        if goal is not None:
+            self.nav.set_goal(goal, t)
 
     # ------------------------------------------------------------------ radio payloads
 
@@ -223,7 +258,7 @@ class Robot:
                                fl.w_r, fl.w_n)
             self.router.send(nxt, "frontiers", encode(fl2))
             self.router.send(nxt, "passdown", encode(PassDown(it, [tuple(p) for p in choice.passdown])))
-        self.regrouping = False
+        self._set_mode(None)
         self.goal_iteration = it
         self.goal_kind = choice.kind
         self.goal_common = tuple(choice.pose)
@@ -236,6 +271,7 @@ class Robot:
         self.router.send(CENTRAL, "completion", encode(msg))
         log.info("robot %d iteration %d: %s (%s)", self.id, self.goal_iteration, status, self.goal_kind)
         self.goal_iteration = None
+        self.home = (self.pose[0], self.pose[1])
         self.nav.clear()
 
     def _send_map(self, t: float) -> None:

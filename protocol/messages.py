@@ -140,12 +140,15 @@ class Completion:
     goal: tuple
 
 
-@message("beacon_info", x=FINITE, y=FINITE)
+@message("beacon_info", x=FINITE, y=FINITE, moving=BOOL, path=list_of(FINITE, 64))
 class BeaconInfo:
-    """What a robot says about itself in its beacons: its estimated position in the common frame."""
+    """What a robot says about itself in its beacons (common frame): its estimated position, whether it
+    is driving to a goal, and the next metres of its path as [x0, y0, x1, y1, ...]."""
 
     x: float
     y: float
+    moving: bool
+    path: list
 
 
 @message("ack", seq=INT)

@@ -1,7 +1,6 @@
 """Traversability, 8-connected Dijkstra distance fields, paths and coarse waypoints."""
 import heapq
 import math
-import time
 
 import numpy as np
 
@@ -132,20 +131,16 @@ def test_path_to_source_of_source_is_itself():
     assert isinstance(f, DistanceField)
 
 
-def test_speed_400x300():
+def test_400x300_field_reaches_most_cells():
+    # Timing of this case lives in bench/bench_algorithms.py.
     rng = np.random.default_rng(0)
     g = np.full((300, 400), FREE, np.int8)
     g[rng.random(g.shape) < 0.02] = OCCUPIED
     g[::50, :] = OCCUPIED
     g[::50, 10:30] = FREE
     trav = traversable(g, 0.05, 0.0)
-    best = math.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        f = distance_field(trav, (150, 200), 0.05)
-        best = min(best, time.perf_counter() - t0)
+    f = distance_field(trav, (150, 200), 0.05)
     assert np.isfinite(f.dist).sum() > 0.8 * trav.sum()
-    assert best < 0.3
 
 
 def test_coarse_path_spacing_and_ends():

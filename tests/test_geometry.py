@@ -1,4 +1,3 @@
-import time
 from pathlib import Path
 
 import cv2
@@ -90,14 +89,11 @@ def test_random_grids_exact_cover():
         assert_exact_cover(g, META, False)
 
 
-def test_real_map_cover_and_speed():
+def test_real_map_cover():
+    # Timing of walls_from_grid on a 600 x 600 grid lives in bench/bench_algorithms.py.
     g, meta = load_map("aws_small_house")
     rects = assert_exact_cover(g, meta)
     assert len(rects) < 1000
-    big = np.random.default_rng(0).choice(np.array([UNKNOWN, FREE, OCCUPIED], dtype=np.int8), (600, 600))
-    t0 = time.perf_counter()
-    walls_from_grid(big, meta)
-    assert time.perf_counter() - t0 < 0.5
 
 
 def test_rect_edges_ccw():

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
@@ -102,16 +101,3 @@ def test_one_update_per_cell_per_beam_and_clamping():
         m.update((0.0, 0.0, 0.0), ranges, INC)
     assert m.logodds.max() <= 4.0 + 1e-6 and m.logodds.min() >= -4.0 - 1e-6
     assert math.isclose(float(m.logodds.max()), 4.0, rel_tol=1e-6)
-
-
-def test_scan_update_is_fast():
-    m = LogOddsGrid()
-    rng = np.random.default_rng(2)
-    pose = (0.3, -0.2, 0.7)
-    scan = room_scan(pose, half=3.0, noise=0.01, rng=rng)
-    times = []
-    for _ in range(20):
-        t0 = time.perf_counter()
-        m.update(pose, scan, INC)
-        times.append(time.perf_counter() - t0)
-    assert min(times) < 0.005

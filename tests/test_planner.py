@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
@@ -196,12 +195,9 @@ def house():
     return g, GridMeta(RES, -7.5, -5.5)
 
 
-def test_plan_is_fast_on_a_house_sized_map():
+def test_plan_on_a_house_sized_map():
+    # Timing of plan() on a house-sized map lives in bench/bench_algorithms.py.
     g, meta = house()
-    worst = 0.0
     for start, goal in [((-7.0, -5.0), (7.0, 5.0)), ((-7.0, 5.0), (7.0, -5.0)), ((0.0, 0.0), (-7.0, -5.0))]:
-        t0 = time.perf_counter()
         p = plan(g, meta, start, goal, RADIUS)
-        worst = max(worst, time.perf_counter() - t0)
         assert p is not None and clearance(p[1:-1], g, meta) >= RADIUS
-    assert worst < 0.3

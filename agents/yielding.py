@@ -1,0 +1,92 @@
+"""Getting out of a teammate's way.
+
+Robots share a 1 m corridor badly: a robot parked as a relay blocks whoever must pass. Each moving robot
+beacons the next few metres of its path; an idle robot that stands on a teammate's upcoming path moves to
+the nearest refuge clear of it, waits until the way is clear, and goes back to its post.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+
+from agents.costmap import inflate
+from protocol.grid import FREE, GridMeta, cell_to_world, world_to_cell
+
+CONFLICT_M = 0.6  # standing this close to a teammate's upcoming path blocks it
+REFUGE_CLEAR_M = 0.75  # a refuge keeps at least this far from every upcoming path
+SEARCH_M = 4.0
+
+
+@dataclass
+class Mate:
+    """A teammate as heard in its beacon, in this robot's frame."""
+
+    id: int
+    x: float
+    y: float
+    moving: bool
+    path: list = field(default_factory=list)  # upcoming waypoints [(x, y), ...]
+
+
+def in_the_way(xy, mates: list[Mate], conflict_m: float = CONFLICT_M) -> bool:
+    """True if ``xy`` lies on (within ``conflict_m`` of) a moving teammate's upcoming path."""
+    for m in mates:
+        if not m.moving:
+            continue
+        for px, py in m.path:
+            if math.hypot(px - xy[0], py - xy[1]) < conflict_m:
+                return True
+    return False
+
+
+def refuge(grid: np.ndarray, meta: GridMeta, xy, mates: list[Mate], robot_radius: float,
+           clear_m: float = REFUGE_CLEAR_M, search_m: float = SEARCH_M):
+    """The nearest known-free cell reachable from ``xy`` that keeps ``clear_m`` from every moving
+    teammate's path and from every teammate; None if there is none within ``search_m``."""
+    res = meta.resolution
+    r, c = world_to_cell(meta, xy[0], xy[1])
+    n = int(search_m / res)
+    r0, r1 = max(r - n, 0), min(r + n + 1, grid.shape[0])
+    c0, c1 = max(c - n, 0), min(c + n + 1, grid.shape[1])
+    if not (r0 <= r < r1 and c0 <= c < c1):
+        return None
+    win = grid[r0:r1, c0:c1]
+    ok = (win == FREE) & ~inflate(win, res, robot_radius + 0.02)
+    ok[r - r0, c - c0] = True  # the robot stands here, even if the map says it is tight
+    labels, _ = ndimage.label(ok, structure=np.ones((3, 3), bool))
+    reach = labels == labels[r - r0, c - c0]
+    rows, cols = np.nonzero(reach)
+    if rows.size == 0:
+        return None
+    wx, wy = cell_to_world(meta, rows + r0, cols + c0)
+    keep = np.ones(rows.size, bool)
+    for m in mates:
+        keep &= np.hypot(wx - m.x, wy - m.y) >= clear_m
+        if m.moving:
+            for px, py in m.path:
+                keep &= np.hypot(wx - px, wy - py) >= clear_m
+    if not keep.any():
+        return None
+    d = np.hypot(wx - xy[0], wy - xy[1])
+    d[~keep] = np.inf
+    i = int(np.argmin(d))
+    return (float(wx[i]), float(wy[i]))
+
+
+def upcoming(path, pose, ahead_m: float = 2.5, step: int = 3) -> list:
+    """The waypoints of ``path`` within ``ahead_m`` beyond the one nearest ``pose`` (every ``step``-th)."""
+    if not path:
+        return []
+    pts = np.asarray(path, dtype=float)
+    i = int(np.argmin(np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1])))
+    out, run = [tuple(pts[i])], 0.0
+    for j in range(i + 1, len(pts)):
+        run += float(np.hypot(*(pts[j] - pts[j - 1])))
+        if run > ahead_m:
+            break
+        if (j - i) % step == 0 or j == len(pts) - 1:
+            out.append(tuple(pts[j]))
+    return out
