@@ -196,6 +196,15 @@ class EvalStats:
     extra: dict
 
 
+@message("eval_truth", tick=INT, t=FINITE, poses=dict_of(INT, floats(3)))
+class EvalTruth:
+    """The world's true robot poses (world frame), for evaluators and viewers only."""
+
+    tick: int
+    t: float
+    poses: dict
+
+
 @message("eval_estimate", robot=INT, tick=INT, pose=floats(3))
 class EvalEstimate:
     """A robot's own pose estimate (robot frame), reported to the evaluator only."""

@@ -16,8 +16,8 @@ import zenoh
 
 from protocol import keys
 from protocol.codec import encode
-from protocol.messages import (Cmd, End, EvalEstimate, EvalIteration, EvalMap, EvalStats, RxBatch, Sensors,
-                               Shutdown, Tick, TxBatch)
+from protocol.messages import (Cmd, End, EvalEstimate, EvalIteration, EvalMap, EvalStats, EvalTruth, RxBatch,
+                               Sensors, Shutdown, Tick, TxBatch)
 from world.recorder import Recorder
 from world.sim import CENTRAL, World
 
@@ -74,6 +74,7 @@ class WorldServer:
             s.declare_subscriber(keys.EVAL_ESTIMATE_ALL, self._sub(keys.EVAL_ESTIMATE_ALL, "estimate", (EvalEstimate,))),
             s.liveliness().declare_subscriber(keys.ALIVE_ALL, self._sub(keys.ALIVE_ALL, "alive"), history=True),
         ]
+        self.pub_truth = s.declare_publisher(keys.EVAL_TRUTH)
         self.pub_clock = s.declare_publisher(keys.CLOCK, congestion_control=zenoh.CongestionControl.BLOCK)
         self.pub_rx = {n: s.declare_publisher(keys.radio_rx(n), congestion_control=zenoh.CongestionControl.BLOCK)
                        for n in self.expected}
@@ -174,6 +175,8 @@ class WorldServer:
             self.rx_next = w.deliver({n: f for n, f in replies.items() if n in self.live}, self.live)
             w.step({r: self.cmds.get(r, (0.0, 0.0)) for r in w.robots if r in self.live})
             self.rec.on_tick()
+            if w.tick % 10 == 0:
+                self.pub_truth.put(encode(EvalTruth(w.tick, w.t, {i: r.pose for i, r in w.robots.items()})))
             if w.t >= next_progress:
                 next_progress += self.progress_every_s
                 wall = time.monotonic() - t_wall0
