@@ -19,7 +19,7 @@ from agents.yielding import Mate, in_the_way, refuge, upcoming
 from protocol import keys
 from protocol.codec import RejectLog, encode
 from protocol.codec import FrameError, decode
-from protocol.messages import (BeaconInfo, Completion, EvalEstimate, FrontierList, MapUpdate, PassDown,
+from protocol.messages import (BeaconInfo, Completion, EvalEstimate, FrontierList, MapUpdate, PassDown, Placement,
                                RobotConfig)
 from protocol.node import TickInput, TickOutput
 from protocol.routing import Router
@@ -67,6 +67,7 @@ class Robot:
     TEAMMATE_MASK_M = 0.45  # lidar hits this close to a teammate's beaconed position are the teammate
     TEAMMATE_FRESH_S = 1.5
     STRANDED_S = 15.0  # idle this long without a route to central: drive back toward the start
+    MAP_AFTER_S = 1.0  # teammates' beacons (to mask them from the map) are in by then
     YIELD_WAIT_S = 4.0  # after yielding, the way must stay clear this long before going back
 
     def __init__(self, cfg: RobotConfig):
@@ -91,6 +92,8 @@ class Robot:
         self.mode = None  # between goals: None | regroup | yield | wait | return
         self.home = (0.0, 0.0)  # where this robot completed its last goal (its post)
         self.clear_since = 0.0
+        self.goal_local = (0.0, 0.0)
+        self.goal_deadline = 0.0
 
     # ------------------------------------------------------------------ tick
 
@@ -104,19 +107,14 @@ class Robot:
             self.pose = tuple(inp.odom)  # this issue: the estimate is integrated odometry
         self._set_beacon()
         if inp.scan is not None:
-            scan = self._mask_teammates(inp.scan, t)
-            self.grid.update(self.pose, scan, range_max=self.cfg.lidar_range_max)
-            self.map_dirty = True
             self.nav.on_scan(inp.scan)
+            # map only once teammates can be told apart from walls (their beacons need our transform)
+            if self.transform is not None and t >= self.MAP_AFTER_S:
+                self.grid.update(self.pose, self._mask_teammates(inp.scan, t), range_max=self.cfg.lidar_range_max)
+                self.map_dirty = True
             out.publish.append((keys.eval_estimate(self.id), encode(EvalEstimate(self.id, inp.tick, self.pose))))
         self._maybe_choose(t)
-        if self.goal_iteration is not None:
-            v, w, status = self.nav.step(self.pose, self.grid, t)
-            out.cmd = (v, w)
-            if status in ("arrived", "failed"):
-                self._complete(status, t)
-        else:
-            out.cmd = self._idle(t)
+        out.cmd = self._drive(t)
         if self.map_dirty and t >= self.next_map_t:
             self._send_map(t)
         out.frames = self.router.poll(t)
@@ -176,39 +174,60 @@ class Robot:
         scan[mask] = np.nan
         return scan
 
-    def _idle(self, t: float):
-        """Between goals: regroup if cut off from central, else keep out of moving teammates' way."""
+    def _drive(self, t: float):
+        """What to drive to this tick: the hierarchy goal, a refuge out of a teammate's way, back to the
+        post after yielding, or back toward the start when cut off from central. Returns (v, w)."""
+        x, y = self.pose[0], self.pose[1]
+        has_goal = self.goal_iteration is not None
         if self.router.next_hop(CENTRAL, t) is not None:
             self.no_route_since = None
-            if self.mode == "regroup":
-                self._set_mode(None)
+        elif self.no_route_since is None:
+            self.no_route_since = t
+        mates = self.teammates(t)
+        if has_goal:
+            # on the way to a goal, give way only to a higher-ranked robot that is close
+            movers = [m for m in mates if m.moving and m.id < self.id and math.hypot(m.x - x, m.y - y) < 1.0]
         else:
-            if self.no_route_since is None:
-                self.no_route_since = t
-            if self.mode != "regroup" and t - self.no_route_since > self.STRANDED_S:
-                log.info("robot %d has had no route to central for %.0f s: driving back toward its start",
-                         self.id, t - self.no_route_since)
-                self._set_mode("regroup", (0.0, 0.0), t)
-        if self.mode != "regroup":
-            mates = self.teammates(t)
-            blocking = in_the_way(self.pose, mates)
-            if blocking and self.mode in (None, "return"):
-                spot = refuge(self.grid.to_grid(), self.grid.meta, self.pose, mates, self.cfg.radius)
-                if spot is not None:
-                    self._set_mode("yield", spot, t)
-            elif self.mode == "wait":
-                if blocking:
-                    self.clear_since = t
-                elif t - self.clear_since > self.YIELD_WAIT_S:
-                    self._set_mode("return", self.home, t)
-        if self.mode in ("regroup", "yield", "return"):
-            v, w, status = self.nav.step(self.pose, self.grid, t)
-            if status in ("arrived", "failed"):
-                self._set_mode("wait" if self.mode == "yield" else None)
+            movers = [m for m in mates if m.moving]
+        blocking = in_the_way(self.pose, movers)
+        if blocking and self.mode in (None, "return", "wait"):
+            spot = refuge(self.grid.to_grid(), self.grid.meta, self.pose, mates, self.cfg.radius)
+            if spot is not None:
+                self._set_mode("yield", spot, t)
+        elif self.mode == "wait" and t - self.clear_since > self.YIELD_WAIT_S:
+            self._resume(t)
+        elif (self.mode is None and not has_goal and self.no_route_since is not None
+              and t - self.no_route_since > self.STRANDED_S):
+            log.info("robot %d has had no route to central for %.0f s: driving back toward its start", self.id,
+                     t - self.no_route_since)
+            self._set_mode("regroup", (0.0, 0.0), t)
+        if self.mode == "regroup" and self.no_route_since is None:
+            self._set_mode(None)
+        if has_goal and self.mode is None and t > self.goal_deadline:
+            self._complete("failed", t)
+            return (0.0, 0.0)
+        if self.mode == "wait" or (self.mode is None and not has_goal):
+            if blocking:
                 self.clear_since = t
-                return (0.0, 0.0)
-            return (v, w)
-        return (0.0, 0.0)
+            return (0.0, 0.0)
+        v, w, status = self.nav.step(self.pose, self.grid, t)
+        if status in ("arrived", "failed"):
+            if self.mode == "yield":
+                self._set_mode("wait")
+                self.clear_since = t
+            elif self.mode in ("return", "regroup"):
+                self._set_mode(None)
+            else:
+                self._complete(status, t)
+            return (0.0, 0.0)
+        return (v, w)
+
+    def _resume(self, t: float) -> None:
+        """After yielding: back to the goal, or back to the post."""
+        if self.goal_iteration is not None:
+            self._set_mode(None, self.goal_local, t)
+        else:
+            self._set_mode("return", self.home, t)
 
     def _set_mode(self, mode, goal=None, t: float = 0.0) -> None:
         self.mode = mode
@@ -228,6 +247,10 @@ class Robot:
             msg = self.rejects.decode(key, d.payload, PassDown)
             if msg is not None and msg.iteration > self.iteration:
                 self.inbox.setdefault(msg.iteration, {})["passdown"] = msg
+        elif d.ptype == "placement":
+            msg = self.rejects.decode(key, d.payload, Placement)
+            if msg is not None and self.id in msg.transforms and self.transform is None:
+                self.transform = msg.transforms[self.id]
         else:
             self.rejects.reject(key, f"unexpected payload type {d.ptype!r}")
 
@@ -258,12 +281,13 @@ class Robot:
                                fl.w_r, fl.w_n)
             self.router.send(nxt, "frontiers", encode(fl2))
             self.router.send(nxt, "passdown", encode(PassDown(it, [tuple(p) for p in choice.passdown])))
-        self._set_mode(None)
         self.goal_iteration = it
         self.goal_kind = choice.kind
         self.goal_common = tuple(choice.pose)
-        gx, gy = to_frame(self.transform, *choice.pose)
-        self.nav.set_goal((gx, gy), t)
+        self.goal_local = to_frame(self.transform, *choice.pose)
+        d = math.hypot(self.goal_local[0] - self.pose[0], self.goal_local[1] - self.pose[1])
+        self.goal_deadline = t + max(120.0, 4.0 * d / self.cfg.max_v + 60.0)
+        self._set_mode(None, self.goal_local, t)
 
     def _complete(self, status: str, t: float) -> None:
         self._send_map(t)
@@ -272,7 +296,7 @@ class Robot:
         log.info("robot %d iteration %d: %s (%s)", self.id, self.goal_iteration, status, self.goal_kind)
         self.goal_iteration = None
         self.home = (self.pose[0], self.pose[1])
-        self.nav.clear()
+        self._set_mode(None)
 
     def _send_map(self, t: float) -> None:
         grid, meta = self.grid.crop_known(margin=1)

@@ -55,6 +55,11 @@ def refuge(grid: np.ndarray, meta: GridMeta, xy, mates: list[Mate], robot_radius
         return None
     win = grid[r0:r1, c0:c1]
     ok = (win == FREE) & ~inflate(win, res, robot_radius + 0.02)
+    # teammates' bodies block the way: a refuge behind the one we yield to is out of reach
+    wr, wc = np.mgrid[r0:r1, c0:c1]
+    wx_all, wy_all = cell_to_world(meta, wr, wc)
+    for m in mates:
+        ok &= np.hypot(wx_all - m.x, wy_all - m.y) > 2 * robot_radius + 0.05
     ok[r - r0, c - c0] = True  # the robot stands here, even if the map says it is tight
     labels, _ = ndimage.label(ok, structure=np.ones((3, 3), bool))
     reach = labels == labels[r - r0, c - c0]

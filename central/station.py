@@ -17,7 +17,7 @@ from protocol import keys
 from protocol.codec import RejectLog, encode
 from protocol.grid import GridMeta
 from protocol.messages import (Completion, End, EvalIteration, EvalMap, FrontierList, MapUpdate, MissionConfig,
-                               PassDown)
+                               PassDown, Placement)
 from protocol.node import TickInput, TickOutput
 from protocol.routing import Router
 
@@ -28,6 +28,9 @@ class Station:
     INITIAL_WAIT_S = 10.0
     ITERATION_TIMEOUT_S = 420.0
     SETTLE_TIMEOUT_S = 15.0
+    BLACKLIST_M = 0.6  # frontier points this close to a goal failed twice are dropped
+    BLACKLIST_TRIES = 2
+    UNREACHABLE_S = 60.0  # a robot without a route this long is not waited for (it may be dead)
 
     def __init__(self, mission: MissionConfig, out_dir=None):
         self.m = mission
@@ -43,6 +46,11 @@ class Station:
         self.merged = None
         self.map_hops: dict[int, int] = {}
         self.last_order: list[int] = []
+        self.reachable_at: dict[int, float] = {}
+        self.tried: list[tuple[float, float]] = []  # frontier goals robots failed to reach
+        placement = encode(Placement({r: tuple(p) for r, p in mission.start_poses.items()}))
+        for r in sorted(mission.robots):
+            self.router.send(r, "placement", placement)
 
     def stats(self) -> dict:
         st = dict(self.router.stats)
@@ -91,11 +99,16 @@ class Station:
 
     def _advance(self, t: float, out: TickOutput) -> None:
         robots = list(self.m.robots)
+        for r in robots:
+            if self.router.next_hop(r, t) is not None:
+                self.reachable_at[r] = t
         if self.state == "initial":
             if len(self.maps) == len(robots) or t - self.state_t > self.INITIAL_WAIT_S:
                 self._start_iteration(t, out)
         elif self.state == "running":
-            done = all(r in self.completions for r in self.last_order)
+            # a robot cut off for long (dead, or stranded) is not waited for; its completion may still come
+            lost = {r for r in self.last_order if t - self.reachable_at.get(r, t) > self.UNREACHABLE_S}
+            done = all(r in self.completions or r in lost for r in self.last_order)
             if done or t - self.state_t > self.ITERATION_TIMEOUT_S:
                 if not done:
                     log.warning("iteration %d timed out waiting for robots %s", self.iteration,
@@ -126,7 +139,8 @@ class Station:
         if merged is None:
             return self._end(t, out, "no robot map reached central")
         grid, meta = merged
-        points = frontier_points(grid, meta, self.m.source, self.m.robot_radius, self.m.min_frontier_cells)
+        points = [p for p in frontier_points(grid, meta, self.m.source, self.m.robot_radius, self.m.min_frontier_cells)
+                  if not self._blacklisted(p[0], p[1])]
         if not points:
             return self._end(t, out, "no frontiers left")
         # robots central cannot reach now sit this iteration out (they drive back toward the source)
@@ -146,7 +160,15 @@ class Station:
         log.info("iteration %d: %d frontier points sent to robot %d", self.iteration, len(points), order[0])
         out.publish.append((keys.EVAL_ITERATION, encode(EvalIteration(self.iteration, t, len(points), {}))))
 
+    def _blacklisted(self, x: float, y: float) -> bool:
+        """explore_lite's remedy for unreachable goals: a spot robots failed to reach twice is dropped."""
+        near = sum(1 for gx, gy in self.tried if (gx - x) ** 2 + (gy - y) ** 2 < self.BLACKLIST_M ** 2)
+        return near >= self.BLACKLIST_TRIES
+
     def _end_iteration(self, t: float, out: TickOutput) -> None:
+        for c in self.completions.values():
+            if c.status == "failed" and c.kind in ("direct", "relay", "backup"):
+                self.tried.append(tuple(c.goal))
         self._merged()
         out.publish.append((keys.EVAL_MAP, self._eval_map(t, final=False)))
         kinds = {r: c.kind for r, c in self.completions.items()}

@@ -151,6 +151,13 @@ class BeaconInfo:
     path: list
 
 
+@message("placement", transforms=dict_of(INT, floats(3)))
+class Placement:
+    """Central tells the robots where their frames sit in the common frame (known start poses)."""
+
+    transforms: dict
+
+
 @message("ack", seq=INT)
 class Ack:
     """End-to-end acknowledgement of the origin's data frame ``seq``."""

@@ -2,7 +2,7 @@
 name: office
 map: office_map.yaml         # map_server yaml, path relative to this file
 unknown_is_solid: true
-source: [1.0, 7.0]           # in the corridor near the west end
+source: [11.0, 7.0]          # mid-corridor, so a relay chain can reach both wings
 robots:
   count: 4
   placement: near_source

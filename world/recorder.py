@@ -76,7 +76,7 @@ class Recorder:
                     for n, s in sorted(self.stats.items())}
         rejected["world"] = self.world.rejects.total
         sim_t = self.world.t
-        bytes_by_type = {k: 0 for k in ("map", "frontiers", "passdown", "completion", "beacon", "ack")}
+        bytes_by_type = {k: 0 for k in ("map", "frontiers", "passdown", "completion", "beacon", "ack", "placement")}
         bytes_by_type.update(counts.get("bytes_by_type", {}))
         return {
             "scenario": self.scenario.name,

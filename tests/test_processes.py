@@ -1,0 +1,68 @@
+"""Process management: Ctrl-C leaves no orphans; a robot that crashes does not stop the run."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from relaymap.launcher import free_port
+from test_integration import corridor_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _pids(pattern: str) -> list[int]:
+    out = subprocess.run(["pgrep", "-f", pattern], capture_output=True, text=True).stdout
+    return [int(p) for p in out.split() if int(p) != os.getpid()]
+
+
+def _start(tmp_path, port, *extra):
+    scenario = corridor_scenario(tmp_path)
+    return subprocess.Popen(
+        [sys.executable, "-m", "relaymap.cli", "run", "--scenario", str(scenario), "--robots", "2", "--range", "3",
+         "--out", str(tmp_path / "out"), "--port", str(port), *extra],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _wait_for(proc, text, timeout=120):
+    deadline = time.monotonic() + timeout
+    lines = []
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if text in line:
+            return lines
+    raise AssertionError(f"{text!r} never appeared:\n{''.join(lines)}")
+
+
+def test_ctrl_c_stops_every_process(tmp_path):
+    port = free_port()
+    proc = _start(tmp_path, port, "--rtf", "2")  # slow enough to interrupt mid-run
+    _wait_for(proc, "progress:")
+    assert len(_pids(f"127.0.0.1:{port}")) >= 4  # world, central, two robots
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert "interrupted" in out
+    time.sleep(0.5)
+    assert _pids(f"127.0.0.1:{port}") == []
+
+
+def test_a_crashed_robot_does_not_stop_the_run(tmp_path):
+    port = free_port()
+    proc = _start(tmp_path, port)
+    _wait_for(proc, "progress:")
+    victims = _pids(f"agents --id 2 --connect tcp/127.0.0.1:{port}")
+    assert victims
+    for pid in victims:
+        os.kill(pid, signal.SIGKILL)
+    out, _ = proc.communicate(timeout=600)
+    assert proc.returncode == 0, out
+    assert "robot2" in out  # the launcher names the failed process
+    result = json.loads((tmp_path / "out" / "result.json").read_text())
+    assert result["iterations"] >= 1
+    assert _pids(f"127.0.0.1:{port}") == []
