@@ -49,37 +49,48 @@ class WorldServer:
 
     # ---------------------------------------------------------------- callbacks (enqueue only)
 
-    def _sub(self, key, kind, expected=None):
-        rej = self.world.rejects
+    # one subscriber for everything the world reads: a single callback thread keeps each sender's
+    # messages in the order it sent them (separate subscribers each get their own thread, and then a
+    # central's End could overtake its last TxBatch and make the run end a tick late)
+    _ROUTES = (
+        (keys.radio_tx(0).rsplit("/", 1)[0] + "/", "tx", (TxBatch,)),
+        (keys.cmd(0).rsplit("/", 1)[0] + "/", "cmd", (Cmd,)),
+        (keys.CONTROL_END, "end", (End,)),
+        (keys.EVAL_MAP, "map", (EvalMap,)),
+        (keys.EVAL_ITERATION, "iteration", (EvalIteration,)),
+        (keys.eval_stats(0).rsplit("/", 1)[0] + "/", "stats", (EvalStats,)),
+        (keys.eval_estimate(0).rsplit("/", 1)[0] + "/", "estimate", (EvalEstimate,)),
+    )
 
-        def cb(sample):
-            k = str(sample.key_expr)
-            if kind == "alive":
-                self.q.put((kind, k, sample.kind == zenoh.SampleKind.PUT))
+    def _on_sample(self, sample) -> None:
+        k = str(sample.key_expr)
+        for prefix, kind, expected in self._ROUTES:
+            if k == prefix or (prefix.endswith("/") and k.startswith(prefix)):
+                msg = self.world.rejects.decode(k, sample.payload.to_bytes(), *expected)
+                if msg is not None:
+                    self.q.put((kind, k, msg))
                 return
-            msg = rej.decode(k, sample.payload.to_bytes(), *expected)
-            if msg is not None:
-                self.q.put((kind, k, msg))
-        return cb
+        # anything else under the prefix is other nodes' input, not the world's
+
+    def _on_alive(self, sample) -> None:
+        self.q.put(("alive", str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT))
 
     def run(self) -> dict | None:
         s = self.s
         subs = [
-            s.declare_subscriber(keys.RADIO_TX_ALL, self._sub(keys.RADIO_TX_ALL, "tx", (TxBatch,))),
-            s.declare_subscriber(keys.CMD_ALL, self._sub(keys.CMD_ALL, "cmd", (Cmd,))),
-            s.declare_subscriber(keys.CONTROL_END, self._sub(keys.CONTROL_END, "end", (End,))),
-            s.declare_subscriber(keys.EVAL_MAP, self._sub(keys.EVAL_MAP, "map", (EvalMap,))),
-            s.declare_subscriber(keys.EVAL_ITERATION, self._sub(keys.EVAL_ITERATION, "iteration", (EvalIteration,))),
-            s.declare_subscriber(keys.EVAL_STATS_ALL, self._sub(keys.EVAL_STATS_ALL, "stats", (EvalStats,))),
-            s.declare_subscriber(keys.EVAL_ESTIMATE_ALL, self._sub(keys.EVAL_ESTIMATE_ALL, "estimate", (EvalEstimate,))),
-            s.liveliness().declare_subscriber(keys.ALIVE_ALL, self._sub(keys.ALIVE_ALL, "alive"), history=True),
+            s.declare_subscriber(keys.PREFIX + "/**", self._on_sample),
+            s.liveliness().declare_subscriber(keys.ALIVE_ALL, self._on_alive, history=True),
         ]
-        self.pub_truth = s.declare_publisher(keys.EVAL_TRUTH)
-        self.pub_clock = s.declare_publisher(keys.CLOCK, congestion_control=zenoh.CongestionControl.BLOCK)
-        self.pub_rx = {n: s.declare_publisher(keys.radio_rx(n), congestion_control=zenoh.CongestionControl.BLOCK)
-                       for n in self.expected}
-        self.pub_sensors = {n: s.declare_publisher(keys.sensors(n), congestion_control=zenoh.CongestionControl.BLOCK)
-                            for n in self.world.robots}
+
+        def pub(key):
+            # remote only: the world's own subscriber must not hear its own clock and deliveries
+            return s.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
+                                       allowed_destination=zenoh.Locality.REMOTE)
+
+        self.pub_truth = pub(keys.EVAL_TRUTH)
+        self.pub_clock = pub(keys.CLOCK)
+        self.pub_rx = {n: pub(keys.radio_rx(n)) for n in self.expected}
+        self.pub_sensors = {n: pub(keys.sensors(n)) for n in self.world.robots}
         t_wall0 = time.monotonic()
         try:
             if not self._wait_for_nodes():
@@ -190,8 +201,9 @@ class WorldServer:
                 self.rec.end_reason = f"sim time cap {limits.max_sim_time_s:.0f} s"
                 self.print(f"world: {self.rec.end_reason}", flush=True)
                 return
-            if CENTRAL not in self.live and not self.live:
-                self.rec.end_reason = "all nodes gone"
+            if CENTRAL not in self.live:
+                self.rec.end_reason = "central is gone"
+                self.print("world: central is gone; ending the run", flush=True)
                 return
 
     def _await_replies(self, k: int, t_wall0: float) -> None:
@@ -217,7 +229,8 @@ class WorldServer:
 
     def _finish(self, wall_s: float) -> dict:
         reason = self.rec.end_reason or "ended"
-        self.s.put(keys.CONTROL_SHUTDOWN, encode(Shutdown(reason)), congestion_control=zenoh.CongestionControl.BLOCK)
+        self.s.put(keys.CONTROL_SHUTDOWN, encode(Shutdown(reason)), congestion_control=zenoh.CongestionControl.BLOCK,
+                   allowed_destination=zenoh.Locality.REMOTE)
         # collect every node's final stats (and central's final map) before writing results
         deadline = time.monotonic() + 5.0
         while time.monotonic() < deadline and not set(self.expected & self.alive) <= set(self.rec.stats):
