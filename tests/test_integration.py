@@ -63,14 +63,12 @@ def inject_garbage(port: int, stop: threading.Event, counts: dict):
             targets += [keys.sensors(n), keys.cmd(n)]
         junk = [b"\xc1\xc1\xc1", b"", b"\x93\x01\x02\x03", os.urandom(64),
                 __import__("msgpack").packb({"_v": 1, "_t": "tick", "tick": "x", "t": 0})]
-        time.sleep(3.0)
-        for rnd in range(3):
+        # keep at it for the whole run, so every node is hit while it is up
+        while not stop.wait(0.5):
             for k in targets:
                 for j in junk:
                     s.put(k, j)
                     counts["sent"] = counts.get("sent", 0) + 1
-            if stop.wait(2.0):
-                break
     finally:
         s.close()
 
