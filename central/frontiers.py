@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from protocol.grid import FREE, UNKNOWN
+from protocol.grid import FREE, UNKNOWN, nearest_true
 
 __all__ = ["Frontier", "extract", "extract_reference", "select_points", "frontier_mask"]
 
@@ -57,22 +57,6 @@ _CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8)
 # ----------------------------------------------------------------------------------------------------
 # Shared small helpers
 # ----------------------------------------------------------------------------------------------------
-
-def _nearest_true(mask: np.ndarray, cell) -> tuple[int, int] | None:
-    """The True cell of ``mask`` nearest to ``cell`` (Euclidean, ties: smallest flat index), or None."""
-    r, c = int(cell[0]), int(cell[1])
-    h, w = mask.shape
-    if 0 <= r < h and 0 <= c < w and mask[r, c]:
-        return r, c
-    flat = np.flatnonzero(mask)
-    if flat.size == 0:
-        return None
-    rows, cols = np.divmod(flat, w)
-    # Integer arithmetic keeps the tie-break exact; argmin returns the first, i.e. smallest flat index.
-    d2 = (rows - r) ** 2 + (cols - c) ** 2
-    i = int(np.argmin(d2))
-    return int(rows[i]), int(cols[i])
-
 
 def _dilate8(mask: np.ndarray) -> np.ndarray:
     """Cells that are in ``mask`` or 8-adjacent to it (the grid border is not padded with True)."""
@@ -102,7 +86,7 @@ def extract_reference(grid: np.ndarray, source_cell, min_size: int) -> list[Fron
     """
     grid = np.asarray(grid)
     h, w = grid.shape
-    start = _nearest_true(grid == FREE, source_cell)
+    start = nearest_true(grid == FREE, source_cell)
     if start is None:
         return []
     value = grid.tolist()
@@ -200,7 +184,7 @@ def extract(grid: np.ndarray, source_cell, min_size: int) -> list[Frontier]:
     grid = np.asarray(grid)
     w = grid.shape[1]
     free = grid == FREE
-    start = _nearest_true(free, source_cell)
+    start = nearest_true(free, source_cell)
     if start is None:
         return []
 

@@ -14,7 +14,7 @@ from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from protocol.grid import FREE, UNKNOWN, GridMeta, cell_to_world
+from protocol.grid import FREE, UNKNOWN, GridMeta, cell_to_world, nearest_true
 
 __all__ = ["traversable", "DistanceField", "distance_field", "coarse_path"]
 
@@ -33,20 +33,6 @@ def traversable(grid: np.ndarray, resolution: float, robot_radius: float) -> np.
         return free
     clearance = ndimage.distance_transform_edt(~obstacle) * float(resolution)
     return free & (clearance > robot_radius)
-
-
-def _nearest_true(mask: np.ndarray, cell):
-    """The True cell nearest ``cell`` (Euclidean, ties: smallest flat index), or None."""
-    r, c = int(cell[0]), int(cell[1])
-    h, w = mask.shape
-    if 0 <= r < h and 0 <= c < w and mask[r, c]:
-        return r, c
-    flat = np.flatnonzero(mask)
-    if flat.size == 0:
-        return None
-    rows, cols = np.divmod(flat, w)
-    i = int(np.argmin((rows - r) ** 2 + (cols - c) ** 2))
-    return int(rows[i]), int(cols[i])
 
 
 @dataclass
@@ -91,7 +77,7 @@ def distance_field(passable: np.ndarray, source_cell, resolution: float, *,
     n_cells = h * w
     dist = np.full((h, w), np.inf)
     pred = np.full((h, w), -1, dtype=np.int64)
-    seed = _nearest_true(passable, source_cell)
+    seed = nearest_true(passable, source_cell)
     if seed is None:
         return DistanceField(dist, pred, None)
 

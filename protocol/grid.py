@@ -43,3 +43,18 @@ def cell_to_world(meta: GridMeta, row, col):
 
 def in_bounds(shape, row, col) -> bool:
     return 0 <= row < shape[0] and 0 <= col < shape[1]
+
+
+def nearest_true(mask: np.ndarray, cell) -> tuple[int, int] | None:
+    """The True cell of ``mask`` nearest to ``cell`` (Euclidean, ties: smallest flat index), or None."""
+    r, c = int(cell[0]), int(cell[1])
+    h, w = mask.shape
+    if 0 <= r < h and 0 <= c < w and mask[r, c]:
+        return r, c
+    flat = np.flatnonzero(mask)
+    if flat.size == 0:
+        return None
+    rows, cols = np.divmod(flat, w)
+    # integer arithmetic keeps the tie-break exact; argmin returns the first, the smallest flat index
+    i = int(np.argmin((rows - r) ** 2 + (cols - c) ** 2))
+    return int(rows[i]), int(cols[i])

@@ -17,11 +17,7 @@ CONTROL_SHUTDOWN = f"{PREFIX}/control/shutdown"
 EVAL_TRUTH = f"{PREFIX}/eval/truth"
 EVAL_MAP = f"{PREFIX}/eval/map"
 EVAL_ITERATION = f"{PREFIX}/eval/iteration"
-EVAL_STATS_ALL = f"{PREFIX}/eval/stats/*"
-EVAL_ESTIMATE_ALL = f"{PREFIX}/eval/estimate/*"
 ALIVE_ALL = f"{PREFIX}/alive/*"
-RADIO_TX_ALL = f"{PREFIX}/radio/tx/*"
-CMD_ALL = f"{PREFIX}/sim/cmd/*"
 
 
 def radio_tx(node: int) -> str:

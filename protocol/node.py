@@ -136,8 +136,14 @@ class LockstepNode:
         if self.robot:
             v, w = out.cmd if out.cmd is not None else (0.0, 0.0)
             self._cmd.put(encode(Cmd(k, float(v), float(w))))
-        raws = [encode(f) for f in out.frames]
-        raws = [r for r in raws if len(r) <= MAX_FRAME_BYTES]
+        raws = []
+        for f in out.frames:
+            raw = encode(f)
+            if len(raw) > MAX_FRAME_BYTES:
+                log.warning("node %d dropped an outgoing %s frame of %d bytes (limit %d)", self.id, f.ptype,
+                            len(raw), MAX_FRAME_BYTES)
+                continue
+            raws.append(raw)
         self._tx.put(encode(TxBatch(k, raws)))
 
     def _publish_stats(self) -> None:
@@ -148,3 +154,34 @@ class LockstepNode:
                 {k: float(v) for k, v in st.items() if k not in ("max_hops", "delivered")})))
         except Exception as e:  # the world may be gone already
             log.warning("node %d could not publish its stats: %s", self.id, e)
+
+
+def serve(prog: str, connect: str, node_id: int, config_type, make_handler, robot: bool,
+          config_timeout_s: float) -> int:
+    """The whole life of a lockstep node process: connect, fetch this node's configuration from the
+    world, run the handler until shutdown, close. Returns the process exit code."""
+    import signal
+    import sys
+
+    from protocol.codec import FrameError, decode
+    from protocol.session import fetch, open_client
+
+    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    try:
+        session = open_client(connect)
+    except ConnectionError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 1
+    try:
+        try:
+            cfg = decode(fetch(session, keys.config(node_id), config_timeout_s), config_type)
+        except (TimeoutError, FrameError) as e:
+            print(f"{prog}: error: no valid configuration for node {node_id}: {e}", file=sys.stderr)
+            return 1
+        reason = LockstepNode(session, node_id, make_handler(cfg), robot=robot).run()
+        log.info("node %d exits: %s", node_id, reason)
+        return 0
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        session.close()
