@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from protocol.grid import FREE, UNKNOWN, GridMeta, world_to_cell
+from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world, world_to_cell
 
 _EIGHT = np.ones((3, 3), dtype=bool)
 
@@ -170,6 +170,48 @@ def completion_pct(merged_grid: np.ndarray, merged_meta: GridMeta, complete_mask
         return 0.0
     known = known_on_true_grid(merged_grid, merged_meta, complete_mask.shape, true_meta)
     return 100.0 * int(np.count_nonzero(known & complete_mask)) / total
+
+
+def map_quality(merged_grid: np.ndarray, merged_meta: GridMeta, true_grid: np.ndarray, true_meta: GridMeta) -> dict:
+    """Precision of the merged map against the truth, cell by cell on the merged grid.
+
+    occupied_precision: share of cells the merged map calls occupied that lie within one cell of a true
+    wall (anything solid, or outside the true map). free_precision: share of cells it calls free that
+    are truly free.
+    """
+    mg = np.asarray(merged_grid)
+    rows, cols = np.nonzero(mg != UNKNOWN)
+    if rows.size == 0:
+        return {"occupied_precision": None, "free_precision": None}
+    x, y = cell_to_world(merged_meta, rows, cols)
+    tr, tc = world_to_cell(true_meta, x, y)
+    h, w = true_grid.shape
+    inside = (tr >= 0) & (tr < h) & (tc >= 0) & (tc < w)
+    solid = np.asarray(true_grid) != FREE
+    near_wall = ndimage.binary_dilation(solid, structure=np.ones((3, 3), bool))
+    trc, tcc = np.clip(tr, 0, h - 1), np.clip(tc, 0, w - 1)
+    is_wall = ~inside | near_wall[trc, tcc]
+    is_free = inside & ~solid[trc, tcc]
+    occ = mg[rows, cols] == OCCUPIED
+    free = mg[rows, cols] == FREE
+    out = {}
+    out["occupied_precision"] = round(float(np.mean(is_wall[occ])), 4) if occ.any() else None
+    out["free_precision"] = round(float(np.mean(is_free[free])), 4) if free.any() else None
+    return out
+
+
+def ate(estimates, truths) -> dict:
+    """Absolute trajectory error of matched poses (both in the robot's own frame, which starts at the
+    same origin, so no alignment is applied): RMSE and max of position (m) and heading (deg)."""
+    e = np.asarray(estimates, dtype=float).reshape(-1, 3)
+    g = np.asarray(truths, dtype=float).reshape(-1, 3)
+    if e.shape[0] == 0:
+        return {"rmse_m": None, "max_m": None, "rmse_deg": None, "max_deg": None, "n": 0}
+    d = np.hypot(e[:, 0] - g[:, 0], e[:, 1] - g[:, 1])
+    a = np.degrees(np.abs((e[:, 2] - g[:, 2] + np.pi) % (2 * np.pi) - np.pi))
+    return {"rmse_m": round(float(np.sqrt(np.mean(d ** 2))), 4), "max_m": round(float(d.max()), 4),
+            "rmse_deg": round(float(np.sqrt(np.mean(a ** 2))), 3), "max_deg": round(float(a.max()), 3),
+            "n": int(e.shape[0])}
 
 
 def path_length(poses) -> float:

@@ -13,6 +13,7 @@ import numpy as np
 
 from protocol.grid import GridMeta
 from world import evaluate
+from world.odometry import relative
 
 log = logging.getLogger("world.recorder")
 
@@ -40,6 +41,22 @@ class Recorder:
         self.stats: dict[int, dict] = {}
         self.end_reason = None
         self.choices: list[dict] = []
+        # per robot, per lidar tick: true pose and odometry in the robot's own frame, and its estimate
+        self.start = {i: r.pose for i, r in world.robots.items()}
+        self.truth: dict[int, dict[int, tuple]] = {i: {} for i in world.robots}
+        self.odom: dict[int, dict[int, tuple]] = {i: {} for i in world.robots}
+        self.estimate: dict[int, dict[int, tuple]] = {i: {} for i in world.robots}
+
+    def on_sense(self, tick: int) -> None:
+        """Before tick ``tick``'s inputs go out: what the robots' estimates will be compared with."""
+        if tick % self.world.lidar_every == 0:
+            for i, r in self.world.robots.items():
+                self.truth[i][tick] = relative(self.start[i], r.pose)
+                self.odom[i][tick] = r.odom
+
+    def on_estimate(self, msg) -> None:
+        if msg.robot in self.estimate and msg.tick in self.truth[msg.robot]:
+            self.estimate[msg.robot][msg.tick] = tuple(msg.pose)
 
     def on_tick(self) -> None:
         if self.world.tick % 5 == 0:
@@ -78,6 +95,14 @@ class Recorder:
         sim_t = self.world.t
         bytes_by_type = {k: 0 for k in ("map", "frontiers", "passdown", "completion", "beacon", "ack", "placement")}
         bytes_by_type.update(counts.get("bytes_by_type", {}))
+        ate, ate_odom = {}, {}
+        for i in sorted(self.world.robots):
+            ticks = sorted(self.estimate[i])
+            truth = [self.truth[i][k] for k in ticks]
+            ate[str(i)] = evaluate.ate([self.estimate[i][k] for k in ticks], truth)
+            ate_odom[str(i)] = evaluate.ate([self.odom[i][k] for k in ticks], truth)
+        quality = ({"occupied_precision": None, "free_precision": None} if self.last_map is None else
+                   evaluate.map_quality(self.last_map[0], self.last_map[1], self.scenario.grid, self.scenario.meta))
         return {
             "scenario": self.scenario.name,
             "robots": len(self.world.robots),
@@ -97,6 +122,9 @@ class Recorder:
                              if k.startswith("map_max_hops_")},
             "bytes_by_type": bytes_by_type,
             "rejected_frames": rejected,
+            "ate": ate,
+            "ate_odometry": ate_odom,
+            "map_quality": quality,
             "end_reason": self.end_reason,
             "iteration_log": self.choices,
         }

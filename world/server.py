@@ -143,6 +143,9 @@ class WorldServer:
             self.rec.on_map(msg)
         elif kind == "iteration":
             self.rec.on_iteration(msg)
+        elif kind == "estimate":
+            if node is not None and node == msg.robot:
+                self.rec.on_estimate(msg)
         elif kind == "stats":
             if node is not None and node == msg.node:
                 self.rec.on_stats(msg)
@@ -168,6 +171,7 @@ class WorldServer:
         while True:
             k = w.tick
             # inputs for tick k
+            self.rec.on_sense(k)
             for rid in sorted(w.robots):
                 if rid not in self.live:
                     continue

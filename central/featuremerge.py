@@ -1,0 +1,443 @@
+"""Map merging without known start poses (``merge: features``): transforms estimated from the maps alone.
+
+As in multirobot_map_merge, each pair of maps is matched with image features (AKAZE, 2-NN both ways with
+a ratio test) and ``cv2.estimateAffinePartial2D`` with RANSAC; transforms are chained over a maximum
+spanning tree of accepted pairs and refined. Unlike it:
+
+- keypoints are converted to metres in their map's own frame (resolution and origin) before any
+  estimation, so every transform is in metres and radians and maps of different resolutions match;
+- the similarity from RANSAC must have scale 1 within ``SCALE_TOL`` and is made rigid;
+- each hypothesis is refined by ICP on occupied cells and then verified geometrically: walls of one map
+  must land on walls of the other, not in its free space. A pair with two distinct hypotheses that both
+  pass (self-similar rooms) is rejected as ambiguous rather than guessed;
+- a map connected to the anchor by no accepted pair is left out, never placed by a guess.
+
+A transform ``(x, y, theta)`` maps a robot frame to the common frame, ``p_common = R(theta) p + (x, y)``
+(docs/design.md "Poses and frames"); the common frame is the anchor robot's frame.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial import cKDTree
+
+from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
+
+__all__ = ["PairMatch", "estimate_pair", "estimate_transforms"]
+
+# Feature matching (map_merge uses ratio 0.7, >= 6 matches, RANSAC 3 px / 2000 iterations / 0.99).
+RATIO = 0.75
+MIN_MATCHES = 6
+RANSAC_THRESH_CELLS = 3.0
+RANSAC_ITERS = 5000
+SCALE_TOL = 0.05
+MAX_HYPOTHESES = 3            # sequential RANSAC: the runners-up expose self-similar structure
+# map_merge's confidence inliers / (8 + 0.3 matches); it accepts >= 1.0. Ours is only a first gate: the
+# geometric verification below is what accepts a pair, so it can be lower.
+MIN_CONFIDENCE = 0.3
+MIN_INLIERS = 5
+# Verification, distances in cells of the coarser map.
+AGREE_TOL_CELLS = 2.0
+MIN_AGREEMENT = 0.6           # fraction of occupied cells in the overlap matched by the other map
+MAX_CONFLICT = 0.08           # fraction of them lying in the other map's free space, away from walls
+MIN_OVERLAP_M2 = 4.0
+MIN_OVERLAP_OCC = 60          # occupied cells in the overlap (both maps)
+# Two hypotheses closer than this are the same one.
+SAME_T_M = 0.3
+SAME_TH_RAD = math.radians(5.0)
+# Final joint refinement may only nudge a verified placement.
+MAX_REFINE_T_M = 0.25
+MAX_REFINE_TH_RAD = math.radians(3.0)
+ICP_MAX_POINTS = 4000
+
+
+@dataclass(frozen=True)
+class PairMatch:
+    """An accepted match: ``T`` = (x, y, theta) maps b's frame into a's frame (metres, radians)."""
+
+    T: tuple
+    confidence: float
+    inliers: int
+    agreement: float
+    overlap_cells: int
+    conflict: float = 0.0
+    matches: int = 0
+
+
+# ---------------------------------------------------------------------------------------------- poses
+
+def _compose(a, b):
+    """a ∘ b: first b, then a."""
+    ax, ay, at = a
+    bx, by, bt = b
+    c, s = math.cos(at), math.sin(at)
+    return (ax + c * bx - s * by, ay + s * bx + c * by, _wrap(at + bt))
+
+
+def _invert(a):
+    x, y, t = a
+    c, s = math.cos(t), math.sin(t)
+    return (-(c * x + s * y), s * x - c * y, _wrap(-t))
+
+
+def _wrap(t):
+    return math.atan2(math.sin(t), math.cos(t))
+
+
+def _apply(T, pts):
+    c, s = math.cos(T[2]), math.sin(T[2])
+    return np.column_stack((c * pts[:, 0] - s * pts[:, 1] + T[0], s * pts[:, 0] + c * pts[:, 1] + T[1]))
+
+
+def _close(a, b, dt=SAME_T_M, dth=SAME_TH_RAD):
+    return math.hypot(a[0] - b[0], a[1] - b[1]) <= dt and abs(_wrap(a[2] - b[2])) <= dth
+
+
+# ------------------------------------------------------------------------------------- per-map features
+
+def _resample(grid, meta, res):
+    """The grid at a coarser resolution ``res`` on the same origin: occupied if any occupied cell
+    centre falls in the output cell, else free if any free one does (thin walls survive)."""
+    if abs(res - meta.resolution) < 1e-12:
+        return grid, meta
+    h, w = grid.shape
+    f = meta.resolution / res
+    oh, ow = int(math.ceil(h * f)), int(math.ceil(w * f))
+    rr, cc = np.nonzero(grid != UNKNOWN)
+    orow = np.minimum(((rr + 0.5) * f).astype(np.int64), oh - 1)
+    ocol = np.minimum(((cc + 0.5) * f).astype(np.int64), ow - 1)
+    occ = grid[rr, cc] != FREE
+    out = np.full((oh, ow), UNKNOWN, np.int8)
+    out[orow[~occ], ocol[~occ]] = FREE
+    out[orow[occ], ocol[occ]] = OCCUPIED
+    return out, GridMeta(res, meta.origin_x, meta.origin_y)
+
+
+def _render(grid):
+    """8-bit image for the detector: occupied dark on light. Unknown is rendered as free, because the
+    unknown edge of a robot map is where it stopped looking (lidar range, crop), not structure."""
+    img = np.full(grid.shape, 255, np.uint8)
+    img[(grid != FREE) & (grid != UNKNOWN)] = 0
+    return cv2.GaussianBlur(img, (3, 3), 0)
+
+
+_DETECTOR = None
+
+
+def _detector():
+    global _DETECTOR
+    if _DETECTOR is None:
+        # A low threshold: SLAM maps are mostly blank, so the default leaves too few keypoints.
+        _DETECTOR = cv2.AKAZE_create(threshold=1e-4)
+    return _DETECTOR
+
+
+class _MapData:
+    """A map with its keypoints in metres (own frame) and its occupied cells, for matching."""
+
+    def __init__(self, grid, meta, work_res):
+        grid = np.asarray(grid)
+        self.grid, self.meta = grid, meta
+        wg, wm = _resample(grid, meta, work_res)
+        kps, desc = _detector().detectAndCompute(_render(wg), None)
+        if kps:
+            uv = np.array([k.pt for k in kps], np.float64)     # (col, row) with cell centres at integers
+            self.kp = np.column_stack((wm.origin_x + (uv[:, 0] + 0.5) * wm.resolution,
+                                       wm.origin_y + (uv[:, 1] + 0.5) * wm.resolution))
+            self.desc = desc
+        else:
+            self.kp, self.desc = np.zeros((0, 2)), None
+        occ = (grid != FREE) & (grid != UNKNOWN)
+        rr, cc = np.nonzero(occ)
+        self.occ = np.column_stack((meta.origin_x + (cc + 0.5) * meta.resolution,
+                                    meta.origin_y + (rr + 0.5) * meta.resolution))
+        self.tree = cKDTree(self.occ) if len(self.occ) else None
+        # Cell classes: 0 unknown, 1 free, 2 occupied; distance (cells) to the nearest occupied cell.
+        self.cls = np.zeros(grid.shape, np.uint8)
+        self.cls[grid == FREE] = 1
+        self.cls[occ] = 2
+        self.dist = cv2.distanceTransform((~occ).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        self.known = int((grid != UNKNOWN).sum())
+
+
+# ------------------------------------------------------------------------------------------- matching
+
+_MATCHER = cv2.BFMatcher(cv2.NORM_HAMMING)
+
+
+def _ratio_matches(d1, d2):
+    out = {}
+    for pair in _MATCHER.knnMatch(d1, d2, k=2):
+        if len(pair) == 2 and pair[0].distance < RATIO * pair[1].distance:
+            out[pair[0].queryIdx] = pair[0].trainIdx
+    return out
+
+
+def _match(a: _MapData, b: _MapData):
+    """Index pairs (i in a, j in b) passing the ratio test in both directions and mutual."""
+    if a.desc is None or b.desc is None or len(a.kp) < 2 or len(b.kp) < 2:
+        return np.zeros((0, 2), np.int64)
+    ab = _ratio_matches(a.desc, b.desc)
+    ba = _ratio_matches(b.desc, a.desc)
+    pairs = [(i, j) for i, j in ab.items() if ba.get(j) == i]
+    return np.array(pairs, np.int64).reshape(-1, 2)
+
+
+def _rigid_from_similarity(M):
+    """(x, y, theta) of a 2x3 similarity if its scale is 1 within SCALE_TOL, else None."""
+    scale = math.hypot(M[0, 0], M[1, 0])
+    if abs(scale - 1.0) > SCALE_TOL:
+        return None
+    return (float(M[0, 2]), float(M[1, 2]), math.atan2(M[1, 0], M[0, 0]))
+
+
+def _kabsch(src, dst):
+    """Rigid (x, y, theta) minimising |R src + t - dst|^2."""
+    ms, md = src.mean(0), dst.mean(0)
+    H = (src - ms).T @ (dst - md)
+    th = math.atan2(H[0, 1] - H[1, 0], H[0, 0] + H[1, 1])
+    c, s = math.cos(th), math.sin(th)
+    return (md[0] - (c * ms[0] - s * ms[1]), md[1] - (s * ms[0] + c * ms[1]), th)
+
+
+def _icp(T, src, tree, dst, res, iters=20):
+    """Point-to-point ICP of ``src`` (b's occupied cells, b's frame) onto ``dst`` (a's), trimmed by a
+    shrinking distance gate so that only the overlap pulls. Returns the refined T_a_b."""
+    if tree is None or len(src) < 3:
+        return T
+    if len(src) > ICP_MAX_POINTS:
+        src = src[:: int(math.ceil(len(src) / ICP_MAX_POINTS))]
+    for k in range(iters):
+        gate = res * max(1.5, 4.0 - 0.5 * k)
+        p = _apply(T, src)
+        d, idx = tree.query(p, distance_upper_bound=gate)
+        ok = np.isfinite(d)
+        if ok.sum() < 10:
+            break
+        T_new = _kabsch(src[ok], dst[idx[ok]])
+        step = _compose(T_new, _invert(T))
+        T = T_new
+        if math.hypot(step[0], step[1]) < 1e-4 and abs(step[2]) < 1e-5:
+            break
+    return T
+
+
+def _warp_into(a: _MapData, b: _MapData, T_a_b):
+    """b's cell classes and wall distances (in b cells) sampled at a's cell centres (nearest)."""
+    ra, rb = a.meta.resolution, b.meta.resolution
+    c, s = math.cos(T_a_b[2]), math.sin(T_a_b[2])
+    Rt = np.array([[c, s], [-s, c]])                       # R^T
+    oa = np.array([a.meta.origin_x + 0.5 * ra, a.meta.origin_y + 0.5 * ra])
+    ob = np.array([b.meta.origin_x, b.meta.origin_y])
+    # a cell (col, row) -> b cell coordinate with centres at integers: (R^T (p_a - t) - o_b) / rb - 0.5
+    A = Rt * (ra / rb)
+    off = (Rt @ (oa - np.array(T_a_b[:2])) - ob) / rb - 0.5
+    M = np.hstack((A, off[:, None])).astype(np.float64)
+    h, w = a.grid.shape
+    flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
+    cls = cv2.warpAffine(b.cls, M, (w, h), flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    dist = cv2.warpAffine(b.dist, M, (w, h), flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return cls, dist * (rb / ra)
+
+
+def _verify(a: _MapData, b: _MapData, T_a_b):
+    """(agreement, conflict, overlap cells, occupied cells in the overlap) of b placed in a by T_a_b.
+
+    Counted on a's lattice. Agreement: occupied cells of either map in the overlap with an occupied
+    cell of the other within AGREE_TOL_CELLS. Conflict: those lying in the other map's free space
+    farther than that from its walls (a wall of one map across a room of the other)."""
+    bcls, bdist = _warp_into(a, b, T_a_b)
+    tol = AGREE_TOL_CELLS * max(a.meta.resolution, b.meta.resolution) / a.meta.resolution
+    both = (a.cls > 0) & (bcls > 0)
+    overlap = int(both.sum())
+    a_occ = both & (a.cls == 2)
+    b_occ = both & (bcls == 2)
+    n_occ = int(a_occ.sum() + b_occ.sum())
+    if n_occ == 0:
+        return 0.0, 1.0, overlap, 0
+    matched = int((a_occ & (bdist <= tol)).sum() + (b_occ & (a.dist <= tol)).sum())
+    conflict = int((a_occ & (bcls == 1) & (bdist > tol)).sum() + (b_occ & (a.cls == 1) & (a.dist > tol)).sum())
+    return matched / n_occ, conflict / n_occ, overlap, n_occ
+
+
+def _passes(a, b, agreement, conflict, overlap, n_occ):
+    res = a.meta.resolution
+    return (agreement >= MIN_AGREEMENT and conflict <= MAX_CONFLICT
+            and overlap * res * res >= MIN_OVERLAP_M2 and n_occ >= MIN_OVERLAP_OCC)
+
+
+def _estimate(a: _MapData, b: _MapData, prior=None):
+    """Best verified T_a_b as a PairMatch, or None if no hypothesis or more than one distinct one passes.
+
+    ``prior`` is an earlier T_a_b, tried as one more hypothesis (it is verified like the others)."""
+    res = max(a.meta.resolution, b.meta.resolution)
+    pairs = _match(a, b)
+    n = len(pairs)
+    hyps = []                                              # (T, inliers)
+    if n >= MIN_MATCHES:
+        pa = a.kp[pairs[:, 0]].astype(np.float32)
+        pb = b.kp[pairs[:, 1]].astype(np.float32)
+        left = np.arange(n)
+        for _ in range(MAX_HYPOTHESES):
+            if len(left) < MIN_MATCHES:
+                break
+            M, mask = cv2.estimateAffinePartial2D(pb[left], pa[left], method=cv2.RANSAC,
+                                                  ransacReprojThreshold=RANSAC_THRESH_CELLS * res,
+                                                  maxIters=RANSAC_ITERS, confidence=0.99)
+            if M is None:
+                break
+            inl = mask.ravel().astype(bool)
+            k = int(inl.sum())
+            if k < MIN_INLIERS:
+                break
+            T = _rigid_from_similarity(M)
+            if T is not None:
+                # Least squares on the inliers, now rigid.
+                T = _kabsch(pb[left[inl]].astype(np.float64), pa[left[inl]].astype(np.float64))
+                hyps.append((T, k))
+            left = left[~inl]
+    if prior is not None:
+        hyps.append((tuple(prior), None))
+
+    passing = []                                           # (T, conf, inliers, agree, conflict, overlap)
+    for T0, k in hyps:
+        T = _icp(T0, b.occ, a.tree, a.occ, res)
+        if not _close(T, T0, 2 * SAME_T_M, 2 * SAME_TH_RAD):
+            continue                                       # ICP ran away: the hypothesis was poor
+        agree, conflict, overlap, n_occ = _verify(a, b, T)
+        if not _passes(a, b, agree, conflict, overlap, n_occ):
+            continue
+        if k is None:
+            # The prior has no RANSAC support of its own: count the matches it explains.
+            k = _support(a, b, pairs, T, res)
+            conf = max(k / (8.0 + 0.3 * n), MIN_CONFIDENCE)
+        else:
+            conf = k / (8.0 + 0.3 * n)
+            if conf < MIN_CONFIDENCE:
+                continue
+        for i, p in enumerate(passing):
+            if _close(T, p[0]):
+                if conf > p[1]:
+                    passing[i] = (T, conf, k, agree, conflict, overlap)
+                break
+        else:
+            passing.append((T, conf, k, agree, conflict, overlap))
+    if len(passing) != 1:
+        return None                                        # nothing fits, or ambiguous
+    T, conf, k, agree, conflict, overlap = passing[0]
+    return PairMatch(T=(float(T[0]), float(T[1]), float(_wrap(T[2]))), confidence=float(conf),
+                     inliers=int(k), agreement=float(agree), overlap_cells=int(overlap),
+                     conflict=float(conflict), matches=int(n))
+
+
+def _support(a, b, pairs, T, res):
+    if len(pairs) == 0:
+        return 0
+    d = np.hypot(*(_apply(T, b.kp[pairs[:, 1]]) - a.kp[pairs[:, 0]]).T)
+    return int((d <= RANSAC_THRESH_CELLS * res).sum())
+
+
+def estimate_pair(grid_a, meta_a: GridMeta, grid_b, meta_b: GridMeta, prior=None) -> PairMatch | None:
+    """Transform of map b's frame into map a's frame from the maps alone, or None if not accepted."""
+    res = max(meta_a.resolution, meta_b.resolution)
+    a = _MapData(grid_a, meta_a, res)
+    b = _MapData(grid_b, meta_b, res)
+    return _estimate(a, b, prior)
+
+
+# ------------------------------------------------------------------------------------------ all maps
+
+def estimate_transforms(maps, anchor: int | None = None, previous: dict | None = None) -> dict:
+    """Transforms ``{robot id: (x, y, theta)}`` of every map placeable in the anchor's frame.
+
+    ``maps`` is ``{robot id: (grid, GridMeta)}``. The anchor (default: the lowest id whose map knows a
+    cell) gets (0, 0, 0). Maps joined to it by no chain of accepted pairs are left out. ``previous`` (an
+    earlier result) supplies one more hypothesis per pair, verified like the feature ones.
+    """
+    ids = sorted(i for i, (g, m) in maps.items() if np.any(np.asarray(g) != UNKNOWN))
+    if anchor is None:
+        if not ids:
+            return {}
+        anchor = ids[0]
+    if anchor not in ids:
+        return {}
+    work_res = max(maps[i][1].resolution for i in ids)
+    data = {i: _MapData(maps[i][0], maps[i][1], work_res) for i in ids}
+    previous = previous or {}
+
+    edges = {}                                             # (i, j) with i < j -> PairMatch (T_i_j)
+    for i, j in itertools.combinations(ids, 2):
+        prior = None
+        if i in previous and j in previous:
+            prior = _compose(_invert(previous[i]), previous[j])
+        m = _estimate(data[i], data[j], prior)
+        if m is not None:
+            edges[(i, j)] = m
+
+    def edge_T(i, j):                                      # T_i_j from either stored direction
+        return edges[(i, j)].T if (i, j) in edges else _invert(edges[(j, i)].T)
+
+    # Maximum spanning tree by confidence from the anchor (Prim).
+    placed = {anchor: (0.0, 0.0, 0.0)}
+    tree_edges = []
+    while True:
+        best = None
+        for (i, j), m in edges.items():
+            for u, v in ((i, j), (j, i)):
+                if u in placed and v not in placed and (best is None or m.confidence > best[0]):
+                    best = (m.confidence, u, v)
+        if best is None:
+            break
+        _, u, v = best
+        placed[v] = _compose(placed[u], edge_T(u, v))
+        tree_edges.append((u, v))
+
+    if len(placed) > 1:
+        placed = _pose_graph(placed, anchor, [e for e in edges if e[0] in placed and e[1] in placed],
+                             edge_T)
+        placed = _joint_icp(placed, anchor, data)
+    return {i: (float(t[0]), float(t[1]), float(_wrap(t[2]))) for i, t in placed.items()}
+
+
+def _pose_graph(placed, anchor, edge_list, edge_T):
+    """Least squares over all accepted pairs (not only the tree), anchor fixed; spreads cycle error."""
+    if len(edge_list) < len(placed):                       # a tree: chaining is already exact
+        return placed
+    free = [i for i in placed if i != anchor]
+    x0 = np.array([v for i in free for v in placed[i]])
+
+    def pose(x, i):
+        return placed[anchor] if i == anchor else tuple(x[3 * free.index(i): 3 * free.index(i) + 3])
+
+    def residuals(x):
+        r = []
+        for i, j in edge_list:
+            e = _compose(_invert(edge_T(i, j)), _compose(_invert(pose(x, i)), pose(x, j)))
+            r += [e[0], e[1], e[2] * 2.0]                 # 0.5 rad weighs as 1 m: ~a wall's lever
+        return r
+
+    sol = least_squares(residuals, x0)
+    return {i: (placed[i] if i == anchor else tuple(sol.x[3 * free.index(i): 3 * free.index(i) + 3]))
+            for i in placed}
+
+
+def _joint_icp(placed, anchor, data):
+    """Align each placed map against the others' occupied cells in the common frame, a bounded nudge."""
+    out = dict(placed)
+    for i in placed:
+        if i == anchor:
+            continue
+        others = [_apply(out[j], data[j].occ) for j in placed if j != i and len(data[j].occ)]
+        if not others:
+            continue
+        dst = np.concatenate(others)
+        res = data[i].meta.resolution
+        T = _icp(out[i], data[i].occ, cKDTree(dst), dst, res, iters=15)
+        if _close(T, out[i], MAX_REFINE_T_M, MAX_REFINE_TH_RAD):
+            out[i] = T
+    return out
