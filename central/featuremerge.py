@@ -54,6 +54,8 @@ SAME_TH_RAD = math.radians(5.0)
 MAX_REFINE_T_M = 0.25
 MAX_REFINE_TH_RAD = math.radians(3.0)
 ICP_MAX_POINTS = 4000
+ORB_FEATURES = 3000
+ORB_PATCH = 31
 
 
 @dataclass(frozen=True)
@@ -132,8 +134,9 @@ _DETECTOR = None
 def _detector():
     global _DETECTOR
     if _DETECTOR is None:
-        # A low threshold: SLAM maps are mostly blank, so the default leaves too few keypoints.
-        _DETECTOR = cv2.AKAZE_create(threshold=1e-4)
+        # (AKAZE, map_merge's default, is not in OpenCV 5's main modules; ORB is.)
+        _DETECTOR = cv2.ORB_create(nfeatures=ORB_FEATURES, scaleFactor=1.2, nlevels=4,
+                                   edgeThreshold=ORB_PATCH, patchSize=ORB_PATCH, fastThreshold=10)
     return _DETECTOR
 
 
@@ -144,9 +147,13 @@ class _MapData:
         grid = np.asarray(grid)
         self.grid, self.meta = grid, meta
         wg, wm = _resample(grid, meta, work_res)
-        kps, desc = _detector().detectAndCompute(_render(wg), None)
+        # Padded so that walls at the map's edge still get keypoints (ORB skips a border of a patch).
+        img = cv2.copyMakeBorder(_render(wg), ORB_PATCH, ORB_PATCH, ORB_PATCH, ORB_PATCH,
+                                 cv2.BORDER_CONSTANT, value=255)
+        kps, desc = _detector().detectAndCompute(img, None)
         if kps:
-            uv = np.array([k.pt for k in kps], np.float64)     # (col, row) with cell centres at integers
+            # (col, row) of the work grid, cell centres at integers
+            uv = np.array([k.pt for k in kps], np.float64) - ORB_PATCH
             self.kp = np.column_stack((wm.origin_x + (uv[:, 0] + 0.5) * wm.resolution,
                                        wm.origin_y + (uv[:, 1] + 0.5) * wm.resolution))
             self.desc = desc
