@@ -66,7 +66,7 @@ class Robot:
     MAP_PERIOD_S = 2.0
     TEAMMATE_MASK_M = 0.45  # lidar hits this close to a teammate's beaconed position are the teammate
     TEAMMATE_FRESH_S = 1.5
-    STRANDED_S = 15.0  # idle this long without a route to central: drive back toward the start
+    STRANDED_S = 45.0  # idle this long without a route to central (the relay chain never formed): drive back
     MAP_AFTER_S = 1.0  # teammates' beacons (to mask them from the map) are in by then
     YIELD_WAIT_S = 4.0  # after yielding, the way must stay clear this long before going back
 

@@ -43,8 +43,9 @@ MIN_CONFIDENCE = 0.3
 MIN_INLIERS = 5
 # Verification, distances in cells of the coarser map.
 AGREE_TOL_CELLS = 2.0
-MIN_AGREEMENT = 0.6           # fraction of occupied cells in the overlap matched by the other map
-MAX_CONFLICT = 0.08           # fraction of them lying in the other map's free space, away from walls
+MIN_AGREEMENT = 0.8           # fraction of occupied cells in the overlap matched by the other map
+MAX_CONFLICT = 0.05           # fraction of them lying in the other map's free space, away from walls
+MAX_CONFLICT_BLOB_M = 0.4    # a wall's worth of conflict in one place (noise scatters, a wrong merge doesn't)
 MIN_OVERLAP_M2 = 4.0
 MIN_OVERLAP_OCC = 60          # occupied cells in the overlap (both maps)
 # Two hypotheses closer than this are the same one.
@@ -53,9 +54,11 @@ SAME_TH_RAD = math.radians(5.0)
 # Final joint refinement may only nudge a verified placement.
 MAX_REFINE_T_M = 0.25
 MAX_REFINE_TH_RAD = math.radians(3.0)
-ICP_MAX_POINTS = 4000
+ICP_MAX_POINTS = 1500         # per hypothesis; the final joint refinement uses more
+ICP_FINAL_POINTS = 6000
 ORB_FEATURES = 3000
 ORB_PATCH = 31
+ORB_LEVELS = 4
 
 
 @dataclass(frozen=True)
@@ -124,8 +127,20 @@ def _render(grid):
     """8-bit image for the detector: occupied dark on light. Unknown is rendered as free, because the
     unknown edge of a robot map is where it stopped looking (lidar range, crop), not structure."""
     img = np.full(grid.shape, 255, np.uint8)
+    if UNKNOWN_GREY is not None:
+        img[grid == UNKNOWN] = UNKNOWN_GREY
     img[(grid != FREE) & (grid != UNKNOWN)] = 0
-    return cv2.GaussianBlur(img, (3, 3), 0)
+    if DILATE:
+        img = cv2.erode(img, np.ones((DILATE, DILATE), np.uint8))
+    if BLUR:
+        img = cv2.GaussianBlur(img, (0, 0), BLUR)
+    return img
+
+
+DETECTOR = "orb"
+UNKNOWN_GREY = None
+DILATE = 0
+BLUR = 0.8
 
 
 _DETECTOR = None
@@ -135,7 +150,10 @@ def _detector():
     global _DETECTOR
     if _DETECTOR is None:
         # (AKAZE, map_merge's default, is not in OpenCV 5's main modules; ORB is.)
-        _DETECTOR = cv2.ORB_create(nfeatures=ORB_FEATURES, scaleFactor=1.2, nlevels=4,
+        if DETECTOR == "sift":
+            _DETECTOR = cv2.SIFT_create(nfeatures=ORB_FEATURES)
+            return _DETECTOR
+        _DETECTOR = cv2.ORB_create(nfeatures=ORB_FEATURES, scaleFactor=1.2, nlevels=ORB_LEVELS,
                                    edgeThreshold=ORB_PATCH, patchSize=ORB_PATCH, fastThreshold=10)
     return _DETECTOR
 
@@ -179,7 +197,8 @@ _MATCHER = cv2.BFMatcher(cv2.NORM_HAMMING)
 
 def _ratio_matches(d1, d2):
     out = {}
-    for pair in _MATCHER.knnMatch(d1, d2, k=2):
+    matcher = cv2.BFMatcher(cv2.NORM_L2) if DETECTOR == "sift" else _MATCHER
+    for pair in matcher.knnMatch(d1, d2, k=2):
         if len(pair) == 2 and pair[0].distance < RATIO * pair[1].distance:
             out[pair[0].queryIdx] = pair[0].trainIdx
     return out
@@ -212,25 +231,24 @@ def _kabsch(src, dst):
     return (md[0] - (c * ms[0] - s * ms[1]), md[1] - (s * ms[0] + c * ms[1]), th)
 
 
-def _icp(T, src, tree, dst, res, iters=20):
+def _icp(T, src, tree, dst, res, gates=(5.0, 3.0, 2.0, 1.5), iters=8, max_points=ICP_MAX_POINTS):
     """Point-to-point ICP of ``src`` (b's occupied cells, b's frame) onto ``dst`` (a's), trimmed by a
-    shrinking distance gate so that only the overlap pulls. Returns the refined T_a_b."""
+    shrinking distance gate (in cells) so that only the overlap pulls. Returns the refined T_a_b."""
     if tree is None or len(src) < 3:
         return T
-    if len(src) > ICP_MAX_POINTS:
-        src = src[:: int(math.ceil(len(src) / ICP_MAX_POINTS))]
-    for k in range(iters):
-        gate = res * max(1.5, 4.0 - 0.5 * k)
-        p = _apply(T, src)
-        d, idx = tree.query(p, distance_upper_bound=gate)
-        ok = np.isfinite(d)
-        if ok.sum() < 10:
-            break
-        T_new = _kabsch(src[ok], dst[idx[ok]])
-        step = _compose(T_new, _invert(T))
-        T = T_new
-        if math.hypot(step[0], step[1]) < 1e-4 and abs(step[2]) < 1e-5:
-            break
+    if len(src) > max_points:
+        src = src[:: int(math.ceil(len(src) / max_points))]
+    for gate in gates:
+        for _ in range(iters):
+            d, idx = tree.query(_apply(T, src), distance_upper_bound=gate * res)
+            ok = np.isfinite(d)
+            if ok.sum() < 10:
+                return T
+            T_new = _kabsch(src[ok], dst[idx[ok]])
+            step = _compose(T_new, _invert(T))
+            T = T_new
+            if math.hypot(step[0], step[1]) < 1e-3 * res and abs(step[2]) < 1e-5:
+                break
     return T
 
 
@@ -268,13 +286,16 @@ def _verify(a: _MapData, b: _MapData, T_a_b):
     if n_occ == 0:
         return 0.0, 1.0, overlap, 0
     matched = int((a_occ & (bdist <= tol)).sum() + (b_occ & (a.dist <= tol)).sum())
+    bad = (a_occ & (bcls == 1) & (bdist > tol)) | (b_occ & (a.cls == 1) & (a.dist > tol))
     conflict = int((a_occ & (bcls == 1) & (bdist > tol)).sum() + (b_occ & (a.cls == 1) & (a.dist > tol)).sum())
-    return matched / n_occ, conflict / n_occ, overlap, n_occ
+    n, _, stats, _ = cv2.connectedComponentsWithStats(bad.view(np.uint8), connectivity=8)
+    blob = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
+    return matched / n_occ, conflict / n_occ, overlap, n_occ, blob
 
 
-def _passes(a, b, agreement, conflict, overlap, n_occ):
+def _passes(a, b, agreement, conflict, overlap, n_occ, blob):
     res = a.meta.resolution
-    return (agreement >= MIN_AGREEMENT and conflict <= MAX_CONFLICT
+    return (agreement >= MIN_AGREEMENT and conflict <= MAX_CONFLICT and blob * res <= MAX_CONFLICT_BLOB_M
             and overlap * res * res >= MIN_OVERLAP_M2 and n_occ >= MIN_OVERLAP_OCC)
 
 
@@ -316,8 +337,8 @@ def _estimate(a: _MapData, b: _MapData, prior=None):
         T = _icp(T0, b.occ, a.tree, a.occ, res)
         if not _close(T, T0, 2 * SAME_T_M, 2 * SAME_TH_RAD):
             continue                                       # ICP ran away: the hypothesis was poor
-        agree, conflict, overlap, n_occ = _verify(a, b, T)
-        if not _passes(a, b, agree, conflict, overlap, n_occ):
+        agree, conflict, overlap, n_occ, blob = _verify(a, b, T)
+        if not _passes(a, b, agree, conflict, overlap, n_occ, blob):
             continue
         if k is None:
             # The prior has no RANSAC support of its own: count the matches it explains.
@@ -444,7 +465,8 @@ def _joint_icp(placed, anchor, data):
             continue
         dst = np.concatenate(others)
         res = data[i].meta.resolution
-        T = _icp(out[i], data[i].occ, cKDTree(dst), dst, res, iters=15)
+        T = _icp(out[i], data[i].occ, cKDTree(dst), dst, res, gates=(2.0, 1.5),
+                 max_points=ICP_FINAL_POINTS)
         if _close(T, out[i], MAX_REFINE_T_M, MAX_REFINE_TH_RAD):
             out[i] = T
     return out

@@ -30,6 +30,7 @@ class Station:
     SETTLE_TIMEOUT_S = 15.0
     BLACKLIST_M = 0.6  # frontier points this close to a goal failed twice are dropped
     BLACKLIST_TRIES = 2
+    GATHER_S = 90.0  # before an iteration, wait this long for robots that are out of reach to regroup
     UNREACHABLE_S = 60.0  # a robot without a route this long is not waited for (it may be dead)
 
     def __init__(self, mission: MissionConfig, out_dir=None):
@@ -47,6 +48,7 @@ class Station:
         self.map_hops: dict[int, int] = {}
         self.last_order: list[int] = []
         self.reachable_at: dict[int, float] = {}
+        self.all_start_streak = 0
         self.tried: list[tuple[float, float]] = []  # frontier goals robots failed to reach
         placement = encode(Placement({r: tuple(p) for r, p in mission.start_poses.items()}))
         for r in sorted(mission.robots):
@@ -114,6 +116,9 @@ class Station:
                     log.warning("iteration %d timed out waiting for robots %s", self.iteration,
                                 [r for r in self.last_order if r not in self.completions])
                 self.state, self.state_t = "settle", t
+        elif self.state == "gather":
+            if all(self.router.next_hop(r, t) is not None for r in robots) or t - self.state_t > self.GATHER_S:
+                self._start_iteration(t, out)
         elif self.state == "settle":
             # the map each robot sent with its completion must be in before the next frontiers
             settled = all(self.maps.get(r, (None, None, -1))[2] >= c.map_version for r, c in self.completions.items())
@@ -175,8 +180,14 @@ class Station:
         out.publish.append((keys.EVAL_ITERATION, encode(EvalIteration(self.iteration, t, -1, kinds))))
         log.info("iteration %d done at sim %.1f s: %s", self.iteration, t, kinds)
         if self.last_order and all(kinds.get(r) == "start" for r in self.last_order):
-            return self._end(t, out, "every robot defaulted to its start")
-        self._start_iteration(t, out)
+            # Algorithm 7's last case for the whole team ends the run; with robots missing from the
+            # hierarchy (out of reach) it only ends after it has happened three times in a row
+            self.all_start_streak += 1
+            if set(self.last_order) == set(self.m.robots) or self.all_start_streak >= 3:
+                return self._end(t, out, "every robot defaulted to its start")
+        else:
+            self.all_start_streak = 0
+        self.state, self.state_t = "gather", t
 
     def _end(self, t: float, out: TickOutput, reason: str) -> None:
         self.ended = reason

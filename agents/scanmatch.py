@@ -1,0 +1,435 @@
+"""Scan-to-map matching: correlative search on a max-pooled likelihood pyramid, then Gauss-Newton.
+
+Method (docs/slam.md):
+
+1. ``likelihood_field``: ``exp(-d^2 / 2 sigma^2)`` of the distance ``d`` to the nearest occupied cell
+   (the likelihood-field sensor model), on the map's own cells.
+2. ``build_pyramid``: level ``l`` holds, at each cell, the max of level 0 over the ``2^l x 2^l`` block
+   whose lower-left cell it is, so a level-``l`` score bounds the score of every finer translation in
+   that block (Olson 2009, "Real-time correlative scan matching").
+3. ``match``: every rotation in the window is scored at the coarsest level over all block translations;
+   the best candidates are split level by level down to single cells (coarse-to-fine search, beam of
+   the best ``beam`` candidates per level), then the pose is refined by Gauss-Newton on the bilinearly
+   interpolated field (Kohlbrecher et al. 2011, Hector SLAM).
+4. A quality gate rejects the match (``accepted=False`` with a ``reason``) when there are too few
+   points, when the score is low, or when the geometry is degenerate (a corridor: the scan's surface
+   normals leave one direction unconstrained). For the degenerate case ``constrained_pose`` holds the
+   prior corrected only along the well-constrained directions.
+
+All functions are pure; grids follow docs/design.md (``field[row, col]``, row = y, cell (0, 0) lower-left).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from protocol.grid import OCCUPIED, GridMeta
+
+__all__ = [
+    "MatchParams",
+    "MatchResult",
+    "likelihood_field",
+    "build_pyramid",
+    "scan_points",
+    "scan_normals",
+    "match",
+]
+
+
+@dataclass(frozen=True)
+class MatchParams:
+    """Tuning of ``match``; the defaults are the ones docs/slam.md reports figures for."""
+
+    n_levels: int = 3  # pyramid levels used by the search: blocks of 1, 2, 4 cells
+    beam: int = 24  # candidates kept per level of the coarse-to-fine search
+    coarse_points: int = 120  # points used by the correlative search (GN uses all)
+    gn_iters: int = 10
+    min_points: int = 40  # gate: fewer valid points than this -> "few_points"
+    min_score: float = 0.35  # gate: mean field value at the refined pose below this -> "low_score"
+    inlier_field: float = 0.3  # a point is an inlier when the field at it is at least this
+    degen_ratio: float = 0.12  # gate: smallest / largest eigenvalue of the normal matrix below this
+    min_constraint: float = 6.0  # gate: smallest eigenvalue (in "points fully constraining") below this
+    range_sigma: float = 0.02  # m, per-point residual std for the reported covariance
+
+
+@dataclass
+class MatchResult:
+    """Outcome of ``match``.
+
+    pose: refined full 3-DOF pose (x, y, theta). score: mean likelihood-field value (0..1) of the
+    scan points at ``pose``. hessian: Gauss-Newton normal matrix of the point-to-line residuals at
+    ``pose`` (3x3, order x, y, theta). covariance: ``range_sigma^2 * inverse(hessian)``, inf where
+    singular. n_points: valid scan points. accepted / reason: the gate ("ok", "few_points", "no_map",
+    "low_score", "degenerate"). constrained_pose: the prior moved only along well-constrained
+    directions (equal to ``pose`` when accepted, to the prior for the other rejections).
+    """
+
+    pose: tuple
+    score: float
+    hessian: np.ndarray
+    covariance: np.ndarray
+    n_points: int
+    accepted: bool
+    reason: str
+    constrained_pose: tuple
+    prior: tuple = (0.0, 0.0, 0.0)
+    inliers: int = 0
+    eig_ratio: float = 0.0
+    free_dirs: np.ndarray = field(default_factory=lambda: np.zeros((3, 0)))
+
+
+# ------------------------------------------------------------------ fields
+
+def likelihood_field(grid: np.ndarray, resolution: float, sigma_m: float = 0.05,
+                     occ_threshold: float = 0.6) -> np.ndarray:
+    """Likelihood field ``exp(-d^2 / (2 sigma^2))`` (float32) of a log-odds or ternary grid.
+
+    ``d`` is the Euclidean distance (m) from each cell centre to the nearest occupied cell centre;
+    occupied means ``== 100`` for an int8 ternary grid and ``>= occ_threshold`` for a float log-odds
+    grid. With no occupied cell the field is all zero.
+    """
+    grid = np.asarray(grid)
+    occ = grid == OCCUPIED if grid.dtype == np.int8 else grid >= occ_threshold
+    if not occ.any():
+        return np.zeros(grid.shape, dtype=np.float32)
+    # cv2 measures the distance of non-zero pixels to the nearest zero one: occupied cells are zeros.
+    d = cv2.distanceTransform((~occ).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    d *= float(resolution)
+    out = np.exp(d * d * (-0.5 / (sigma_m * sigma_m)))
+    return out.astype(np.float32, copy=False)
+
+
+# Outward normal of the four face classes, in the order of the first axis of ``directional_fields``.
+_FACE_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+
+
+def directional_fields(grid: np.ndarray, resolution: float, sigma_m: float = 0.05, occ_threshold: float = 0.6,
+                       free_threshold: float = -0.35, reach: int = 2) -> np.ndarray:
+    """Four side-aware likelihood fields (4, H, W), one per quadrant of beam direction.
+
+    A thin wall seen so far from one side must not attract the points of its other side (they lie a
+    wall's thickness away, and would pull the pose through the wall when a robot passes a doorway). An
+    occupied cell is a face with outward normal +x, -x, +y or -y when a free cell lies within ``reach``
+    cells on that side. Quadrant q of beam direction (sign x, sign y) = (+,+), (-,+), (-,-), (+,-) only
+    sees faces a beam of that direction can hit from free space: normal -x or -y for (+,+), and so on.
+    """
+    grid = np.asarray(grid)
+    if grid.dtype == np.int8:
+        occ, free = grid == OCCUPIED, grid == 0
+    else:
+        occ, free = grid >= occ_threshold, grid <= free_threshold
+    near = []
+    for ax, sgn in ((1, 1), (1, -1), (0, 1), (0, -1)):  # +x, -x, +y, -y (axis 1 = cols = x)
+        m = np.zeros_like(free)
+        for k in range(1, reach + 1):
+            sh = np.roll(free, -sgn * k, axis=ax)  # sh[r, c] = free at k cells towards the face normal
+            if sgn > 0:
+                (sh[:, -k:] if ax == 1 else sh[-k:, :])[...] = False
+            else:
+                (sh[:, :k] if ax == 1 else sh[:k, :])[...] = False
+            m |= sh
+        near.append(occ & m)
+    px, mx, py, my = near
+    # Quadrant q: the faces whose normal points against the beam (beam (+,+) hits faces facing -x or -y).
+    faces = [mx | my, px | my, px | py, mx | py]
+    out = np.empty((4,) + grid.shape, dtype=np.float32)
+    for q, f in enumerate(faces):
+        out[q] = likelihood_field(f.astype(np.int8) * OCCUPIED, resolution, sigma_m)
+    return out
+
+
+def beam_quadrant(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    """Quadrant index (0..3) of world beam directions, as used by ``directional_fields``."""
+    q = np.where(dx >= 0, np.where(dy >= 0, 0, 3), np.where(dy >= 0, 1, 2))
+    return q.astype(np.int64)
+
+
+def build_pyramid(field0: np.ndarray, n_levels: int = 3) -> list[np.ndarray]:
+    """Max-pooled pyramid at full resolution: ``levels[l][..., r, c] = max field0[..., r:r+2^l, c:c+2^l]``.
+
+    The block is anchored at its lower-left cell so that a score at block offset (tx, ty) bounds the
+    scores of the offsets (tx..tx+2^l-1, ty..ty+2^l-1) (Olson 2009). Cells past the top/right edge count
+    as zero.
+    """
+    levels = [np.ascontiguousarray(field0, dtype=np.float32)]
+    for lv in range(1, n_levels):
+        h = 1 << (lv - 1)
+        p = levels[-1]
+        q = p.copy()
+        # Max of the four half-size blocks at (0,0), (0,h), (h,0), (h,h): doubles the block side.
+        np.maximum(q[..., :, :-h], p[..., :, h:], out=q[..., :, :-h])
+        r = q.copy()
+        np.maximum(r[..., :-h, :], q[..., h:, :], out=r[..., :-h, :])
+        levels.append(r)
+    return levels
+
+
+# ------------------------------------------------------------------ scans
+
+def scan_points(ranges, angle_increment: float | None = None, range_min: float = 0.12,
+                range_max: float = 3.5):
+    """Robot-frame end points (N, 2) of the finite beams within [range_min, range_max], and their beam
+    indices. NaN (masked) and inf (no return) beams are dropped."""
+    r = np.asarray(ranges, dtype=np.float64).ravel()
+    if angle_increment is None:
+        angle_increment = 2.0 * math.pi / max(1, r.size)
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(r) & (r >= range_min) & (r <= range_max)
+    idx = np.flatnonzero(ok)
+    a = idx * float(angle_increment)
+    rr = r[idx]
+    return np.column_stack([rr * np.cos(a), rr * np.sin(a)]), idx
+
+
+def scan_normals(points: np.ndarray, k: int = 3, max_gap: float = 0.25, line_ratio: float = 0.15):
+    """Unit surface normals (N, 2) of ordered scan points by PCA over the 2k+1 neighbours in scan
+    order; NaN where fewer than 3 neighbours lie within ``max_gap`` or the patch is not line-like
+    (corners, clutter): their eigenvalue ratio exceeds ``line_ratio``."""
+    n = len(points)
+    out = np.full((n, 2), np.nan)
+    if n < 3:
+        return out
+    offs = np.arange(-k, k + 1)
+    nb = points[(np.arange(n)[:, None] + offs[None, :]) % n]  # (N, 2k+1, 2), wraps round the scan
+    d = nb - points[:, None, :]
+    w = (np.einsum("nki,nki->nk", d, d) <= max_gap * max_gap).astype(np.float64)
+    cnt = w.sum(axis=1)
+    mean = (nb * w[..., None]).sum(axis=1) / cnt[:, None]
+    c = (nb - mean[:, None, :]) * w[..., None]
+    sxx = (c[..., 0] ** 2).sum(axis=1)
+    syy = (c[..., 1] ** 2).sum(axis=1)
+    sxy = (c[..., 0] * c[..., 1]).sum(axis=1)
+    # Closed-form 2x2 eigen decomposition: phi is the direction of the line, the normal is its perpendicular.
+    phi = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    tr = sxx + syy
+    disc = np.sqrt((sxx - syy) ** 2 + 4.0 * sxy * sxy)
+    lmin, lmax = 0.5 * (tr - disc), 0.5 * (tr + disc)
+    good = (cnt >= 3) & (lmax > 0) & (lmin <= line_ratio * lmax)
+    out[good, 0] = -np.sin(phi[good])
+    out[good, 1] = np.cos(phi[good])
+    return out
+
+
+# ------------------------------------------------------------------ matching
+
+def _bilinear(f: np.ndarray, u: np.ndarray, v: np.ndarray, layer: np.ndarray):
+    """Field value and gradient (per cell) at continuous cell-centre coordinates (u = col, v = row) of
+    the (L, H, W) stack ``f``, point i reading layer ``layer[i]``. Outside the array the field is zero."""
+    _, h, w = f.shape
+    flat = f.ravel()
+    u0 = np.floor(u).astype(np.int64)
+    v0 = np.floor(v).astype(np.int64)
+    inside = (u0 >= 0) & (v0 >= 0) & (u0 < w - 1) & (v0 < h - 1)
+    u0c = np.where(inside, u0, 0)
+    v0c = np.where(inside, v0, 0)
+    a = u - u0c
+    b = v - v0c
+    i = layer * (h * w) + v0c * w + u0c
+    f00 = flat[i]
+    f01 = flat[i + 1]
+    f10 = flat[i + w]
+    f11 = flat[i + w + 1]
+    val = (f00 * (1 - a) + f01 * a) * (1 - b) + (f10 * (1 - a) + f11 * a) * b
+    du = (f01 - f00) * (1 - b) + (f11 - f10) * b
+    dv = (f10 - f00) * (1 - a) + (f11 - f01) * a
+    z = ~inside
+    val[z] = 0.0
+    du[z] = 0.0
+    dv[z] = 0.0
+    return val, du, dv
+
+
+def _gauss_newton(f, meta: GridMeta, pts, layer, pose, iters: int, basis: np.ndarray | None = None):
+    """Hector-style Gauss-Newton: minimise sum (1 - F(T(pose) p))^2 on the bilinear field F.
+
+    ``basis`` (3 x k) restricts the update to its column span (used for the constrained pose).
+    Returns the pose and the field values at it.
+    """
+    inv = 1.0 / meta.resolution
+    x, y, th = (float(v) for v in pose)
+    px, py = pts[:, 0], pts[:, 1]
+    for _ in range(iters):
+        c, s = math.cos(th), math.sin(th)
+        rx = c * px - s * py
+        ry = s * px + c * py
+        # Cell-centre coordinates: the value stored at [r, c] belongs to the centre (c + 0.5, r + 0.5).
+        val, du, dv = _bilinear(f, (x + rx - meta.origin_x) * inv - 0.5, (y + ry - meta.origin_y) * inv - 0.5,
+                                layer)
+        gx, gy = du * inv, dv * inv
+        J = np.column_stack([gx, gy, -gx * ry + gy * rx])
+        r = 1.0 - val
+        if basis is not None:
+            J = J @ basis
+        H = J.T @ J
+        g = J.T @ r
+        # Small Levenberg damping keeps the step finite where a direction has no gradient at all.
+        H[np.diag_indices_from(H)] += 1e-6 + 1e-3 * np.trace(H) / len(H)
+        step = np.linalg.solve(H, g)
+        if basis is not None:
+            step = basis @ step
+        # A step beyond one cell or ~3 deg means the linearisation is off; clip it, GN will iterate.
+        sx, sy, st = step
+        n = math.hypot(sx, sy)
+        if n > meta.resolution:
+            sx, sy = sx * meta.resolution / n, sy * meta.resolution / n
+        st = max(-0.05, min(0.05, st))
+        x, y, th = x + sx, y + sy, th + st
+        if n < 1e-4 and abs(st) < 1e-4:
+            break
+    c, s = math.cos(th), math.sin(th)
+    val, _, _ = _bilinear(f, (x + c * px - s * py - meta.origin_x) * inv - 0.5,
+                          (y + s * px + c * py - meta.origin_y) * inv - 0.5, layer)
+    return (x, y, th), val
+
+
+def _wrap(a: float) -> float:
+    a = math.fmod(a + math.pi, 2.0 * math.pi)
+    if a <= 0.0:
+        a += 2.0 * math.pi
+    return a - math.pi
+
+
+def _correlative(levels, meta: GridMeta, pts, layer, prior, search_xy, search_th, p: MatchParams):
+    """Coarse-to-fine correlative search; returns (x, y, theta) of the best cell-level candidate."""
+    res = meta.resolution
+    _, h, w = levels[0].shape
+    top = min(p.n_levels, len(levels)) - 1
+    # Rotation step: a point at the scan's far range moves about one cell per step (Olson 2009).
+    far = float(np.quantile(np.hypot(pts[:, 0], pts[:, 1]), 0.9))
+    dth = min(math.radians(2.0), res / max(far, res))
+    nth = int(math.ceil(search_th / dth))
+    thetas = prior[2] + np.arange(-nth, nth + 1) * dth
+    c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
+    wx = prior[0] + c * pts[None, :, 0] - s * pts[None, :, 1]
+    wy = prior[1] + s * pts[None, :, 0] + c * pts[None, :, 1]
+    ix = np.floor((wx - meta.origin_x) / res).astype(np.int64)  # (R, N) cell of each rotated point
+    iy = np.floor((wy - meta.origin_y) / res).astype(np.int64)
+    wcell = int(math.ceil(search_xy / res))
+    # Points that could leave the array at some candidate are dropped once here, so the inner loop is a
+    # plain flat gather with no bounds tests.
+    ok = ((ix.min(axis=0) - wcell >= 0) & (ix.max(axis=0) + wcell < w)
+          & (iy.min(axis=0) - wcell >= 0) & (iy.max(axis=0) + wcell < h))
+    if not ok.any():
+        return prior, 0.0
+    base = layer[ok] * (h * w) + iy[:, ok] * w + ix[:, ok]  # (R, N') flat index per rotation
+    flat = [lv.ravel() for lv in levels]
+    n_all = float(len(pts))  # points off the array score zero, as if unmapped
+
+    step = 1 << top
+    t0 = np.arange(-wcell, wcell + 1, step)
+    tx, ty = np.meshgrid(t0, t0, indexing="ij")
+    cand_r = np.repeat(np.arange(len(thetas)), tx.size)
+    cand_x = np.tile(tx.ravel(), len(thetas))
+    cand_y = np.tile(ty.ravel(), len(thetas))
+
+    for level in range(top, -1, -1):
+        idx = base[cand_r] + (cand_y * w + cand_x)[:, None]
+        sc = flat[level][idx].sum(axis=1) / n_all
+        if level == 0:
+            break
+        if sc.size > p.beam:
+            keep = np.argpartition(-sc, p.beam - 1)[: p.beam]
+        else:
+            keep = np.arange(sc.size)
+        half = 1 << (level - 1)
+        # Each kept block splits into its four half-size children (lower-left anchored).
+        kr, kx, ky = cand_r[keep], cand_x[keep], cand_y[keep]
+        cand_r = np.repeat(kr, 4)
+        cand_x = (kx[:, None] + np.array([0, half, 0, half])[None, :]).ravel()
+        cand_y = (ky[:, None] + np.array([0, 0, half, half])[None, :]).ravel()
+        inwin = (np.abs(cand_x) <= wcell) & (np.abs(cand_y) <= wcell)
+        cand_r, cand_x, cand_y = cand_r[inwin], cand_x[inwin], cand_y[inwin]
+    b = int(np.argmax(sc))
+    return (prior[0] + cand_x[b] * res, prior[1] + cand_y[b] * res, float(thetas[cand_r[b]])), float(sc[b])
+
+
+def _normal_matrix(pts, normals, pose, inlier_mask):
+    """Point-to-line Gauss-Newton matrix sum J^T J with J = [n, (R p) x n] over inliers with a normal."""
+    ok = inlier_mask & np.isfinite(normals[:, 0])
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    px, py = pts[ok, 0], pts[ok, 1]
+    nx = c * normals[ok, 0] - s * normals[ok, 1]
+    ny = s * normals[ok, 0] + c * normals[ok, 1]
+    rx, ry = c * px - s * py, s * px + c * py
+    J = np.column_stack([nx, ny, rx * ny - ry * nx])
+    return J.T @ J, J, int(ok.sum())
+
+
+def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, search_xy: float = 0.35,
+          search_th: float = math.radians(12.0), params: MatchParams | None = None,
+          normals: np.ndarray | None = None) -> MatchResult:
+    """Match robot-frame scan points against the map's likelihood pyramid, starting from ``prior_pose``.
+
+    Correlative coarse-to-fine search over +-search_xy (m) and +-search_th (rad) on the max-pooled
+    levels (Olson 2009), then Gauss-Newton on the bilinear level-0 field (Hector). ``meta`` is the
+    GridMeta of the pyramid arrays. ``normals`` are the points' robot-frame normals (``scan_normals``,
+    computed here when omitted; they need the points in scan order). The gate is described in the
+    module doc; a rejected match still reports its pose, but the caller should keep the prior.
+    """
+    p = params or MatchParams()
+    prior = tuple(float(v) for v in prior_pose)
+    pts = np.asarray(scan_points_robot_frame, dtype=np.float64).reshape(-1, 2)
+    n = len(pts)
+    nan3 = np.full((3, 3), np.inf)
+    if n < p.min_points:
+        return MatchResult(prior, 0.0, np.zeros((3, 3)), nan3, n, False, "few_points", prior, prior)
+    levels = [lv if lv.ndim == 3 else lv[None] for lv in field_pyramid]
+    if not float(levels[-1].max(initial=0.0)) > 0.0:
+        return MatchResult(prior, 0.0, np.zeros((3, 3)), nan3, n, False, "no_map", prior, prior)
+    if normals is None:
+        normals = scan_normals(pts)
+
+    # The search only needs a spread-out subset; every point goes into Gauss-Newton.
+    if len(levels[0]) == 4:
+        # Side-aware fields: each point reads the layer of its world beam direction at the prior heading
+        # (a +-12 deg rotation keeps the face it hits in the neighbouring quadrant's layer too).
+        c, s = math.cos(prior[2]), math.sin(prior[2])
+        layer = beam_quadrant(c * pts[:, 0] - s * pts[:, 1], s * pts[:, 0] + c * pts[:, 1])
+    else:
+        layer = np.zeros(n, dtype=np.int64)
+    sel = np.arange(n) if n <= p.coarse_points else np.linspace(0, n - 1, p.coarse_points).astype(np.int64)
+    start, _ = _correlative(levels, meta, pts[sel], layer[sel], prior, search_xy, search_th, p)
+    pose, val = _gauss_newton(levels[0], meta, pts, layer, start, p.gn_iters)
+    pose = (pose[0], pose[1], _wrap(pose[2]))
+    score = float(val.mean())
+    inl = val >= p.inlier_field
+    H, _, n_in = _normal_matrix(pts, normals, pose, inl)
+    with np.errstate(all="ignore"):
+        try:
+            cov = p.range_sigma ** 2 * np.linalg.inv(H)
+        except np.linalg.LinAlgError:
+            cov = nan3
+
+    # Degeneracy on a unit-free matrix: the rotation column is scaled by the points' rms range, so all
+    # three entries are "metres of point displacement".
+    L = max(float(np.sqrt(np.mean(np.sum(pts * pts, axis=1)))), 0.1)
+    S = np.diag([1.0, 1.0, 1.0 / L])
+    Hs = S @ H @ S
+    ev, evec = np.linalg.eigh(Hs)
+    lmax = max(float(ev[-1]), 1e-12)
+    ratio = float(ev[0]) / lmax
+    strong = (ev >= p.degen_ratio * lmax) & (ev >= p.min_constraint)
+    res = MatchResult(pose, score, H, cov, n, True, "ok", pose, prior, n_in, ratio)
+    if score < p.min_score:
+        res.accepted, res.reason, res.constrained_pose = False, "low_score", prior
+        return res
+    if not strong.all():
+        res.accepted, res.reason = False, "degenerate"
+        res.free_dirs = S @ evec[:, ~strong]
+        if strong.any():
+            # Keep the correction only along the constrained directions: project the full result onto
+            # them, then let Gauss-Newton settle within that subspace.
+            B = S @ evec[:, strong]
+            Bn = B / np.linalg.norm(B, axis=0)
+            d = np.array(pose) - np.array(prior)
+            d[2] = _wrap(d[2])
+            P = B @ np.linalg.pinv(B)
+            start = tuple(np.array(prior) + P @ d)
+            cpose, _ = _gauss_newton(levels[0], meta, pts, layer, start, 4, basis=Bn)
+            res.constrained_pose = (cpose[0], cpose[1], _wrap(cpose[2]))
+        else:
+            res.constrained_pose = prior
+    return res

@@ -1,0 +1,218 @@
+"""Per-robot SLAM front end: odometry prediction, scan-to-map matching, gated correction, mapping.
+
+``PoseTracker`` owns the robot's pose estimate and writes the robot's ``LogOddsGrid``. Each scan:
+
+1. predict: the estimate moves by the odometry increment since the previous call;
+2. match: the scan is matched against a likelihood pyramid of the map around the prediction
+   (``agents.scanmatch.match``: Olson 2009 correlative search, Hector-style Gauss-Newton);
+3. gate: an accepted match replaces the prediction; a degenerate one (corridor) corrects only the
+   well-constrained directions; any other rejection keeps the prediction (odometry);
+4. map: the scan is inserted at the estimate at the first scan and then only after >= 0.1 m or 5 deg
+   of motion since the last insertion, so a standing robot does not re-weight its own noise.
+
+Only odometry and lidar go in: the tracker never sees a true pose. docs/slam.md has the design.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from agents import scanmatch
+from agents.mapping import LogOddsGrid
+from protocol.grid import GridMeta
+
+__all__ = ["PoseTracker", "compose", "relative"]
+
+
+def _wrap(a: float) -> float:
+    a = math.fmod(a + math.pi, 2.0 * math.pi)
+    if a <= 0.0:
+        a += 2.0 * math.pi
+    return a - math.pi
+
+
+def compose(a, b) -> tuple[float, float, float]:
+    """Pose a (+) b: b expressed in a's frame, returned in a's parent frame."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], _wrap(a[2] + b[2])
+
+
+def relative(a, b) -> tuple[float, float, float]:
+    """Pose of b in a's frame (compose(a, relative(a, b)) == b)."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    return c * dx + s * dy, -s * dx + c * dy, _wrap(b[2] - a[2])
+
+
+class PoseTracker:
+    """Scan-to-map pose tracking for one robot, writing into ``grid``.
+
+    ``update(odom_pose, ranges)`` returns the new estimate (x, y, theta) in the robot frame. NaN beams
+    (teammates masked by the robot) are ignored by both the matcher and the map. ``pose`` is the latest
+    estimate; ``stats`` counts matches by gate reason and times the parts (wall ms, for the bench only).
+    """
+
+    def __init__(
+        self,
+        grid: LogOddsGrid,
+        range_max: float = 3.5,
+        range_min: float = 0.12,
+        angle_increment: float | None = None,
+        search_xy: float = 0.35,
+        search_th: float = math.radians(12.0),
+        sigma_m: float = 0.05,
+        insert_dist: float = 0.1,
+        insert_angle: float = math.radians(5.0),
+        min_map_cells: int = 40,
+        use_partial: bool = True,
+        side_aware: bool = True,
+        max_skipped_inserts: int = 3,
+        params: scanmatch.MatchParams | None = None,
+    ) -> None:
+        self.grid = grid
+        self.range_max = float(range_max)
+        self.range_min = float(range_min)
+        self.angle_increment = angle_increment
+        self.search_xy = float(search_xy)
+        self.search_th = float(search_th)
+        self.sigma_m = float(sigma_m)
+        self.insert_dist = float(insert_dist)
+        self.insert_angle = float(insert_angle)
+        self.min_map_cells = int(min_map_cells)
+        self.use_partial = bool(use_partial)
+        self.side_aware = bool(side_aware)
+        self.max_skipped_inserts = int(max_skipped_inserts)
+        self.params = params or scanmatch.MatchParams()
+        self._pose: tuple[float, float, float] | None = None
+        self._last_odom = None
+        self._last_insert = None
+        self._skipped = 0
+        # Local field window: rebuilt after a map insertion or when the prediction leaves its middle.
+        self._recentre_m = 0.4
+        self._half_m = self.range_max + self.search_xy + self._recentre_m + 0.1
+        self._field = None  # (levels, meta, centre, occupied cells)
+        self.last_result: scanmatch.MatchResult | None = None
+        self._counts: dict[str, int] = {}
+        self._times: dict[str, list[float]] = {"match_ms": [], "field_ms": [], "insert_ms": [], "update_ms": []}
+        self.inserts = 0
+
+    # ------------------------------------------------------------------ state
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        return self._pose if self._pose is not None else (0.0, 0.0, 0.0)
+
+    @property
+    def stats(self) -> dict:
+        """Gate outcome counts (``accepted``, ``partial``, and one key per rejection reason), insertions,
+        and the mean and median of each timing in ms."""
+        out: dict = dict(self._counts)
+        out["inserts"] = self.inserts
+        for k, v in self._times.items():
+            if v:
+                out[k.replace("_ms", "_mean_ms")] = float(np.mean(v))
+                out[k.replace("_ms", "_median_ms")] = float(np.median(v))
+        return out
+
+    @property
+    def times(self) -> dict[str, list[float]]:
+        """Raw per-call timings in ms (match_ms only for calls that ran the matcher)."""
+        return self._times
+
+    def invalidate(self) -> None:
+        """Drop the cached field; call after changing ``grid`` from outside the tracker."""
+        self._field = None
+
+    # ------------------------------------------------------------------ update
+    def update(self, odom_pose, ranges) -> tuple[float, float, float]:
+        """Predict from the odometry increment, match the scan, apply the gate, maybe insert the scan."""
+        t_start = time.perf_counter()
+        odom = tuple(float(v) for v in odom_pose)
+        ranges = np.asarray(ranges, dtype=np.float64).ravel()
+        if self._pose is None:
+            # First scan: the map starts at the odometry pose (0, 0, 0 at the start).
+            self._pose = odom
+            self._last_odom = odom
+            self._insert(ranges)
+            self._count("init")
+            self._times["update_ms"].append((time.perf_counter() - t_start) * 1e3)
+            return self._pose
+        prior = compose(self._pose, relative(self._last_odom, odom))
+        self._last_odom = odom
+        pose = prior
+        low_score = False
+        pts, _ = scanmatch.scan_points(ranges, self._inc(ranges), self.range_min, self.range_max)
+        levels, meta, occ = self._field_for(prior)
+        if occ < self.min_map_cells:
+            self._count("no_map")
+        else:
+            t0 = time.perf_counter()
+            res = scanmatch.match(levels, meta, pts, prior, self.search_xy, self.search_th, self.params)
+            self._times["match_ms"].append((time.perf_counter() - t0) * 1e3)
+            self.last_result = res
+            if res.accepted:
+                pose = res.pose
+                self._count("accepted")
+            elif res.reason == "degenerate" and self.use_partial:
+                pose = res.constrained_pose
+                self._count("partial")
+            else:
+                self._count(res.reason)
+                low_score = res.reason == "low_score"
+        self._pose = (pose[0], pose[1], _wrap(pose[2]))
+        if self._moved_enough():
+            # A low score may mean the prediction is off (a slip beyond the window): inserting then would
+            # draw a displaced copy of the walls. After a few such scans the robot is most likely in new
+            # space the map does not cover yet, so it maps anyway rather than stay blind.
+            if low_score and self._skipped < self.max_skipped_inserts:
+                self._skipped += 1
+            else:
+                self._insert(ranges)
+        self._times["update_ms"].append((time.perf_counter() - t_start) * 1e3)
+        return self._pose
+
+    # ------------------------------------------------------------------ helpers
+    def _inc(self, ranges) -> float:
+        return self.angle_increment if self.angle_increment is not None else 2.0 * math.pi / max(1, ranges.size)
+
+    def _count(self, key: str) -> None:
+        self._counts[key] = self._counts.get(key, 0) + 1
+
+    def _moved_enough(self) -> bool:
+        d = relative(self._last_insert, self._pose)
+        return math.hypot(d[0], d[1]) >= self.insert_dist or abs(d[2]) >= self.insert_angle
+
+    def _insert(self, ranges) -> None:
+        t0 = time.perf_counter()
+        self.grid.update(self._pose, ranges, self._inc(ranges), range_max=self.range_max, range_min=self.range_min)
+        self._times["insert_ms"].append((time.perf_counter() - t0) * 1e3)
+        self._last_insert = self._pose
+        self._skipped = 0
+        self.inserts += 1
+        self._field = None
+
+    def _field_for(self, prior):
+        """Likelihood pyramid of the map window around ``prior`` (cached between insertions)."""
+        f = self._field
+        if f is not None and math.hypot(prior[0] - f[2][0], prior[1] - f[2][1]) <= self._recentre_m:
+            return f[0], f[1], f[3]
+        t0 = time.perf_counter()
+        g = self.grid
+        res = g.resolution
+        n = g.size
+        half = int(math.ceil(self._half_m / res))
+        r, c = g.cell_of(prior[0], prior[1])
+        r0, r1 = max(0, r - half), min(n, r + half + 1)
+        c0, c1 = max(0, c - half), min(n, c + half + 1)
+        lo = g.logodds[r0:r1, c0:c1]
+        occ = int(np.count_nonzero(lo >= g.occ_threshold))
+        if self.side_aware:
+            field0 = scanmatch.directional_fields(lo, res, self.sigma_m, g.occ_threshold, g.free_threshold)
+        else:
+            field0 = scanmatch.likelihood_field(lo, res, self.sigma_m, g.occ_threshold)
+        levels = scanmatch.build_pyramid(field0, self.params.n_levels)
+        meta = GridMeta(res, g.meta.origin_x + c0 * res, g.meta.origin_y + r0 * res)
+        self._field = (levels, meta, (prior[0], prior[1]), occ)
+        self._times["field_ms"].append((time.perf_counter() - t0) * 1e3)
+        return levels, meta, occ

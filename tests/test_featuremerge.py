@@ -1,0 +1,279 @@
+"""Map merging without known start poses: real maps cut into overlapping crops, each held in a robot frame
+rotated and shifted by a known start pose, must come back to within 0.10 m and 2 degrees; maps that do
+not overlap, or overlap only ambiguously, must not be merged."""
+import math
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from central.featuremerge import PairMatch, estimate_pair, estimate_transforms
+from central.merge import merge_known
+from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
+from protocol.mapio import load_map
+ROOT = Path(__file__).resolve().parents[1]
+MAPS = Path(os.environ.get("RELAYMAP_SHARED", ROOT.parent / "shared")) / "maps"
+TOL_M = 0.10
+TOL_DEG = 2.0
+
+
+def world(name):
+    path = ROOT / "scenarios" / f"{name}.yaml" if name.endswith("_map") else MAPS / f"{name}.yaml"
+    if not path.exists():
+        pytest.skip(f"map {path} missing")
+    return load_map(path)
+
+
+def compose(a, b):
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2])
+
+
+def invert(a):
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (-(c * a[0] + s * a[1]), s * a[0] - c * a[1], -a[2])
+
+
+def error(T, truth):
+    """(metres, degrees) between two transforms."""
+    d = math.atan2(math.sin(T[2] - truth[2]), math.cos(T[2] - truth[2]))
+    return math.hypot(T[0] - truth[0], T[1] - truth[1]), abs(math.degrees(d))
+
+
+def known_box(grid, meta):
+    rr, cc = np.nonzero(grid != UNKNOWN)
+    r = meta.resolution
+    return (meta.origin_x + cc.min() * r, meta.origin_y + rr.min() * r,
+            meta.origin_x + (cc.max() + 1) * r, meta.origin_y + (rr.max() + 1) * r)
+
+
+def frac_box(grid, meta, fx0, fy0, fx1, fy1):
+    """A box given as fractions of the world map's known extent."""
+    x0, y0, x1, y1 = known_box(grid, meta)
+    return (x0 + fx0 * (x1 - x0), y0 + fy0 * (y1 - y0), x0 + fx1 * (x1 - x0), y0 + fy1 * (y1 - y0))
+
+
+def robot_map(wgrid, wmeta, box, pose, res=None, origin=(0.0, 0.0)):
+    """The map a robot that started at world ``pose`` holds of the world box (x0, y0, x1, y1): a grid in
+    its own frame at ``res``, nearest-neighbour resampled, its lower-left corner moved by ``origin``
+    metres off the lattice."""
+    res = wmeta.resolution if res is None else res
+    x0, y0, x1, y1 = box
+    tx, ty, th = pose
+    c, s = math.cos(th), math.sin(th)
+    xs, ys = np.array([x0, x1, x0, x1]) - tx, np.array([y0, y0, y1, y1]) - ty
+    xr, yr = c * xs + s * ys, -s * xs + c * ys                     # box corners in the robot frame
+    ox = math.floor(xr.min() / res) * res - 2 * res + origin[0]
+    oy = math.floor(yr.min() / res) * res - 2 * res + origin[1]
+    w = int(math.ceil((xr.max() - ox) / res)) + 2
+    h = int(math.ceil((yr.max() - oy) / res)) + 2
+    cc, rr = np.meshgrid(np.arange(w), np.arange(h))
+    px, py = ox + (cc + 0.5) * res, oy + (rr + 0.5) * res
+    wx, wy = c * px - s * py + tx, s * px + c * py + ty             # cell centres in the world
+    wc = np.floor((wx - wmeta.origin_x) / wmeta.resolution).astype(int)
+    wr = np.floor((wy - wmeta.origin_y) / wmeta.resolution).astype(int)
+    inside = ((wx >= x0) & (wx < x1) & (wy >= y0) & (wy < y1)
+              & (wr >= 0) & (wr < wgrid.shape[0]) & (wc >= 0) & (wc < wgrid.shape[1]))
+    g = np.full((h, w), UNKNOWN, np.int8)
+    g[inside] = wgrid[wr[inside], wc[inside]]
+    return g, GridMeta(res, ox, oy)
+
+
+def check_pair(name, box_a, box_b, pose_a, pose_b, res_b=None, origin_b=(0.0, 0.0)):
+    wg, wm = world(name)
+    ga, ma = robot_map(wg, wm, frac_box(wg, wm, *box_a), pose_a, origin=(0.013, 0.031))
+    gb, mb = robot_map(wg, wm, frac_box(wg, wm, *box_b), pose_b, res_b, origin_b)
+    m = estimate_pair(ga, ma, gb, mb)
+    assert m is not None, f"{name}: no match"
+    assert isinstance(m, PairMatch)
+    e = error(m.T, compose(invert(pose_a), pose_b))
+    assert e[0] <= TOL_M and e[1] <= TOL_DEG, f"{name}: error {e[0]:.3f} m {e[1]:.2f} deg ({m})"
+    return m
+
+
+# ----------------------------------------------------------------------------------------- pairs
+
+@pytest.mark.parametrize("name", ["aws_small_house", "aws_bookstore", "nav2_depot", "house_map", "office_map"])
+def test_pair_split_left_right(name):
+    check_pair(name, (0, 0, 0.62, 1), (0.38, 0, 1, 1), (1.0, -2.0, 0.4), (-3.0, 1.5, 2.9))
+
+
+@pytest.mark.parametrize("name", ["aws_small_house", "aws_bookstore", "nav2_depot", "house_map", "office_map"])
+def test_pair_split_bottom_top(name):
+    check_pair(name, (0, 0, 1, 0.6), (0, 0.4, 1, 1), (-2.0, 0.5, -1.2), (4.0, 3.0, 1.7))
+
+
+def test_pair_different_resolution_and_origin():
+    # b at 0.1 m with its origin far off and off the lattice: metres must not pass for cells anywhere.
+    check_pair("aws_small_house", (0, 0, 0.65, 1), (0.35, 0, 1, 1), (0.5, 0.5, 0.0), (30.0, -20.0, -2.2),
+               res_b=0.1, origin_b=(57.33, -41.07))
+    check_pair("office_map", (0, 0, 0.62, 1), (0.38, 0, 1, 1), (2.0, 3.0, 1.0), (-5.0, 8.0, 0.3),
+               res_b=0.1, origin_b=(-12.34, 5.67))
+
+
+def test_pair_both_directions_agree():
+    wg, wm = world("aws_bookstore")
+    pa, pb = (1.0, 2.0, 0.3), (-2.0, 0.0, -1.9)
+    ga, ma = robot_map(wg, wm, frac_box(wg, wm, 0, 0, 0.6, 1), pa)
+    gb, mb = robot_map(wg, wm, frac_box(wg, wm, 0.4, 0, 1, 1), pb)
+    ab, ba = estimate_pair(ga, ma, gb, mb), estimate_pair(gb, mb, ga, ma)
+    assert ab is not None and ba is not None
+    e = error(compose(ab.T, ba.T), (0.0, 0.0, 0.0))
+    assert e[0] <= TOL_M and e[1] <= TOL_DEG
+
+
+# ------------------------------------------------------------------------------------- no merge
+
+def test_no_overlap_is_not_merged():
+    wg, wm = world("aws_small_house")
+    ga, ma = robot_map(wg, wm, frac_box(wg, wm, 0, 0, 0.45, 1), (0.0, 0.0, 0.0))
+    gb, mb = robot_map(wg, wm, frac_box(wg, wm, 0.55, 0, 1, 1), (2.0, 1.0, 1.0))
+    assert estimate_pair(ga, ma, gb, mb) is None
+    assert estimate_pair(gb, mb, ga, ma) is None
+    assert set(estimate_transforms({1: (ga, ma), 2: (gb, mb)})) == {1}
+
+
+def test_different_buildings_are_not_merged():
+    names = ["aws_small_house", "aws_bookstore", "nav2_depot", "house_map", "office_map"]
+    crops = []
+    for k, name in enumerate(names):
+        wg, wm = world(name)
+        crops.append(robot_map(wg, wm, frac_box(wg, wm, 0, 0, 0.7, 0.7), (0.3 * k, -0.2 * k, 0.7 * k)))
+    for i in range(len(crops)):
+        for j in range(i + 1, len(crops)):
+            assert estimate_pair(*crops[i], *crops[j]) is None, (names[i], names[j])
+
+
+def identical_rooms(n=3, room=80, wall=2):
+    """A row of ``n`` identical furnished rooms (``room`` cells square) over a shared corridor."""
+    h, w = room + 40, n * room + wall
+    g = np.full((h, w), FREE, np.int8)
+    g[0:wall, :] = g[-wall:, :] = OCCUPIED
+    g[:, 0:wall] = g[:, -wall:] = OCCUPIED
+    g[38:40, :] = OCCUPIED                                # corridor ceiling = rooms' floor
+    for k in range(n):
+        x = k * room
+        g[40:, x:x + wall] = OCCUPIED
+        g[38:40, x + 30:x + 48] = FREE                    # door
+        g[70:80, x + 15:x + 35] = OCCUPIED                # table
+        g[95:110, x + 55:x + 60] = OCCUPIED               # shelf
+        g[55:58, x + 50:x + 70] = OCCUPIED                # bench
+    return g, GridMeta(0.05, 0.0, 0.0)
+
+
+def test_identical_rooms_never_merge_wrongly():
+    wg, wm = identical_rooms()
+    poses = [(1.0, 2.0, 0.5), (3.0, 1.0, -2.0), (0.0, 0.0, 3.0), (2.0, 4.0, 1.2)]
+    for pa in poses:
+        for pb in poses:
+            # A sees rooms 1-2, B rooms 2-3, corridor ends cut off: a shift by one room fits as well.
+            ga, ma = robot_map(wg, wm, (1.0, 0.5, 8.1, 5.9), pa)
+            gb, mb = robot_map(wg, wm, (3.9, 0.5, 11.0, 5.9), pb)
+            m = estimate_pair(ga, ma, gb, mb)
+            if m is not None:
+                e = error(m.T, compose(invert(pa), pb))
+                assert e[0] <= TOL_M and e[1] <= TOL_DEG, f"wrong merge {m}"
+
+
+def test_symmetric_world_never_merges_wrongly():
+    # The TurtleBot3 sandbox is a hexagon with a 3x3 pillar grid: nearly symmetric under a half turn.
+    wg, wm = world("tb3_sandbox")
+    rng = np.random.default_rng(3)
+    for k in range(8):
+        pa = (rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-math.pi, math.pi))
+        pb = (rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-math.pi, math.pi))
+        split = (0, 0, 0.65, 1), (0.35, 0, 1, 1)
+        if k % 2:
+            split = (0, 0, 1, 0.65), (0, 0.35, 1, 1)
+        ga, ma = robot_map(wg, wm, frac_box(wg, wm, *split[0]), pa)
+        gb, mb = robot_map(wg, wm, frac_box(wg, wm, *split[1]), pb)
+        m = estimate_pair(ga, ma, gb, mb)
+        if m is not None:
+            e = error(m.T, compose(invert(pa), pb))
+            assert e[0] <= TOL_M and e[1] <= TOL_DEG, f"wrong merge {m}"
+
+
+# -------------------------------------------------------------------------------------- all maps
+
+def four_robots(name, poses, res=(None, None, 0.1, None)):
+    """Four overlapping quadrant crops of a world map, one per robot, robot 3 at 0.1 m."""
+    wg, wm = world(name)
+    boxes = [(0, 0, 0.6, 0.62), (0.4, 0, 1, 0.62), (0, 0.38, 0.6, 1), (0.4, 0.38, 1, 1)]
+    maps = {}
+    for rid, (box, pose, r) in enumerate(zip(boxes, poses, res), start=1):
+        maps[rid] = robot_map(wg, wm, frac_box(wg, wm, *box), pose, r, origin=(0.017 * rid, -0.029 * rid))
+    return maps
+
+
+POSES = [(1.0, -1.0, 0.3), (5.0, 2.0, -2.5), (-4.0, 6.0, 1.6), (8.0, 8.0, 3.1)]
+
+
+@pytest.mark.parametrize("name", ["aws_small_house", "office_map", "nav2_depot"])
+def test_four_maps_placed_in_anchor_frame(name):
+    maps = four_robots(name, POSES)
+    T = estimate_transforms(maps)
+    assert set(T) == {1, 2, 3, 4}
+    assert T[1] == (0.0, 0.0, 0.0)
+    for rid in (2, 3, 4):
+        e = error(T[rid], compose(invert(POSES[0]), POSES[rid - 1]))
+        assert e[0] <= TOL_M and e[1] <= TOL_DEG, f"{name} robot {rid}: {e[0]:.3f} m {e[1]:.2f} deg"
+
+
+def test_merged_map_matches_world():
+    name = "aws_small_house"
+    wg, wm = world(name)
+    maps = four_robots(name, POSES, res=(None,) * 4)
+    T = estimate_transforms(maps)
+    merged, mm = merge_known([(g, m, T[i]) for i, (g, m) in maps.items()])
+    # Back into the world frame through robot 1's start pose; most occupied cells land on world walls.
+    rr, cc = np.nonzero(merged == OCCUPIED)
+    x, y = mm.origin_x + (cc + 0.5) * mm.resolution, mm.origin_y + (rr + 0.5) * mm.resolution
+    p = POSES[0]
+    wx = math.cos(p[2]) * x - math.sin(p[2]) * y + p[0]
+    wy = math.sin(p[2]) * x + math.cos(p[2]) * y + p[1]
+    occ = (wg == OCCUPIED).astype(np.uint8)
+    near = cv2.dilate(occ, np.ones((5, 5), np.uint8))    # within 2 cells
+    r = np.floor((wy - wm.origin_y) / wm.resolution).astype(int)
+    c = np.floor((wx - wm.origin_x) / wm.resolution).astype(int)
+    assert np.mean(near[r, c]) > 0.97
+
+
+def test_unmatched_map_kept_aside_then_placed_when_it_grows():
+    wg, wm = world("aws_small_house")
+    poses = {1: (0.0, 0.0, 0.0), 2: (1.0, 2.0, 2.0), 3: (-3.0, 1.0, -1.0)}
+    maps = {1: robot_map(wg, wm, frac_box(wg, wm, 0, 0, 0.45, 1), poses[1]),
+            2: robot_map(wg, wm, frac_box(wg, wm, 0.25, 0, 0.5, 1), poses[2]),
+            3: robot_map(wg, wm, frac_box(wg, wm, 0.62, 0, 1, 1), poses[3])}
+    T = estimate_transforms(maps)
+    assert set(T) == {1, 2}                               # 3 overlaps nobody: never guessed
+    # Robot 3 explores westwards until it overlaps robot 2's map.
+    maps[3] = robot_map(wg, wm, frac_box(wg, wm, 0.3, 0, 1, 1), poses[3])
+    T2 = estimate_transforms(maps, previous=T)
+    assert set(T2) == {1, 2, 3}
+    for rid in (2, 3):
+        e = error(T2[rid], compose(invert(poses[1]), poses[rid]))
+        assert e[0] <= TOL_M and e[1] <= TOL_DEG
+    # Calling again with the result as previous keeps it.
+    T3 = estimate_transforms(maps, previous=T2)
+    for rid in T2:
+        e = error(T3[rid], T2[rid])
+        assert e[0] <= 0.02 and e[1] <= 0.5
+
+
+def test_anchor_is_lowest_robot_with_a_map():
+    maps = four_robots("office_map", POSES)
+    empty = (np.full((10, 10), UNKNOWN, np.int8), GridMeta(0.05, 0.0, 0.0))
+    maps[1] = empty
+    T = estimate_transforms(maps)
+    assert T[2] == (0.0, 0.0, 0.0) and 1 not in T
+    for rid in (3, 4):
+        e = error(T[rid], compose(invert(POSES[1]), POSES[rid - 1]))
+        assert e[0] <= TOL_M and e[1] <= TOL_DEG
+    T = estimate_transforms(four_robots("office_map", POSES), anchor=3)
+    assert T[3] == (0.0, 0.0, 0.0)
+    e = error(T[1], compose(invert(POSES[2]), POSES[0]))
+    assert e[0] <= TOL_M and e[1] <= TOL_DEG
+    assert estimate_transforms({}) == {}
+    assert estimate_transforms({5: empty}) == {}
