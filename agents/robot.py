@@ -15,6 +15,7 @@ import numpy as np
 from agents.choice import FrontierPoint, backup, choose  # noqa: F401  (backup is used inside choose)
 from agents.mapping import LogOddsGrid
 from agents.navigator import Navigator
+from agents.slam import PoseTracker, compose, relative
 from agents.yielding import Mate, in_the_way, refuge, upcoming
 from protocol import keys
 from protocol.codec import RejectLog, encode
@@ -76,6 +77,10 @@ class Robot:
         self.rejects = RejectLog(f"robot {self.id}")
         self.router = Router(self.id)
         self.grid = LogOddsGrid()
+        # motion is commanded without acceleration limits, so a step may jump from 0 to full speed: only
+        # a step beyond top speed (or sideways) says "slip"
+        self.tracker = PoseTracker(self.grid, range_max=cfg.lidar_range_max, max_jump_m=1.0, max_lateral_m=0.03)
+        self.odom_at_estimate = None  # odometry reading at the tracker's last update
         self.nav = Navigator(cfg)
         self.pose = (0.0, 0.0, 0.0)
         self.map_version = 0
@@ -103,15 +108,21 @@ class Robot:
         for f in inp.frames:
             for d in self.router.receive(f, t):
                 self._on_payload(d, t)
-        if inp.odom is not None:
-            self.pose = tuple(inp.odom)  # this issue: the estimate is integrated odometry
+        odom = tuple(inp.odom) if inp.odom is not None else None
+        if odom is not None and self.odom_at_estimate is not None:
+            # between scans: the last SLAM estimate moved on by odometry
+            self.pose = compose(self.tracker.pose, relative(self.odom_at_estimate, odom))
+        elif odom is not None:
+            self.pose = odom
         self._set_beacon()
         if inp.scan is not None:
             self.nav.on_scan(inp.scan)
             # map only once teammates can be told apart from walls (their beacons need our transform)
-            if self.transform is not None and t >= self.MAP_AFTER_S:
-                self.grid.update(self.pose, self._mask_teammates(inp.scan, t), range_max=self.cfg.lidar_range_max)
-                self.map_dirty = True
+            if odom is not None and self.transform is not None and t >= self.MAP_AFTER_S:
+                inserts = self.tracker.inserts
+                self.pose = self.tracker.update(odom, self._mask_teammates(inp.scan, t))
+                self.odom_at_estimate = odom
+                self.map_dirty = self.map_dirty or self.tracker.inserts != inserts
             out.publish.append((keys.eval_estimate(self.id), encode(EvalEstimate(self.id, inp.tick, self.pose))))
         self._maybe_choose(t)
         out.cmd = self._drive(t)
@@ -123,6 +134,9 @@ class Robot:
     def stats(self) -> dict:
         st = dict(self.router.stats)
         st["map_version"] = self.map_version
+        for k, v in self.tracker.stats.items():
+            if isinstance(v, (int, float)):
+                st[f"slam_{k}"] = v
         return st
 
     def _set_beacon(self) -> None:

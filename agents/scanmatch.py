@@ -32,6 +32,8 @@ __all__ = [
     "MatchParams",
     "MatchResult",
     "likelihood_field",
+    "directional_fields",
+    "beam_quadrant",
     "build_pyramid",
     "scan_points",
     "scan_normals",
@@ -50,7 +52,7 @@ class MatchParams:
     min_points: int = 40  # gate: fewer valid points than this -> "few_points"
     min_score: float = 0.35  # gate: mean field value at the refined pose below this -> "low_score"
     inlier_field: float = 0.3  # a point is an inlier when the field at it is at least this
-    degen_ratio: float = 0.12  # gate: smallest / largest eigenvalue of the normal matrix below this
+    degen_ratio: float = 0.18  # gate: smallest / largest eigenvalue of the normal matrix below this
     min_constraint: float = 6.0  # gate: smallest eigenvalue (in "points fully constraining") below this
     range_sigma: float = 0.02  # m, per-point residual std for the reported covariance
 
@@ -100,10 +102,6 @@ def likelihood_field(grid: np.ndarray, resolution: float, sigma_m: float = 0.05,
     d *= float(resolution)
     out = np.exp(d * d * (-0.5 / (sigma_m * sigma_m)))
     return out.astype(np.float32, copy=False)
-
-
-# Outward normal of the four face classes, in the order of the first axis of ``directional_fields``.
-_FACE_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 
 
 def directional_fields(grid: np.ndarray, resolution: float, sigma_m: float = 0.05, occ_threshold: float = 0.6,

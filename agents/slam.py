@@ -69,6 +69,9 @@ class PoseTracker:
         use_partial: bool = True,
         side_aware: bool = True,
         max_skipped_inserts: int = 3,
+        max_step_m: float = 0.26 * 0.2 + 0.015,
+        max_lateral_m: float = 0.015,
+        max_jump_m: float = 0.035,
         params: scanmatch.MatchParams | None = None,
     ) -> None:
         self.grid = grid
@@ -85,6 +88,10 @@ class PoseTracker:
         self.side_aware = bool(side_aware)
         self.max_skipped_inserts = int(max_skipped_inserts)
         self.params = params or scanmatch.MatchParams()
+        self.max_step_m = float(max_step_m)
+        self.max_lateral_m = float(max_lateral_m)
+        self.max_jump_m = float(max_jump_m)
+        self._last_step = (0.0, 0.0, 0.0)  # last plausible odometry increment, in the body frame
         self._pose: tuple[float, float, float] | None = None
         self._last_odom = None
         self._last_insert = None
@@ -95,7 +102,7 @@ class PoseTracker:
         self._field = None  # (levels, meta, centre, occupied cells)
         self.last_result: scanmatch.MatchResult | None = None
         self._counts: dict[str, int] = {}
-        self._times: dict[str, list[float]] = {"match_ms": [], "field_ms": [], "insert_ms": [], "update_ms": []}
+        self._times: dict[str, list[float]] = {"match_ms": [], "match_cpu_ms": [], "field_ms": [], "insert_ms": [], "update_ms": []}
         self.inserts = 0
 
     # ------------------------------------------------------------------ state
@@ -138,8 +145,18 @@ class PoseTracker:
             self._count("init")
             self._times["update_ms"].append((time.perf_counter() - t_start) * 1e3)
             return self._pose
-        prior = compose(self._pose, relative(self._last_odom, odom))
+        step = relative(self._last_odom, odom)
         self._last_odom = odom
+        if self._implausible(step):
+            # A wheel slip: the wheels report motion the body did not make. The matcher corrects it where
+            # the scene constrains the pose, but in a corridor nothing would, so predict the body's
+            # translation from its previous increment instead and keep only the odometry rotation (the
+            # heading is constrained even in a corridor).
+            lx, ly, _ = self._last_step
+            step = (lx, ly, step[2])
+            self._count("slip_suspected")
+        self._last_step = step
+        prior = compose(self._pose, step)
         pose = prior
         low_score = False
         pts, _ = scanmatch.scan_points(ranges, self._inc(ranges), self.range_min, self.range_max)
@@ -147,9 +164,11 @@ class PoseTracker:
         if occ < self.min_map_cells:
             self._count("no_map")
         else:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = scanmatch.match(levels, meta, pts, prior, self.search_xy, self.search_th, self.params)
             self._times["match_ms"].append((time.perf_counter() - t0) * 1e3)
+            # CPU time as well: on a shared machine wall time also counts other processes' turns.
+            self._times["match_cpu_ms"].append((time.process_time() - c0) * 1e3)
             self.last_result = res
             if res.accepted:
                 pose = res.pose
@@ -178,6 +197,16 @@ class PoseTracker:
 
     def _count(self, key: str) -> None:
         self._counts[key] = self._counts.get(key, 0) + 1
+
+    def _implausible(self, step) -> bool:
+        """Odometry increment a differential drive cannot make in one scan period: too long, sideways
+        (the body cannot move sideways; curvature within one period accounts for |dx * dtheta| / 2),
+        or a sudden change from the previous increment."""
+        dx, dy, dth = step
+        lx = self._last_step[0]
+        return (math.hypot(dx, dy) > self.max_step_m
+                or abs(dy) > self.max_lateral_m + 0.5 * abs(dx * dth)
+                or abs(dx - lx) > self.max_jump_m)
 
     def _moved_enough(self) -> bool:
         d = relative(self._last_insert, self._pose)

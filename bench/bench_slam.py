@@ -116,17 +116,21 @@ def replay(path: Path, verbose: bool = True) -> dict:
     est = np.array([tracker.update(o, s) for o, s in zip(odom, scans)])
     a_odo, a_slam = ate(odom, truth), ate(est, truth)
     mt = np.array(tracker.times["match_ms"])
+    ct = np.array(tracker.times["match_cpu_ms"])
     ut = np.array(tracker.times["update_ms"])
     out = {"file": str(path), "scans": len(odom), "path_m": float(d["path_m"]), "slips": int(d["slips"]),
            "odom": a_odo, "slam": a_slam, "ratio": a_odo["rmse_m"] / max(a_slam["rmse_m"], 1e-9),
            "match_median_ms": float(np.median(mt)), "match_p95_ms": float(np.percentile(mt, 95)),
+           "match_cpu_median_ms": float(np.median(ct)), "match_cpu_p95_ms": float(np.percentile(ct, 95)),
            "update_median_ms": float(np.median(ut)), "update_p95_ms": float(np.percentile(ut, 95)),
            "stats": tracker.stats}
     if verbose:
         print(f"{path.name}: {out['scans']} scans, {out['path_m']:.1f} m driven, {out['slips']} wheel slips")
-        print(f"  matcher time per scan: median {out['match_median_ms']:.2f} ms, p95 {out['match_p95_ms']:.2f} ms"
-              f"   (whole tracker update incl. field + map insertion: median {out['update_median_ms']:.2f} ms,"
-              f" p95 {out['update_p95_ms']:.2f} ms)")
+        print(f"  matcher time per scan: median {out['match_median_ms']:.2f} ms, p95 {out['match_p95_ms']:.2f} ms wall;"
+              f" CPU median {out['match_cpu_median_ms']:.2f} ms, p95 {out['match_cpu_p95_ms']:.2f} ms")
+        print(f"  "
+              f"whole tracker update incl. field + map insertion: median {out['update_median_ms']:.2f} ms,"
+              f" p95 {out['update_p95_ms']:.2f} ms wall")
         print(f"  ATE odometry only: RMSE {a_odo['rmse_m']:.3f} m / {a_odo['rmse_deg']:.2f} deg,"
               f" max {a_odo['max_m']:.3f} m / {a_odo['max_deg']:.2f} deg")
         print(f"  ATE SLAM:          RMSE {a_slam['rmse_m']:.3f} m / {a_slam['rmse_deg']:.2f} deg,"
@@ -163,7 +167,8 @@ def main(argv=None) -> int:
             print(f"  {name:5s} RMSE {col(name, 'rmse_m').mean():.3f} / {col(name, 'rmse_m').max():.3f} m,"
                   f" max {col(name, 'max_m').mean():.3f} / {col(name, 'max_m').max():.3f} m")
         allm = np.array([r["match_median_ms"] for r in results])
-        print(f"  matcher median per run: {np.round(allm, 2).tolist()} ms")
+        allc = np.array([r["match_cpu_median_ms"] for r in results])
+        print(f"  matcher median per run: wall {np.round(allm, 2).tolist()} ms, CPU {np.round(allc, 2).tolist()} ms")
     return 0
 
 

@@ -1,8 +1,8 @@
 """Map merging without known start poses (``merge: features``): transforms estimated from the maps alone.
 
-As in multirobot_map_merge, each pair of maps is matched with image features (AKAZE, 2-NN both ways with
+As in multirobot_map_merge, each pair of maps is matched with image features (ORB, 2-NN both ways with
 a ratio test) and ``cv2.estimateAffinePartial2D`` with RANSAC; transforms are chained over a maximum
-spanning tree of accepted pairs and refined. Unlike it:
+spanning tree of accepted pairs and refined (each map re-aligned by ICP on the others). Unlike it:
 
 - keypoints are converted to metres in their map's own frame (resolution and origin) before any
   estimation, so every transform is in metres and radians and maps of different resolutions match;
@@ -23,7 +23,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 
 from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
@@ -43,11 +42,14 @@ MIN_CONFIDENCE = 0.3
 MIN_INLIERS = 5
 # Verification, distances in cells of the coarser map.
 AGREE_TOL_CELLS = 2.0
+PRECHECK_AGREEMENT = 0.3      # at the RANSAC pose, before ICP
 MIN_AGREEMENT = 0.8           # fraction of occupied cells in the overlap matched by the other map
 MAX_CONFLICT = 0.05           # fraction of them lying in the other map's free space, away from walls
 MAX_CONFLICT_BLOB_M = 0.4    # a wall's worth of conflict in one place (noise scatters, a wrong merge doesn't)
-MIN_OVERLAP_M2 = 4.0
-MIN_OVERLAP_OCC = 60          # occupied cells in the overlap (both maps)
+# Enough shared room that a near-symmetric building (tb3_sandbox's halves) cannot fit by chance; a map
+# short of it waits until it grows.
+MIN_OVERLAP_M2 = 10.0
+MIN_OVERLAP_WALL_M = 7.5      # occupied cells of either map in the overlap, as metres of wall
 # Two hypotheses closer than this are the same one.
 SAME_T_M = 0.3
 SAME_TH_RAD = math.radians(5.0)
@@ -56,9 +58,10 @@ MAX_REFINE_T_M = 0.25
 MAX_REFINE_TH_RAD = math.radians(3.0)
 ICP_MAX_POINTS = 1500         # per hypothesis; the final joint refinement uses more
 ICP_FINAL_POINTS = 6000
+JOINT_ROUNDS = 1
 ORB_FEATURES = 3000
 ORB_PATCH = 31
-ORB_LEVELS = 4
+ORB_LEVELS = 6
 
 
 @dataclass(frozen=True)
@@ -106,13 +109,18 @@ def _close(a, b, dt=SAME_T_M, dth=SAME_TH_RAD):
 # ------------------------------------------------------------------------------------- per-map features
 
 def _resample(grid, meta, res):
-    """The grid at a coarser resolution ``res`` on the same origin: occupied if any occupied cell
-    centre falls in the output cell, else free if any free one does (thin walls survive)."""
+    """The grid at resolution ``res`` on the same origin. Finer: each cell takes the cell under its
+    centre. Coarser: occupied if any occupied cell centre falls in it, else free if any free one does,
+    so thin walls survive."""
     if abs(res - meta.resolution) < 1e-12:
         return grid, meta
     h, w = grid.shape
     f = meta.resolution / res
     oh, ow = int(math.ceil(h * f)), int(math.ceil(w * f))
+    if res < meta.resolution:
+        rows = np.minimum(((np.arange(oh) + 0.5) / f).astype(np.int64), h - 1)
+        cols = np.minimum(((np.arange(ow) + 0.5) / f).astype(np.int64), w - 1)
+        return grid[np.ix_(rows, cols)], GridMeta(res, meta.origin_x, meta.origin_y)
     rr, cc = np.nonzero(grid != UNKNOWN)
     orow = np.minimum(((rr + 0.5) * f).astype(np.int64), oh - 1)
     ocol = np.minimum(((cc + 0.5) * f).astype(np.int64), ow - 1)
@@ -127,20 +135,11 @@ def _render(grid):
     """8-bit image for the detector: occupied dark on light. Unknown is rendered as free, because the
     unknown edge of a robot map is where it stopped looking (lidar range, crop), not structure."""
     img = np.full(grid.shape, 255, np.uint8)
-    if UNKNOWN_GREY is not None:
-        img[grid == UNKNOWN] = UNKNOWN_GREY
     img[(grid != FREE) & (grid != UNKNOWN)] = 0
-    if DILATE:
-        img = cv2.erode(img, np.ones((DILATE, DILATE), np.uint8))
-    if BLUR:
-        img = cv2.GaussianBlur(img, (0, 0), BLUR)
-    return img
-
-
-DETECTOR = "orb"
-UNKNOWN_GREY = None
-DILATE = 0
-BLUR = 0.8
+    # Walls thickened to 3 cells and blurred: one-cell walls, and the staircase a rotated wall gets on
+    # the grid, give BRIEF tests that do not repeat from map to map.
+    img = cv2.erode(img, np.ones((3, 3), np.uint8))
+    return cv2.GaussianBlur(img, (0, 0), 1.5)
 
 
 _DETECTOR = None
@@ -149,12 +148,10 @@ _DETECTOR = None
 def _detector():
     global _DETECTOR
     if _DETECTOR is None:
-        # (AKAZE, map_merge's default, is not in OpenCV 5's main modules; ORB is.)
-        if DETECTOR == "sift":
-            _DETECTOR = cv2.SIFT_create(nfeatures=ORB_FEATURES)
-            return _DETECTOR
+        # AKAZE, map_merge's default, is not in OpenCV 5's main modules; ORB is. A low FAST threshold,
+        # since the blurred walls have soft corners.
         _DETECTOR = cv2.ORB_create(nfeatures=ORB_FEATURES, scaleFactor=1.2, nlevels=ORB_LEVELS,
-                                   edgeThreshold=ORB_PATCH, patchSize=ORB_PATCH, fastThreshold=10)
+                                   edgeThreshold=ORB_PATCH, patchSize=ORB_PATCH, fastThreshold=5)
     return _DETECTOR
 
 
@@ -187,7 +184,6 @@ class _MapData:
         self.cls[grid == FREE] = 1
         self.cls[occ] = 2
         self.dist = cv2.distanceTransform((~occ).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-        self.known = int((grid != UNKNOWN).sum())
 
 
 # ------------------------------------------------------------------------------------------- matching
@@ -197,8 +193,7 @@ _MATCHER = cv2.BFMatcher(cv2.NORM_HAMMING)
 
 def _ratio_matches(d1, d2):
     out = {}
-    matcher = cv2.BFMatcher(cv2.NORM_L2) if DETECTOR == "sift" else _MATCHER
-    for pair in matcher.knnMatch(d1, d2, k=2):
+    for pair in _MATCHER.knnMatch(d1, d2, k=2):
         if len(pair) == 2 and pair[0].distance < RATIO * pair[1].distance:
             out[pair[0].queryIdx] = pair[0].trainIdx
     return out
@@ -214,12 +209,10 @@ def _match(a: _MapData, b: _MapData):
     return np.array(pairs, np.int64).reshape(-1, 2)
 
 
-def _rigid_from_similarity(M):
-    """(x, y, theta) of a 2x3 similarity if its scale is 1 within SCALE_TOL, else None."""
-    scale = math.hypot(M[0, 0], M[1, 0])
-    if abs(scale - 1.0) > SCALE_TOL:
-        return None
-    return (float(M[0, 2]), float(M[1, 2]), math.atan2(M[1, 0], M[0, 0]))
+def _unit_scale(M):
+    """Whether a 2x3 similarity has scale 1 within SCALE_TOL: both maps are in metres, so any other
+    scale is a wrong match, not a unit mismatch to absorb."""
+    return abs(math.hypot(M[0, 0], M[1, 0]) - 1.0) <= SCALE_TOL
 
 
 def _kabsch(src, dst):
@@ -231,7 +224,7 @@ def _kabsch(src, dst):
     return (md[0] - (c * ms[0] - s * ms[1]), md[1] - (s * ms[0] + c * ms[1]), th)
 
 
-def _icp(T, src, tree, dst, res, gates=(5.0, 3.0, 2.0, 1.5), iters=8, max_points=ICP_MAX_POINTS):
+def _icp(T, src, tree, dst, res, gates=(4.0, 2.0, 1.5), iters=8, max_points=ICP_MAX_POINTS):
     """Point-to-point ICP of ``src`` (b's occupied cells, b's frame) onto ``dst`` (a's), trimmed by a
     shrinking distance gate (in cells) so that only the overlap pulls. Returns the refined T_a_b."""
     if tree is None or len(src) < 3:
@@ -247,7 +240,7 @@ def _icp(T, src, tree, dst, res, gates=(5.0, 3.0, 2.0, 1.5), iters=8, max_points
             T_new = _kabsch(src[ok], dst[idx[ok]])
             step = _compose(T_new, _invert(T))
             T = T_new
-            if math.hypot(step[0], step[1]) < 1e-3 * res and abs(step[2]) < 1e-5:
+            if math.hypot(step[0], step[1]) < 1e-2 * res and abs(step[2]) < 1e-4:
                 break
     return T
 
@@ -277,7 +270,8 @@ def _verify(a: _MapData, b: _MapData, T_a_b):
     cell of the other within AGREE_TOL_CELLS. Conflict: those lying in the other map's free space
     farther than that from its walls (a wall of one map across a room of the other)."""
     bcls, bdist = _warp_into(a, b, T_a_b)
-    tol = AGREE_TOL_CELLS * max(a.meta.resolution, b.meta.resolution) / a.meta.resolution
+    coarse = max(a.meta.resolution, b.meta.resolution)
+    tol = AGREE_TOL_CELLS * coarse / a.meta.resolution
     both = (a.cls > 0) & (bcls > 0)
     overlap = int(both.sum())
     a_occ = both & (a.cls == 2)
@@ -289,14 +283,15 @@ def _verify(a: _MapData, b: _MapData, T_a_b):
     bad = (a_occ & (bcls == 1) & (bdist > tol)) | (b_occ & (a.cls == 1) & (a.dist > tol))
     conflict = int((a_occ & (bcls == 1) & (bdist > tol)).sum() + (b_occ & (a.cls == 1) & (a.dist > tol)).sum())
     n, _, stats, _ = cv2.connectedComponentsWithStats(bad.view(np.uint8), connectivity=8)
-    blob = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
+    # Largest conflict in cells of the coarser map: a's finer cells would inflate a coarse map's one.
+    blob = float(stats[1:, cv2.CC_STAT_AREA].max()) * (a.meta.resolution / coarse) ** 2 if n > 1 else 0.0
     return matched / n_occ, conflict / n_occ, overlap, n_occ, blob
 
 
 def _passes(a, b, agreement, conflict, overlap, n_occ, blob):
-    res = a.meta.resolution
-    return (agreement >= MIN_AGREEMENT and conflict <= MAX_CONFLICT and blob * res <= MAX_CONFLICT_BLOB_M
-            and overlap * res * res >= MIN_OVERLAP_M2 and n_occ >= MIN_OVERLAP_OCC)
+    res, coarse = a.meta.resolution, max(a.meta.resolution, b.meta.resolution)
+    return (agreement >= MIN_AGREEMENT and conflict <= MAX_CONFLICT and blob * coarse <= MAX_CONFLICT_BLOB_M
+            and overlap * res * res >= MIN_OVERLAP_M2 and n_occ * res >= MIN_OVERLAP_WALL_M)
 
 
 def _estimate(a: _MapData, b: _MapData, prior=None):
@@ -323,17 +318,18 @@ def _estimate(a: _MapData, b: _MapData, prior=None):
             k = int(inl.sum())
             if k < MIN_INLIERS:
                 break
-            T = _rigid_from_similarity(M)
-            if T is not None:
-                # Least squares on the inliers, now rigid.
-                T = _kabsch(pb[left[inl]].astype(np.float64), pa[left[inl]].astype(np.float64))
-                hyps.append((T, k))
+            if _unit_scale(M):
+                # Made rigid: least squares rotation and translation on the inliers.
+                hyps.append((_kabsch(pb[left[inl]].astype(np.float64), pa[left[inl]].astype(np.float64)), k))
             left = left[~inl]
     if prior is not None:
         hyps.append((tuple(prior), None))
 
     passing = []                                           # (T, conf, inliers, agree, conflict, overlap)
     for T0, k in hyps:
+        # A cheap look before ICP: a hypothesis whose walls barely meet is not worth refining.
+        if _verify(a, b, T0)[0] < PRECHECK_AGREEMENT:
+            continue
         T = _icp(T0, b.occ, a.tree, a.occ, res)
         if not _close(T, T0, 2 * SAME_T_M, 2 * SAME_TH_RAD):
             continue                                       # ICP ran away: the hypothesis was poor
@@ -364,6 +360,7 @@ def _estimate(a: _MapData, b: _MapData, prior=None):
 
 
 def _support(a, b, pairs, T, res):
+    """Matches that T explains within the RANSAC threshold."""
     if len(pairs) == 0:
         return 0
     d = np.hypot(*(_apply(T, b.kp[pairs[:, 1]]) - a.kp[pairs[:, 0]]).T)
@@ -372,7 +369,8 @@ def _support(a, b, pairs, T, res):
 
 def estimate_pair(grid_a, meta_a: GridMeta, grid_b, meta_b: GridMeta, prior=None) -> PairMatch | None:
     """Transform of map b's frame into map a's frame from the maps alone, or None if not accepted."""
-    res = max(meta_a.resolution, meta_b.resolution)
+    # Features at the finer resolution (the coarser map upsampled): coarse cells lose the corners.
+    res = min(meta_a.resolution, meta_b.resolution)
     a = _MapData(grid_a, meta_a, res)
     b = _MapData(grid_b, meta_b, res)
     return _estimate(a, b, prior)
@@ -394,8 +392,13 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
         anchor = ids[0]
     if anchor not in ids:
         return {}
-    work_res = max(maps[i][1].resolution for i in ids)
-    data = {i: _MapData(maps[i][0], maps[i][1], work_res) for i in ids}
+    cache = {}
+
+    def data(i, res):                                      # features per map and working resolution
+        if (i, res) not in cache:
+            cache[(i, res)] = _MapData(maps[i][0], maps[i][1], res)
+        return cache[(i, res)]
+
     previous = previous or {}
 
     edges = {}                                             # (i, j) with i < j -> PairMatch (T_i_j)
@@ -403,7 +406,8 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
         prior = None
         if i in previous and j in previous:
             prior = _compose(_invert(previous[i]), previous[j])
-        m = _estimate(data[i], data[j], prior)
+        res = min(maps[i][1].resolution, maps[j][1].resolution)
+        m = _estimate(data(i, res), data(j, res), prior)
         if m is not None:
             edges[(i, j)] = m
 
@@ -412,7 +416,6 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
 
     # Maximum spanning tree by confidence from the anchor (Prim).
     placed = {anchor: (0.0, 0.0, 0.0)}
-    tree_edges = []
     while True:
         best = None
         for (i, j), m in edges.items():
@@ -423,35 +426,15 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
             break
         _, u, v = best
         placed[v] = _compose(placed[u], edge_T(u, v))
-        tree_edges.append((u, v))
 
     if len(placed) > 1:
-        placed = _pose_graph(placed, anchor, [e for e in edges if e[0] in placed and e[1] in placed],
-                             edge_T)
-        placed = _joint_icp(placed, anchor, data)
+        # Refined on the maps themselves rather than by a pose graph over the pair estimates: those
+        # errors are correlated between rotation and translation (the lever arm to each robot's start),
+        # and a diagonal-weighted least squares spread them instead of removing them.
+        own = {i: data(i, maps[i][1].resolution) for i in placed}
+        for _ in range(JOINT_ROUNDS):
+            placed = _joint_icp(placed, anchor, own)
     return {i: (float(t[0]), float(t[1]), float(_wrap(t[2]))) for i, t in placed.items()}
-
-
-def _pose_graph(placed, anchor, edge_list, edge_T):
-    """Least squares over all accepted pairs (not only the tree), anchor fixed; spreads cycle error."""
-    if len(edge_list) < len(placed):                       # a tree: chaining is already exact
-        return placed
-    free = [i for i in placed if i != anchor]
-    x0 = np.array([v for i in free for v in placed[i]])
-
-    def pose(x, i):
-        return placed[anchor] if i == anchor else tuple(x[3 * free.index(i): 3 * free.index(i) + 3])
-
-    def residuals(x):
-        r = []
-        for i, j in edge_list:
-            e = _compose(_invert(edge_T(i, j)), _compose(_invert(pose(x, i)), pose(x, j)))
-            r += [e[0], e[1], e[2] * 2.0]                 # 0.5 rad weighs as 1 m: ~a wall's lever
-        return r
-
-    sol = least_squares(residuals, x0)
-    return {i: (placed[i] if i == anchor else tuple(sol.x[3 * free.index(i): 3 * free.index(i) + 3]))
-            for i in placed}
 
 
 def _joint_icp(placed, anchor, data):

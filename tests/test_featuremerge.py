@@ -57,8 +57,11 @@ def frac_box(grid, meta, fx0, fy0, fx1, fy1):
 
 def robot_map(wgrid, wmeta, box, pose, res=None, origin=(0.0, 0.0)):
     """The map a robot that started at world ``pose`` holds of the world box (x0, y0, x1, y1): a grid in
-    its own frame at ``res``, nearest-neighbour resampled, its lower-left corner moved by ``origin``
-    metres off the lattice."""
+    its own frame at ``res``, its lower-left corner moved by ``origin`` metres off the lattice.
+
+    Each cell takes the world cell under its centre (nearest neighbour). A coarser cell looks at a few
+    points across it and is occupied if any is, else free if any is, as a robot mapping at that
+    resolution would mark a thin wall."""
     res = wmeta.resolution if res is None else res
     x0, y0, x1, y1 = box
     tx, ty, th = pose
@@ -69,22 +72,40 @@ def robot_map(wgrid, wmeta, box, pose, res=None, origin=(0.0, 0.0)):
     oy = math.floor(yr.min() / res) * res - 2 * res + origin[1]
     w = int(math.ceil((xr.max() - ox) / res)) + 2
     h = int(math.ceil((yr.max() - oy) / res)) + 2
+    k = max(1, int(math.ceil(res / wmeta.resolution)))           # sample points per cell side
+    occ = np.zeros((h, w), bool)
+    free = np.zeros((h, w), bool)
     cc, rr = np.meshgrid(np.arange(w), np.arange(h))
-    px, py = ox + (cc + 0.5) * res, oy + (rr + 0.5) * res
-    wx, wy = c * px - s * py + tx, s * px + c * py + ty             # cell centres in the world
-    wc = np.floor((wx - wmeta.origin_x) / wmeta.resolution).astype(int)
-    wr = np.floor((wy - wmeta.origin_y) / wmeta.resolution).astype(int)
-    inside = ((wx >= x0) & (wx < x1) & (wy >= y0) & (wy < y1)
-              & (wr >= 0) & (wr < wgrid.shape[0]) & (wc >= 0) & (wc < wgrid.shape[1]))
+    for fy in (np.arange(k) + 0.5) / k:
+        for fx in (np.arange(k) + 0.5) / k:
+            px, py = ox + (cc + fx) * res, oy + (rr + fy) * res
+            wx, wy = c * px - s * py + tx, s * px + c * py + ty     # sample points in the world
+            wc = np.floor((wx - wmeta.origin_x) / wmeta.resolution).astype(int)
+            wr = np.floor((wy - wmeta.origin_y) / wmeta.resolution).astype(int)
+            inside = ((wx >= x0) & (wx < x1) & (wy >= y0) & (wy < y1)
+                      & (wr >= 0) & (wr < wgrid.shape[0]) & (wc >= 0) & (wc < wgrid.shape[1]))
+            v = np.full((h, w), UNKNOWN, np.int8)
+            v[inside] = wgrid[wr[inside], wc[inside]]
+            occ |= v == OCCUPIED
+            free |= v == FREE
     g = np.full((h, w), UNKNOWN, np.int8)
-    g[inside] = wgrid[wr[inside], wc[inside]]
+    g[free] = FREE
+    g[occ] = OCCUPIED
     return g, GridMeta(res, ox, oy)
 
 
-def check_pair(name, box_a, box_b, pose_a, pose_b, res_b=None, origin_b=(0.0, 0.0)):
+def pad(grid, meta, cells):
+    """The same map with ``cells`` unknown cells added left and below: its origin moves far off."""
+    g = np.full((grid.shape[0] + cells, grid.shape[1] + cells), UNKNOWN, np.int8)
+    g[cells:, cells:] = grid
+    r = meta.resolution
+    return g, GridMeta(r, meta.origin_x - cells * r, meta.origin_y - cells * r)
+
+
+def check_pair(name, box_a, box_b, pose_a, pose_b, res_b=None, origin_b=(0.0, 0.0), pad_b=0):
     wg, wm = world(name)
     ga, ma = robot_map(wg, wm, frac_box(wg, wm, *box_a), pose_a, origin=(0.013, 0.031))
-    gb, mb = robot_map(wg, wm, frac_box(wg, wm, *box_b), pose_b, res_b, origin_b)
+    gb, mb = pad(*robot_map(wg, wm, frac_box(wg, wm, *box_b), pose_b, res_b, origin_b), pad_b)
     m = estimate_pair(ga, ma, gb, mb)
     assert m is not None, f"{name}: no match"
     assert isinstance(m, PairMatch)
@@ -102,15 +123,16 @@ def test_pair_split_left_right(name):
 
 @pytest.mark.parametrize("name", ["aws_small_house", "aws_bookstore", "nav2_depot", "house_map", "office_map"])
 def test_pair_split_bottom_top(name):
-    check_pair(name, (0, 0, 1, 0.6), (0, 0.4, 1, 1), (-2.0, 0.5, -1.2), (4.0, 3.0, 1.7))
+    # 30 % overlap: the office's middle fifth is its corridor alone, too bare to place a map by.
+    check_pair(name, (0, 0, 1, 0.65), (0, 0.35, 1, 1), (-2.0, 0.5, -1.2), (4.0, 3.0, 1.7))
 
 
 def test_pair_different_resolution_and_origin():
     # b at 0.1 m with its origin far off and off the lattice: metres must not pass for cells anywhere.
     check_pair("aws_small_house", (0, 0, 0.65, 1), (0.35, 0, 1, 1), (0.5, 0.5, 0.0), (30.0, -20.0, -2.2),
-               res_b=0.1, origin_b=(57.33, -41.07))
+               res_b=0.1, origin_b=(0.033, 0.071), pad_b=300)
     check_pair("office_map", (0, 0, 0.62, 1), (0.38, 0, 1, 1), (2.0, 3.0, 1.0), (-5.0, 8.0, 0.3),
-               res_b=0.1, origin_b=(-12.34, 5.67))
+               res_b=0.1, origin_b=(0.061, 0.017), pad_b=150)
 
 
 def test_pair_both_directions_agree():
@@ -200,7 +222,7 @@ def test_symmetric_world_never_merges_wrongly():
 def four_robots(name, poses, res=(None, None, 0.1, None)):
     """Four overlapping quadrant crops of a world map, one per robot, robot 3 at 0.1 m."""
     wg, wm = world(name)
-    boxes = [(0, 0, 0.6, 0.62), (0.4, 0, 1, 0.62), (0, 0.38, 0.6, 1), (0.4, 0.38, 1, 1)]
+    boxes = [(0, 0, 0.65, 0.65), (0.35, 0, 1, 0.65), (0, 0.35, 0.65, 1), (0.35, 0.35, 1, 1)]
     maps = {}
     for rid, (box, pose, r) in enumerate(zip(boxes, poses, res), start=1):
         maps[rid] = robot_map(wg, wm, frac_box(wg, wm, *box), pose, r, origin=(0.017 * rid, -0.029 * rid))

@@ -53,12 +53,14 @@ class LidarSpec:
 
 @dataclass(frozen=True)
 class OdometrySpec:
-    alpha_trans: float = 0.0
-    alpha_rot: float = 0.0
-    drift_rad_per_m: float = 0.0
-    slip_prob_per_m: float = 0.0
-    slip_max_m: float = 0.0
-    slip_max_deg: float = 0.0
+    """Wheel odometry noise. Defaults: a worn TurtleBot3 on a smooth floor (docs/slam.md says why)."""
+
+    alpha_trans: float = 0.10
+    alpha_rot: float = 0.10
+    drift_rad_per_m: float = 0.015
+    slip_prob_per_m: float = 0.03
+    slip_max_m: float = 0.3
+    slip_max_deg: float = 10.0
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,34 @@
+"""Exploring before central has placed the robot (feature-based merging has not matched its map yet).
+
+Such a robot takes no goal from the hierarchy: it does not know where its frame sits in the common frame.
+It grows its own map instead, so that it will match, without leaving the radio link it knows: it picks
+the largest frontier of its own map close to where it last had a route to central, and when the route
+drops it drives back to that spot.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from central.frontiers import extract, select_points
+from agents.costmap import inflate
+from protocol.grid import FREE, GridMeta, cell_to_world, world_to_cell
+
+LOCAL_RADIUS_M = 2.5
+
+
+def pick_local_goal(grid: np.ndarray, meta: GridMeta, pose, anchor_xy, robot_radius: float,
+                    radius_m: float = LOCAL_RADIUS_M, min_size: int = 8):
+    """The representative point (robot frame) of the largest frontier of the robot's own map (thesis
+    Algorithm 5 run from the robot) within ``radius_m`` of ``anchor_xy``; None if there is none."""
+    cell = world_to_cell(meta, pose[0], pose[1])
+    fronts = extract(grid, cell, min_size)
+    if not fronts:
+        return None
+    traversable = (grid == FREE) & ~inflate(grid, meta.resolution, robot_radius)
+    for f in select_points(fronts, traversable):
+        x, y = cell_to_world(meta, *f.point)
+        if math.hypot(x - anchor_xy[0], y - anchor_xy[1]) <= radius_m:
+            return (x, y)
+    return None

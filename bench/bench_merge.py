@@ -1,0 +1,120 @@
+"""Benchmark: one feature-mode merge of 4 robot maps of the built-in office.
+
+Run: ``python bench/bench_merge.py [runs]``. Cuts scenarios/office_map.yaml into 4 overlapping quadrants,
+each held in its own robot frame (rotated and shifted start pose, origin off the lattice), then times
+``central.featuremerge.estimate_transforms`` followed by ``central.merge.merge_known`` (median of
+``runs``, default 7) against ``merge_known`` alone with the true transforms, measured in the same run.
+Prints both times, their ratio and each robot's transform error. Exits non-zero if a robot is missing
+or placed worse than 0.10 m / 2 degrees.
+"""
+from __future__ import annotations
+
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from central.featuremerge import estimate_transforms  # noqa: E402
+from central.merge import merge_known  # noqa: E402
+from protocol.grid import UNKNOWN, GridMeta  # noqa: E402
+from protocol.mapio import load_map  # noqa: E402
+
+# Start poses in the office's world frame; robot 1 is the anchor, so truth is inv(P1) * Pk.
+POSES = {1: (2.0, 3.0, 0.4), 2: (18.0, 2.5, -2.2), 3: (3.0, 11.0, 1.3), 4: (19.0, 12.0, 2.9)}
+# Quadrants as fractions of the known extent, overlapping by 30 %.
+BOXES = {1: (0, 0, 0.65, 0.65), 2: (0.35, 0, 1, 0.65), 3: (0, 0.35, 0.65, 1), 4: (0.35, 0.35, 1, 1)}
+
+
+def compose(a, b):
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2])
+
+
+def invert(a):
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (-(c * a[0] + s * a[1]), s * a[0] - c * a[1], -a[2])
+
+
+def robot_map(wgrid, wmeta, box, pose, shift):
+    """The world cells in ``box`` (metres) as a robot that started at ``pose`` holds them: its own frame,
+    nearest-neighbour sampled, lower-left corner ``shift`` metres off the lattice."""
+    res = wmeta.resolution
+    x0, y0, x1, y1 = box
+    tx, ty, th = pose
+    c, s = math.cos(th), math.sin(th)
+    xs, ys = np.array([x0, x1, x0, x1]) - tx, np.array([y0, y0, y1, y1]) - ty
+    xr, yr = c * xs + s * ys, -s * xs + c * ys
+    ox = math.floor(xr.min() / res) * res - 2 * res + shift
+    oy = math.floor(yr.min() / res) * res - 2 * res - shift
+    w = int(math.ceil((xr.max() - ox) / res)) + 2
+    h = int(math.ceil((yr.max() - oy) / res)) + 2
+    cc, rr = np.meshgrid(np.arange(w), np.arange(h))
+    px, py = ox + (cc + 0.5) * res, oy + (rr + 0.5) * res
+    wx, wy = c * px - s * py + tx, s * px + c * py + ty
+    wc = np.floor((wx - wmeta.origin_x) / res).astype(int)
+    wr = np.floor((wy - wmeta.origin_y) / res).astype(int)
+    inside = ((wx >= x0) & (wx < x1) & (wy >= y0) & (wy < y1)
+              & (wr >= 0) & (wr < wgrid.shape[0]) & (wc >= 0) & (wc < wgrid.shape[1]))
+    g = np.full((h, w), UNKNOWN, np.int8)
+    g[inside] = wgrid[wr[inside], wc[inside]]
+    return g, GridMeta(res, ox, oy)
+
+
+def main() -> int:
+    runs = int(sys.argv[1]) if len(sys.argv) > 1 else 7
+    wgrid, wmeta = load_map(ROOT / "scenarios" / "office_map.yaml")
+    rr, cc = np.nonzero(wgrid != UNKNOWN)
+    r = wmeta.resolution
+    ex = (wmeta.origin_x + cc.min() * r, wmeta.origin_y + rr.min() * r,
+          wmeta.origin_x + (cc.max() + 1) * r, wmeta.origin_y + (rr.max() + 1) * r)
+    maps = {}
+    for rid, (f0, g0, f1, g1) in BOXES.items():
+        box = (ex[0] + f0 * (ex[2] - ex[0]), ex[1] + g0 * (ex[3] - ex[1]),
+               ex[0] + f1 * (ex[2] - ex[0]), ex[1] + g1 * (ex[3] - ex[1]))
+        maps[rid] = robot_map(wgrid, wmeta, box, POSES[rid], 0.013 * rid)
+    truth = {rid: compose(invert(POSES[1]), POSES[rid]) for rid in POSES}
+
+    def features_merge():
+        T = estimate_transforms(maps)
+        return T, merge_known([(g, m, T[i]) for i, (g, m) in maps.items() if i in T])
+
+    def known_merge():
+        return merge_known([(g, m, truth[i]) for i, (g, m) in maps.items()])
+
+    features_merge()                                          # warm-up (imports, OpenCV init)
+    t_feat, t_known = [], []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        T, _ = features_merge()
+        t_feat.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        known_merge()
+        t_known.append(time.perf_counter() - t0)
+    mf, mk = statistics.median(t_feat), statistics.median(t_known)
+
+    sizes = ", ".join(f"{i}: {g.shape[1]}x{g.shape[0]}" for i, (g, m) in maps.items())
+    print(f"office, 4 robot maps ({sizes} cells at {wmeta.resolution} m), median of {runs} runs")
+    print(f"features merge (estimate_transforms + merge_known): {mf * 1000:8.1f} ms")
+    print(f"known merge    (merge_known, true transforms):      {mk * 1000:8.1f} ms")
+    print(f"ratio features / known: {mf / mk:.1f}x")
+    ok = True
+    for rid in sorted(truth):
+        if rid not in T:
+            print(f"robot {rid}: NOT PLACED")
+            ok = False
+            continue
+        d = math.hypot(T[rid][0] - truth[rid][0], T[rid][1] - truth[rid][1])
+        a = abs(math.degrees(math.atan2(math.sin(T[rid][2] - truth[rid][2]), math.cos(T[rid][2] - truth[rid][2]))))
+        ok &= d <= 0.10 and a <= 2.0
+        print(f"robot {rid}: error {d:.3f} m {a:.3f} deg")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,131 @@
+"""agents.scanmatch: offset recovery, the quality gate, and robustness to a robot crossing the scan."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agents import scanmatch as sm
+from agents.mapping import LogOddsGrid
+from world.lidar import Lidar
+
+
+def rect(x0, y0, x1, y1):
+    """A closed box outline as wall segments."""
+    return [(x0, y0, x1, y0), (x1, y0, x1, y1), (x1, y1, x0, y1), (x0, y1, x0, y0)]
+
+
+ROOM = rect(-2.5, -1.8, 3.1, 2.2) + rect(0.8, 0.5, 1.4, 1.0)  # a room with a box in it
+TRUE = (0.1, -0.2, 0.3)
+
+
+def mapped(segments, pose, scans=2, seed=0):
+    """A LogOddsGrid built from ``scans`` noisy scans at ``pose``, plus a fresh scan and the lidar."""
+    lidar = Lidar(segments)
+    rng = np.random.default_rng(seed)
+    grid = LogOddsGrid(size_m=24.0)
+    for _ in range(scans):
+        grid.update(pose, lidar.scan(pose, rng=rng))
+    return grid, lidar, rng
+
+
+def pyramid(grid, side_aware):
+    if side_aware:
+        f = sm.directional_fields(grid.logodds, grid.resolution, 0.05, grid.occ_threshold, grid.free_threshold)
+    else:
+        f = sm.likelihood_field(grid.logodds, grid.resolution, 0.05, grid.occ_threshold)
+    return sm.build_pyramid(f, 3)
+
+
+def err(pose, truth):
+    dth = math.remainder(pose[2] - truth[2], 2 * math.pi)
+    return math.hypot(pose[0] - truth[0], pose[1] - truth[1]), abs(math.degrees(dth))
+
+
+@pytest.mark.parametrize("side_aware", [False, True])
+@pytest.mark.parametrize("off", [(0.3, 0.0, 10.0), (0.0, -0.3, -10.0), (-0.21, 0.21, 10.0)])
+def test_recovers_known_offset(side_aware, off):
+    grid, lidar, rng = mapped(ROOM, TRUE)
+    pts, _ = sm.scan_points(lidar.scan(TRUE, rng=rng))
+    prior = (TRUE[0] + off[0], TRUE[1] + off[1], TRUE[2] + math.radians(off[2]))
+    res = sm.match(pyramid(grid, side_aware), grid.meta, pts, prior)
+    assert res.accepted and res.reason == "ok"
+    e_xy, e_deg = err(res.pose, TRUE)
+    assert e_xy < 0.02 and e_deg < 0.5, (e_xy, e_deg)
+    assert res.score > 0.6 and res.n_points > 300
+    assert np.all(np.isfinite(res.covariance)) and np.all(np.linalg.eigvalsh(res.hessian) > 0)
+
+
+def test_pyramid_levels_bound_the_finer_blocks():
+    rng = np.random.default_rng(3)
+    f = rng.random((37, 41)).astype(np.float32)
+    levels = sm.build_pyramid(f, 3)
+    for lv, p in enumerate(levels):
+        s = 1 << lv
+        for r, c in [(0, 0), (5, 7), (30, 36), (36, 40)]:
+            assert p[r, c] == f[r:r + s, c:c + s].max()
+
+
+def test_gate_refuses_a_degenerate_corridor():
+    walls = [(-10.0, -0.6, 10.0, -0.6), (10.0, 0.6, -10.0, 0.6)]  # 20 m long, no end within 3.5 m
+    truth = (0.0, 0.1, 0.2)
+    grid, lidar, rng = mapped(walls, truth, scans=3)
+    pts, _ = sm.scan_points(lidar.scan(truth, rng=rng))
+    prior = (0.2, 0.05, 0.25)  # off along the corridor, across it and in heading
+    res = sm.match(pyramid(grid, True), grid.meta, pts, prior)
+    assert not res.accepted and res.reason == "degenerate"
+    free = res.free_dirs[:, 0] / np.linalg.norm(res.free_dirs[:, 0])
+    assert abs(free[0]) > 0.99  # the unconstrained direction is along the corridor (x)
+    # The constrained pose keeps the prior along the corridor and corrects across it and in heading.
+    cx, cy, cth = res.constrained_pose
+    assert abs(cx - prior[0]) < 0.01
+    assert abs(cy - truth[1]) < 0.01 and abs(math.degrees(cth - truth[2])) < 0.5
+
+
+def test_gate_refuses_few_points_and_low_score():
+    grid, lidar, rng = mapped(ROOM, TRUE)
+    pts, _ = sm.scan_points(lidar.scan(TRUE, rng=rng))
+    pyr = pyramid(grid, True)
+    few = sm.match(pyr, grid.meta, pts[:20], TRUE)
+    assert not few.accepted and few.reason == "few_points" and few.constrained_pose == TRUE
+    # A scan from a different room shape matches nothing here.
+    other = Lidar(rect(-1.0, -4.0, 1.0, 4.0)).scan(TRUE, rng=rng)
+    p2, _ = sm.scan_points(other)
+    low = sm.match(pyr, grid.meta, p2, TRUE)
+    assert not low.accepted and low.reason == "low_score"
+    empty = sm.build_pyramid(np.zeros((50, 50), np.float32), 3)
+    assert sm.match(empty, grid.meta, pts, TRUE).reason == "no_map"
+
+
+def test_robot_crossing_the_scan_does_not_break_the_match():
+    grid, lidar, rng = mapped(ROOM, TRUE)
+    # Two robots (0.2 m discs) right in front of the lidar, hiding a good share of the beams.
+    others = [(TRUE[0] + 0.6 * math.cos(TRUE[2]), TRUE[1] + 0.6 * math.sin(TRUE[2]), 0.2),
+              (TRUE[0] - 0.7, TRUE[1] + 0.5, 0.2)]
+    scan = lidar.scan(TRUE, others, rng=rng)
+    clean = lidar.ranges(TRUE)
+    assert np.sum(np.abs(scan - clean) > 0.1) > 40
+    pts, _ = sm.scan_points(scan)
+    prior = (TRUE[0] + 0.25, TRUE[1] - 0.15, TRUE[2] - math.radians(8))
+    res = sm.match(pyramid(grid, True), grid.meta, pts, prior)
+    assert res.accepted, res.reason
+    e_xy, e_deg = err(res.pose, TRUE)
+    assert e_xy < 0.02 and e_deg < 0.5, (e_xy, e_deg)
+
+
+def test_scan_points_drop_nan_inf_and_short():
+    r = np.full(360, np.inf, dtype=np.float32)
+    r[0], r[90], r[180], r[270] = 1.0, np.nan, 0.05, 2.0
+    pts, idx = sm.scan_points(r)
+    assert idx.tolist() == [0, 270]
+    assert np.allclose(pts, [[1.0, 0.0], [0.0, -2.0]], atol=1e-6)
+
+
+def test_normals_of_a_straight_wall():
+    x = np.linspace(-1, 1, 41)
+    pts = np.column_stack([x, np.full_like(x, 1.5)])
+    n = sm.scan_normals(pts)
+    ok = np.isfinite(n[:, 0])
+    assert ok[3:-3].all()
+    assert np.allclose(np.abs(n[ok, 1]), 1.0, atol=1e-6)

@@ -1,0 +1,94 @@
+"""agents.slam.PoseTracker: a short drive through the house with noisy odometry stays accurate.
+
+The world (World, Lidar, Odometry) simulates; the scripted drive steers on the true pose (it is the
+test's recorder), the tracker only gets odometry poses and scans.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from agents.mapping import LogOddsGrid
+from agents.slam import PoseTracker, compose, relative
+from protocol.grid import OCCUPIED
+from world.odometry import wrap_angle
+from world.scenario import OdometrySpec, load_scenario
+from world.sim import World
+
+NOISY = OdometrySpec(alpha_trans=0.1, alpha_rot=0.1, drift_rad_per_m=0.03, slip_prob_per_m=0.3,
+                     slip_max_m=0.3, slip_max_deg=10.0)
+# World waypoints in the house living area, from the start near the source (-3.0, 0.375).
+ROUTE = [(-3.0, 1.2), (-3.0, 3.4), (-4.2, 4.2), (-2.0, 4.4), (-1.2, 2.6), (-3.0, 1.2)]
+
+
+def drive(seed=4, noise=NOISY, mask=False):
+    scn = dataclasses.replace(load_scenario("house", robots=1, seed=seed), odometry=noise)
+    world = World(scn, seed=seed)
+    start = world.robots[1].pose
+    tracker = PoseTracker(LogOddsGrid())
+    k, errs, odo_errs = 0, [], []
+    while world.t < 200.0 and k < len(ROUTE):
+        odom, scan = world.sense(1)
+        pose = world.robots[1].pose
+        if scan is not None:
+            if mask:
+                scan = scan.copy()
+                scan[100:140] = np.nan  # as the robot masks a teammate
+            est = tracker.update(odom, scan)
+            truth = relative(start, pose)
+            errs.append((math.hypot(est[0] - truth[0], est[1] - truth[1]), abs(wrap_angle(est[2] - truth[2]))))
+            odo_errs.append(math.hypot(odom[0] - truth[0], odom[1] - truth[1]))
+        gx, gy = ROUTE[k]
+        if math.hypot(gx - pose[0], gy - pose[1]) < 0.15:
+            k += 1
+            continue
+        e = wrap_angle(math.atan2(gy - pose[1], gx - pose[0]) - pose[2])
+        world.step({1: (0.22 * max(0.0, math.cos(e)) ** 4, max(-1.5, min(1.5, 2.5 * e)))})
+    return tracker, np.array(errs), np.array(odo_errs), world.odometry[1].slips
+
+
+def test_tracker_follows_a_noisy_drive():
+    tracker, errs, odo, slips = drive()
+    assert slips >= 1  # the drive includes at least one wheel slip
+    assert len(errs) > 150
+    rmse = math.sqrt(np.mean(errs[:, 0] ** 2))
+    assert rmse < 0.05 and errs[:, 0].max() < 0.12, (rmse, errs[:, 0].max())
+    assert math.degrees(errs[:, 1].max()) < 2.0
+    assert math.sqrt(np.mean(odo ** 2)) > 5 * rmse
+    st = tracker.stats
+    assert st["init"] == 1 and st["accepted"] > 0.8 * len(errs)
+    # Inserted only after motion: far fewer insertions than scans.
+    assert 10 < st["inserts"] < 0.7 * len(errs)
+
+
+def test_masked_beams_are_ignored():
+    tracker, errs, _, _ = drive(mask=True)
+    assert math.sqrt(np.mean(errs[:, 0] ** 2)) < 0.05
+    assert (tracker.grid.to_grid() == OCCUPIED).sum() > 300
+
+
+def test_first_scan_initialises_at_odometry_and_standing_still_does_not_insert():
+    grid = LogOddsGrid(size_m=12.0)
+    tr = PoseTracker(grid)
+    # A 4 x 3 m box around the origin, walls off the cell boundaries (a wall on a boundary maps half a cell
+    # off, which the matcher would then follow), as ranges from the origin.
+    a = np.arange(360) * (2 * math.pi / 360)
+    c, s = np.cos(a), np.sin(a)
+    with np.errstate(divide="ignore"):
+        r = np.minimum(np.where(c != 0, np.abs(2.02 / c), np.inf), np.where(s != 0, np.abs(1.52 / s), np.inf))
+    assert tr.update((0.0, 0.0, 0.0), r) == (0.0, 0.0, 0.0)
+    assert tr.inserts == 1
+    before = grid.logodds.copy()
+    for _ in range(5):
+        pose = tr.update((0.0, 0.0, 0.0), r)
+    assert np.array_equal(grid.logodds, before)  # no motion, no insertion
+    assert math.hypot(pose[0], pose[1]) < 0.01
+    assert tr.stats["accepted"] == 5
+
+
+def test_compose_relative_roundtrip():
+    a, b = (1.0, -2.0, 0.7), (-0.3, 0.4, -2.9)
+    c = compose(a, relative(a, b))
+    assert np.allclose(c[:2], b[:2]) and abs(wrap_angle(c[2] - b[2])) < 1e-12
