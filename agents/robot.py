@@ -14,6 +14,7 @@ import numpy as np
 
 from agents.choice import FrontierPoint, backup, choose  # noqa: F401  (backup is used inside choose)
 from agents.mapping import LogOddsGrid
+from agents.local_explore import pick_local_goal
 from agents.navigator import Navigator
 from agents.slam import PoseTracker, compose, relative
 from agents.yielding import Mate, in_the_way, refuge, upcoming
@@ -94,11 +95,13 @@ class Robot:
         self.transform = None
         self.last_choice = None
         self.no_route_since = None
-        self.mode = None  # between goals: None | regroup | yield | wait | return
+        self.mode = None  # between goals: None | regroup | yield | wait | return | local
         self.home = (0.0, 0.0)  # where this robot completed its last goal (its post)
         self.clear_since = 0.0
         self.goal_local = (0.0, 0.0)
         self.goal_deadline = 0.0
+        self.last_linked = (0.0, 0.0)  # where this robot last had a route to central
+        self.next_local_t = 0.0
 
     # ------------------------------------------------------------------ tick
 
@@ -117,8 +120,9 @@ class Robot:
         self._set_beacon()
         if inp.scan is not None:
             self.nav.on_scan(inp.scan)
-            # map only once teammates can be told apart from walls (their beacons need our transform)
-            if odom is not None and self.transform is not None and t >= self.MAP_AFTER_S:
+            # map from 1 s on, when teammates' beacons are in (masking them needs our transform, which
+            # with known start poses arrives well before; with feature merging it follows the map)
+            if odom is not None and t >= self.MAP_AFTER_S:
                 inserts = self.tracker.inserts
                 self.pose = self.tracker.update(odom, self._mask_teammates(inp.scan, t))
                 self.odom_at_estimate = odom
@@ -195,6 +199,7 @@ class Robot:
         has_goal = self.goal_iteration is not None
         if self.router.next_hop(CENTRAL, t) is not None:
             self.no_route_since = None
+            self.last_linked = (x, y)
         elif self.no_route_since is None:
             self.no_route_since = t
         mates = self.teammates(t)
@@ -215,6 +220,16 @@ class Robot:
             log.info("robot %d has had no route to central for %.0f s: driving back toward its start", self.id,
                      t - self.no_route_since)
             self._set_mode("regroup", (0.0, 0.0), t)
+        elif (self.mode is None and not has_goal and self.transform is None and self.no_route_since is None
+              and t >= self.next_local_t and t >= self.MAP_AFTER_S + 1.0):
+            # not placed by central yet: grow the map (so that it matches) near the radio link
+            self.next_local_t = t + 10.0
+            goal = pick_local_goal(self.grid.to_grid(), self.grid.meta, self.pose, self.last_linked,
+                                   self.cfg.radius)
+            if goal is not None:
+                self._set_mode("local", goal, t)
+        if self.mode == "local" and self.no_route_since is not None and t - self.no_route_since > 3.0:
+            self._set_mode("return", self.last_linked, t)  # back inside the link
         if self.mode == "regroup" and self.no_route_since is None:
             self._set_mode(None)
         if has_goal and self.mode is None and t > self.goal_deadline:
@@ -229,7 +244,7 @@ class Robot:
             if self.mode == "yield":
                 self._set_mode("wait")
                 self.clear_since = t
-            elif self.mode in ("return", "regroup"):
+            elif self.mode in ("return", "regroup", "local"):
                 self._set_mode(None)
             else:
                 self._complete(status, t)
@@ -263,8 +278,8 @@ class Robot:
                 self.inbox.setdefault(msg.iteration, {})["passdown"] = msg
         elif d.ptype == "placement":
             msg = self.rejects.decode(key, d.payload, Placement)
-            if msg is not None and self.id in msg.transforms and self.transform is None:
-                self.transform = msg.transforms[self.id]
+            if msg is not None and self.id in msg.transforms:
+                self.transform = msg.transforms[self.id]  # the newest placement wins (it may be refined)
         else:
             self.rejects.reject(key, f"unexpected payload type {d.ptype!r}")
 

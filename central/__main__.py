@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -16,6 +17,8 @@ def parse_args(argv=None):
     p.add_argument("--out", type=Path, default=None, help="save the merged map here (map.yaml + map.pgm)")
     p.add_argument("--config-timeout", type=positive_float, default=120.0,
                    help="wall seconds to wait for the mission configuration from the world (default 120)")
+    p.add_argument("--merge", choices=["known", "features"], default=None,
+                   help="merge with the known start poses or from map features alone (default: the mission's)")
     add_common(p)
     return p.parse_args(argv)
 
@@ -23,7 +26,12 @@ def parse_args(argv=None):
 def main(argv=None) -> int:
     args = parse_args(argv)
     setup_logging(args.log_level, "central")
-    return serve("python -m central", args.connect, 0, MissionConfig, lambda m: Station(m, args.out), robot=False,
+    def station(mission: MissionConfig) -> Station:
+        if args.merge is not None:
+            mission = dataclasses.replace(mission, merge=args.merge)
+        return Station(mission, args.out)
+
+    return serve("python -m central", args.connect, 0, MissionConfig, station, robot=False,
                  config_timeout_s=args.config_timeout)
 
 

@@ -7,17 +7,19 @@ frontiers remain, when every robot defaults to its start (Algorithm 7's last cas
 from __future__ import annotations
 
 import logging
+import math
 import zlib
 
 import numpy as np
 
+from central import featuremerge
 from central.merge import merge_known
 from central.planning import frontier_points
 from protocol import keys
 from protocol.codec import RejectLog, encode
 from protocol.grid import GridMeta
-from protocol.messages import (Completion, End, EvalIteration, EvalMap, FrontierList, MapUpdate, MissionConfig,
-                               PassDown, Placement)
+from protocol.messages import (Completion, End, EvalIteration, EvalMap, EvalPlacement, FrontierList, MapUpdate,
+                               MissionConfig, PassDown, Placement)
 from protocol.node import TickInput, TickOutput
 from protocol.routing import Router
 
@@ -50,9 +52,16 @@ class Station:
         self.reachable_at: dict[int, float] = {}
         self.all_start_streak = 0
         self.tried: list[tuple[float, float]] = []  # frontier goals robots failed to reach
-        placement = encode(Placement({r: tuple(p) for r, p in mission.start_poses.items()}))
-        for r in sorted(mission.robots):
-            self.router.send(r, "placement", placement)
+        # where each robot's frame sits in the common frame: known start poses, or found by feature
+        # matching (then only the anchor's start pose is known: it leaves from the station)
+        self.features = mission.merge == "features"
+        self.anchor = min(mission.start_poses) if mission.start_poses else min(mission.robots)
+        self.transforms: dict[int, tuple] = {}
+        self._relative: dict[int, tuple] = {}
+        self._next_place_t = 0.0
+        self._placement_reported = False
+        if not self.features:
+            self._set_transforms({r: tuple(p) for r, p in mission.start_poses.items()})
 
     def stats(self) -> dict:
         st = dict(self.router.stats)
@@ -80,7 +89,7 @@ class Station:
             msg = self.rejects.decode(key, d.payload, MapUpdate)
             if msg is None:
                 return
-            if msg.robot != d.origin or msg.robot not in self.m.start_poses:
+            if msg.robot != d.origin or msg.robot not in self.m.robots:
                 self.rejects.reject(key, "map from a robot not in the mission")
                 return
             try:
@@ -99,13 +108,50 @@ class Station:
         else:
             self.rejects.reject(key, f"unexpected payload type {d.ptype!r}")
 
+    # ------------------------------------------------------------------ placement
+
+    PLACE_EVERY_S = 5.0
+    PLACEMENT_CHANGE_M = 0.03
+    PLACEMENT_CHANGE_RAD = math.radians(0.5)
+
+    def _set_transforms(self, new: dict[int, tuple]) -> None:
+        """Adopt new transforms and tell each robot whose transform is new or has moved."""
+        for r, T in sorted(new.items()):
+            old = self.transforms.get(r)
+            if (old is None or math.hypot(T[0] - old[0], T[1] - old[1]) > self.PLACEMENT_CHANGE_M
+                    or abs(_wrap(T[2] - old[2])) > self.PLACEMENT_CHANGE_RAD):
+                self.router.send(r, "placement", encode(Placement({r: tuple(T)})), key="placement")
+        self.transforms = dict(new)
+        self._placement_reported = False
+
+    def _place(self, t: float) -> None:
+        """Feature mode: estimate every robot map's transform from the maps alone (central.featuremerge).
+        A map that matches nothing stays unplaced and is tried again as it grows; none is guessed."""
+        if not self.features or self.anchor not in self.maps:
+            return
+        self._next_place_t = t + self.PLACE_EVERY_S
+        maps = {r: (g, meta) for r, (g, meta, _) in self.maps.items()}
+        rel = featuremerge.estimate_transforms(maps, anchor=self.anchor, previous=self._relative)
+        self._relative = rel
+        base = tuple(self.m.start_poses[self.anchor])
+        self._set_transforms({r: _compose(base, T) for r, T in rel.items()})
+        unplaced = sorted(set(self.maps) - set(rel))
+        if unplaced:
+            log.info("sim %.1f s: maps of robots %s match nothing yet", t, unplaced)
+
     def _advance(self, t: float, out: TickOutput) -> None:
         robots = list(self.m.robots)
+        if self.features and t >= self._next_place_t and len(self.transforms) < len(robots):
+            self._place(t)
+        if not self._placement_reported:
+            out.publish.append((keys.EVAL_PLACEMENT, encode(EvalPlacement(t, dict(self.transforms)))))
+            self._placement_reported = True
         for r in robots:
             if self.router.next_hop(r, t) is not None:
                 self.reachable_at[r] = t
         if self.state == "initial":
-            if len(self.maps) == len(robots) or t - self.state_t > self.INITIAL_WAIT_S:
+            ready = len(self.maps) == len(robots) and len(self.transforms) == len(robots)
+            if (ready or t - self.state_t > self.INITIAL_WAIT_S) and self.anchor in self.maps:
                 self._start_iteration(t, out)
         elif self.state == "running":
             # a robot cut off for long (dead, or stranded) is not waited for; its completion may still come
@@ -126,7 +172,8 @@ class Station:
                 self._end_iteration(t, out)
 
     def _merged(self):
-        inputs = [(g, meta, self.m.start_poses[r]) for r, (g, meta, _) in sorted(self.maps.items())]
+        inputs = [(g, meta, self.transforms[r]) for r, (g, meta, _) in sorted(self.maps.items())
+                  if r in self.transforms]
         if not inputs:
             return None
         self.merged = merge_known(inputs)
@@ -140,8 +187,12 @@ class Station:
     def _start_iteration(self, t: float, out: TickOutput) -> None:
         if self.iteration >= self.m.max_iterations:
             return self._end(t, out, f"iteration cap {self.m.max_iterations}")
+        self._place(t)
         merged = self._merged()
         if merged is None:
+            if t < self.m.max_sim_time_s:
+                self.state, self.state_t = "initial", t
+                return
             return self._end(t, out, "no robot map reached central")
         grid, meta = merged
         points = [p for p in frontier_points(grid, meta, self.m.source, self.m.robot_radius, self.m.min_frontier_cells)
@@ -149,7 +200,8 @@ class Station:
         if not points:
             return self._end(t, out, "no frontiers left")
         # robots central cannot reach now sit this iteration out (they drive back toward the source)
-        order = [r for r in sorted(self.m.robots) if self.router.next_hop(r, t) is not None]
+        order = [r for r in sorted(self.m.robots)
+                 if r in self.transforms and self.router.next_hop(r, t) is not None]
         if not order:
             self.state, self.state_t = "initial", t
             log.warning("no robot reachable at sim %.1f s; waiting", t)
@@ -158,7 +210,7 @@ class Station:
         self.completions = {}
         self.last_order = order
         fl = FrontierList(self.iteration, order, self.m.source, self.m.range_m, points,
-                          {r: tuple(p) for r, p in self.m.start_poses.items()}, self.m.w_r, self.m.w_n)
+                          {r: tuple(self.transforms[r]) for r in order}, self.m.w_r, self.m.w_n)
         self.router.send(order[0], "frontiers", encode(fl))
         self.router.send(order[0], "passdown", encode(PassDown(self.iteration, [])))
         self.state, self.state_t = "running", t
@@ -181,9 +233,9 @@ class Station:
         log.info("iteration %d done at sim %.1f s: %s", self.iteration, t, kinds)
         if self.last_order and all(kinds.get(r) == "start" for r in self.last_order):
             # Algorithm 7's last case for the whole team ends the run; with robots missing from the
-            # hierarchy (out of reach) it only ends after it has happened three times in a row
+            # hierarchy (out of reach) it only ends after it has happened five times in a row
             self.all_start_streak += 1
-            if set(self.last_order) == set(self.m.robots) or self.all_start_streak >= 3:
+            if set(self.last_order) == set(self.m.robots) or self.all_start_streak >= 5:
                 return self._end(t, out, "every robot defaulted to its start")
         else:
             self.all_start_streak = 0
@@ -201,3 +253,13 @@ class Station:
                 self.out_dir.mkdir(parents=True, exist_ok=True)
                 save_map(self.out_dir / "map.yaml", self.merged[0], self.merged[1])
         out.publish.append((keys.CONTROL_END, encode(End(reason, self.iteration, t))))
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def _compose(a, b) -> tuple:
+    """Pose b (in a's frame) expressed in the frame a lives in."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], _wrap(a[2] + b[2]))

@@ -17,6 +17,7 @@ CONTROL_SHUTDOWN = f"{PREFIX}/control/shutdown"
 EVAL_TRUTH = f"{PREFIX}/eval/truth"
 EVAL_MAP = f"{PREFIX}/eval/map"
 EVAL_ITERATION = f"{PREFIX}/eval/iteration"
+EVAL_PLACEMENT = f"{PREFIX}/eval/placement"
 ALIVE_ALL = f"{PREFIX}/alive/*"
 
 

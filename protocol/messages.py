@@ -212,6 +212,14 @@ class EvalTruth:
     poses: dict
 
 
+@message("eval_placement", t=FINITE, transforms=dict_of(INT, floats(3)))
+class EvalPlacement:
+    """Central's current transforms of the robots' frames into the common frame, for the evaluator."""
+
+    t: float
+    transforms: dict
+
+
 @message("eval_estimate", robot=INT, tick=INT, pose=floats(3))
 class EvalEstimate:
     """A robot's own pose estimate (robot frame), reported to the evaluator only."""

@@ -23,6 +23,8 @@ def main(argv=None) -> int:
     run.add_argument("--rtf", type=positive_float, default=None,
                      help="tick at this real-time factor instead of lockstep (demos; not reproducible)")
     run.add_argument("--port", type=positive_int, default=None, help="Zenoh router port (default: a free one)")
+    run.add_argument("--merge", choices=["known", "features"], default=None,
+                     help="map merging: known start poses, or features from the maps alone (default: scenario's)")
     run.add_argument("--max-sim-time", type=positive_float, default=None, help="cap on sim time (s)")
     run.add_argument("--max-iterations", type=positive_int, default=None, help="cap on iterations")
     run.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
@@ -51,6 +53,8 @@ def main(argv=None) -> int:
         world_args += ["--source", args.source]
     if args.rtf is not None:
         world_args += ["--rtf", str(args.rtf)]
+    if args.merge is not None:
+        world_args += ["--merge", args.merge]
     if args.max_sim_time is not None:
         world_args += ["--max-sim-time", str(args.max_sim_time)]
     if args.max_iterations is not None:

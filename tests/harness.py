@@ -19,10 +19,8 @@ class InProcess:
     def __init__(self, scenario, seed=1):
         self.world = World(scenario, seed)
         sc = scenario
-        self.mission = MissionConfig(tuple(sc.source), sorted(self.world.robots),
-                                     {i: tuple(p) for i, p in enumerate(sc.start_poses, 1)}, sc.radio.range_m,
-                                     sc.limits.max_iterations, sc.limits.max_sim_time_s,
-                                     sc.frontiers.min_size_cells, sc.robot.radius, "known", self.world.dt, 1.0, 1.0)
+        from world.__main__ import mission_config
+        self.mission = mission_config(sc, self.world)
         self.station = Station(self.mission)
         self.robots = {i: Robot(RobotConfig(i, sc.robot.radius, sc.robot.max_v, sc.robot.max_w, sc.lidar.beams,
                                             sc.lidar.range_max, self.world.dt)) for i in self.world.robots}

@@ -19,6 +19,18 @@ from world.server import WorldServer
 from world.sim import World
 
 
+def mission_config(scenario, world) -> MissionConfig:
+    """What central is told. With feature merging it knows only the anchor robot's start pose (robot 1
+    leaves from the station, whose place it knows); the others' poses it must find from their maps."""
+    starts = {i: tuple(p) for i, p in enumerate(scenario.start_poses, start=1)}
+    if scenario.merge == "features":
+        anchor = min(starts)
+        starts = {anchor: starts[anchor]}
+    return MissionConfig(tuple(scenario.source), sorted(world.robots), starts, scenario.radio.range_m,
+                         scenario.limits.max_iterations, scenario.limits.max_sim_time_s,
+                         scenario.frontiers.min_size_cells, scenario.robot.radius, scenario.merge, world.dt, 1.0, 1.0)
+
+
 def parse_args(argv=None):
     p = argparse.ArgumentParser(prog="python -m world", description=__doc__)
     p.add_argument("--scenario", default="house",
@@ -28,7 +40,9 @@ def parse_args(argv=None):
                    help="radio range r in metres (default: the scenario's)")
     p.add_argument("--seed", type=non_negative_int, default=1, help="random seed for noise and radio (default 1)")
     p.add_argument("--source", type=point, default=None, help="x,y of the radio source, for a bare map YAML")
-    p.add_argument("--merge", choices=["known"], default="known", help="how central merges maps (default known)")
+    p.add_argument("--merge", choices=["known", "features"], default=None,
+                   help="how central merges maps: known start poses, or features from the maps alone "
+                        "(default: the scenario's, else known)")
     p.add_argument("--listen", type=endpoint, default=DEFAULT_ENDPOINT,
                    help=f"endpoint the world's Zenoh router listens on (default {DEFAULT_ENDPOINT})")
     p.add_argument("--connect", type=endpoint, default=None,
@@ -60,16 +74,12 @@ def main(argv=None) -> int:
         limits = dataclasses.replace(limits, max_sim_time_s=args.max_sim_time)
     if args.max_iterations is not None:
         limits = dataclasses.replace(limits, max_iterations=args.max_iterations)
-    scenario = dataclasses.replace(scenario, limits=limits)
+    scenario = dataclasses.replace(scenario, limits=limits, merge=args.merge or scenario.merge)
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     world = World(scenario, seed=args.seed)
     session = open_client(args.connect) if args.connect else open_router(args.listen)
     try:
-        mission = encode(MissionConfig(
-            tuple(scenario.source), sorted(world.robots),
-            {i: tuple(p) for i, p in enumerate(scenario.start_poses, start=1)}, scenario.radio.range_m,
-            scenario.limits.max_iterations, scenario.limits.max_sim_time_s, scenario.frontiers.min_size_cells,
-            scenario.robot.radius, args.merge, world.dt, 1.0, 1.0))
+        mission = encode(mission_config(scenario, world))
         robot_cfg = {i: encode(RobotConfig(i, scenario.robot.radius, scenario.robot.max_v, scenario.robot.max_w,
                                            scenario.lidar.beams, scenario.lidar.range_max, world.dt))
                      for i in world.robots}

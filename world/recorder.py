@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import zlib
 from pathlib import Path
 
@@ -46,6 +47,7 @@ class Recorder:
         self.truth: dict[int, dict[int, tuple]] = {i: {} for i in world.robots}
         self.odom: dict[int, dict[int, tuple]] = {i: {} for i in world.robots}
         self.estimate: dict[int, dict[int, tuple]] = {i: {} for i in world.robots}
+        self.merge: dict[int, dict] = {}
 
     def on_sense(self, tick: int) -> None:
         """Before tick ``tick``'s inputs go out: what the robots' estimates will be compared with."""
@@ -53,6 +55,19 @@ class Recorder:
             for i, r in self.world.robots.items():
                 self.truth[i][tick] = relative(self.start[i], r.pose)
                 self.odom[i][tick] = r.odom
+
+    def on_placement(self, msg) -> None:
+        """Central's transforms against the truth: each robot frame is its true start pose (world frame)."""
+        for r, T in msg.transforms.items():
+            if r not in self.start:
+                continue
+            s = self.start[r]
+            err_m = math.hypot(T[0] - s[0], T[1] - s[1])
+            err_deg = abs(math.degrees((T[2] - s[2] + math.pi) % (2 * math.pi) - math.pi))
+            m = self.merge.setdefault(r, {"placed_at_s": round(msg.t, 2), "max_err_m": 0.0, "max_err_deg": 0.0})
+            m["max_err_m"] = round(max(m["max_err_m"], err_m), 4)
+            m["max_err_deg"] = round(max(m["max_err_deg"], err_deg), 3)
+            m["final_err_m"], m["final_err_deg"] = round(err_m, 4), round(err_deg, 3)
 
     def on_estimate(self, msg) -> None:
         if msg.robot in self.estimate and msg.tick in self.truth[msg.robot]:
@@ -125,6 +140,8 @@ class Recorder:
             "ate": ate,
             "ate_odometry": ate_odom,
             "map_quality": quality,
+            "merge": {"mode": self.scenario.merge,
+                      **{str(r): self.merge.get(r, {"placed_at_s": None}) for r in sorted(self.world.robots)}},
             "end_reason": self.end_reason,
             "iteration_log": self.choices,
         }

@@ -102,6 +102,7 @@ class Scenario:
     frontiers: FrontierSpec
     start_poses: list
     seed: int
+    merge: str = "known"  # how central merges maps: known start poses, or features (no start poses)
 
     @property
     def n_robots(self) -> int:
@@ -182,7 +183,8 @@ _SECTIONS = {
     "limits": (Limits, {"max_iterations": _pos_int, "max_sim_time_s": _pos_num}),
     "frontiers": (FrontierSpec, {"min_size_cells": _pos_int}),
 }
-_TOP_KEYS = {"name", "description", "map", "unknown_is_solid", "source", "robots", *_SECTIONS}
+_TOP_KEYS = {"name", "description", "map", "unknown_is_solid", "source", "robots", "merge", *_SECTIONS}
+MERGE_MODES = ("known", "features")
 
 
 class _Ctx:
@@ -384,6 +386,9 @@ def load_scenario(name_or_path: str, robots: int | None = None, range_m: float |
     if not _on_free(grid, meta, *src):
         ctx.fail("source", f"{list(src)} is not on a free cell of the map")
 
+    merge = doc.get("merge", "known")
+    if merge not in MERGE_MODES:
+        ctx.fail("merge", f"must be one of {', '.join(MERGE_MODES)}, got {merge!r}")
     sections = {k: _section(ctx, k, doc.get(k)) for k in _SECTIONS}
     if range_m is not None:
         err, _ = _pos_num(range_m)
@@ -410,7 +415,7 @@ def load_scenario(name_or_path: str, robots: int | None = None, range_m: float |
 
     return Scenario(name=name, file=str(path), map_file=str(map_path), grid=grid, meta=meta,
                     unknown_is_solid=unknown_is_solid, source=src, robots=rspec, start_poses=starts, seed=seed,
-                    **sections)
+                    merge=merge, **sections)
 
 
 def _robots(ctx: _Ctx, raw, grid: np.ndarray, meta: GridMeta) -> RobotsSpec:

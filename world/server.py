@@ -16,7 +16,7 @@ import zenoh
 
 from protocol import keys
 from protocol.codec import encode
-from protocol.messages import (Cmd, End, EvalEstimate, EvalIteration, EvalMap, EvalStats, EvalTruth, RxBatch,
+from protocol.messages import (Cmd, End, EvalEstimate, EvalIteration, EvalMap, EvalPlacement, EvalStats, EvalTruth, RxBatch,
                                Sensors, Shutdown, Tick, TxBatch)
 from world.recorder import Recorder
 from world.sim import CENTRAL, World
@@ -58,6 +58,7 @@ class WorldServer:
         (keys.CONTROL_END, "end", (End,)),
         (keys.EVAL_MAP, "map", (EvalMap,)),
         (keys.EVAL_ITERATION, "iteration", (EvalIteration,)),
+        (keys.EVAL_PLACEMENT, "placement", (EvalPlacement,)),
         (keys.eval_stats(0).rsplit("/", 1)[0] + "/", "stats", (EvalStats,)),
         (keys.eval_estimate(0).rsplit("/", 1)[0] + "/", "estimate", (EvalEstimate,)),
     )
@@ -143,6 +144,8 @@ class WorldServer:
             self.rec.on_map(msg)
         elif kind == "iteration":
             self.rec.on_iteration(msg)
+        elif kind == "placement":
+            self.rec.on_placement(msg)
         elif kind == "estimate":
             if node is not None and node == msg.robot:
                 self.rec.on_estimate(msg)
