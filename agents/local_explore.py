@@ -15,20 +15,25 @@ from central.frontiers import extract, select_points
 from agents.costmap import inflate
 from protocol.grid import FREE, GridMeta, cell_to_world, world_to_cell
 
-LOCAL_RADIUS_M = 2.5
+LOCAL_RADIUS_M = 3.5
 
 
 def pick_local_goal(grid: np.ndarray, meta: GridMeta, pose, anchor_xy, robot_radius: float,
                     radius_m: float = LOCAL_RADIUS_M, min_size: int = 8):
     """The representative point (robot frame) of the largest frontier of the robot's own map (thesis
-    Algorithm 5 run from the robot) within ``radius_m`` of ``anchor_xy``; None if there is none."""
+    Algorithm 5 run from the robot) within ``radius_m`` of ``anchor_xy``, else the nearest frontier (the
+    robot turns back when its link drops); None if the map has no reachable frontier."""
     cell = world_to_cell(meta, pose[0], pose[1])
     fronts = extract(grid, cell, min_size)
     if not fronts:
         return None
     traversable = (grid == FREE) & ~inflate(grid, meta.resolution, robot_radius)
+    best, best_d = None, math.inf
     for f in select_points(fronts, traversable):
         x, y = cell_to_world(meta, *f.point)
-        if math.hypot(x - anchor_xy[0], y - anchor_xy[1]) <= radius_m:
+        d = math.hypot(x - anchor_xy[0], y - anchor_xy[1])
+        if d <= radius_m:
             return (x, y)
-    return None
+        if d < best_d:
+            best, best_d = (x, y), d
+    return best

@@ -163,7 +163,8 @@ class Station:
                                 [r for r in self.last_order if r not in self.completions])
                 self.state, self.state_t = "settle", t
         elif self.state == "gather":
-            if all(self.router.next_hop(r, t) is not None for r in robots) or t - self.state_t > self.GATHER_S:
+            together = all(r in self.transforms and self.router.next_hop(r, t) is not None for r in robots)
+            if together or t - self.state_t > self.GATHER_S:
                 self._start_iteration(t, out)
         elif self.state == "settle":
             # the map each robot sent with its completion must be in before the next frontiers
@@ -234,7 +235,8 @@ class Station:
         if self.last_order and all(kinds.get(r) == "start" for r in self.last_order):
             # Algorithm 7's last case for the whole team ends the run; with robots missing from the
             # hierarchy (out of reach) it only ends after it has happened five times in a row
-            self.all_start_streak += 1
+            if len(self.transforms) == len(self.m.robots):  # unplaced robots may still join: no count
+                self.all_start_streak += 1
             if set(self.last_order) == set(self.m.robots) or self.all_start_streak >= 5:
                 return self._end(t, out, "every robot defaulted to its start")
         else:

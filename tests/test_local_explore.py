@@ -12,4 +12,8 @@ def test_picks_the_largest_frontier_near_the_anchor_only():
     g[60, 10:90] = OCCUPIED
     goal = pick_local_goal(g, meta, (0.0, 0.0, 0.0), (1.5, 0.0), robot_radius=0.2, radius_m=2.5)
     assert goal is not None and goal[0] > 1.5  # the east end, near the anchor
-    assert pick_local_goal(g, meta, (0.0, 0.0, 0.0), (0.0, 0.0), robot_radius=0.2, radius_m=0.5) is None
+    # nothing within the radius: the nearest frontier
+    near = pick_local_goal(g, meta, (0.0, 0.0, 0.0), (1.0, 0.0), robot_radius=0.2, radius_m=0.5)
+    assert near is not None and near[0] > 1.5
+    g[40:60, 10:90] = OCCUPIED
+    assert pick_local_goal(g, meta, (0.0, 0.0, 0.0), (0.0, 0.0), robot_radius=0.2) is None
