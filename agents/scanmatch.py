@@ -33,6 +33,10 @@ __all__ = [
     "MatchResult",
     "likelihood_field",
     "directional_fields",
+    "face_masks",
+    "Surfels",
+    "surfel_model",
+    "refine",
     "beam_quadrant",
     "build_pyramid",
     "scan_points",
@@ -55,6 +59,7 @@ class MatchParams:
     degen_ratio: float = 0.18  # gate: smallest / largest eigenvalue of the normal matrix below this
     min_constraint: float = 6.0  # gate: smallest eigenvalue (in "points fully constraining") below this
     range_sigma: float = 0.02  # m, per-point residual std for the reported covariance
+    refine_iters: int = 8  # point-to-line iterations on the sub-cell model (only with ``surfels``)
 
 
 @dataclass
@@ -104,13 +109,11 @@ def likelihood_field(grid: np.ndarray, resolution: float, sigma_m: float = 0.05,
     return out.astype(np.float32, copy=False)
 
 
-def directional_fields(grid: np.ndarray, resolution: float, sigma_m: float = 0.05, occ_threshold: float = 0.6,
-                       free_threshold: float = -0.35, reach: int = 2) -> np.ndarray:
-    """Four side-aware likelihood fields (4, H, W), one per quadrant of beam direction.
+def face_masks(grid: np.ndarray, occ_threshold: float = 0.6, free_threshold: float = -0.35,
+               reach: int = 2) -> np.ndarray:
+    """Occupied cells per quadrant of beam direction (4, H, W) bool, as used by ``directional_fields``.
 
-    A thin wall seen so far from one side must not attract the points of its other side (they lie a
-    wall's thickness away, and would pull the pose through the wall when a robot passes a doorway). An
-    occupied cell is a face with outward normal +x, -x, +y or -y when a free cell lies within ``reach``
+    An occupied cell is a face with outward normal +x, -x, +y or -y when a free cell lies within ``reach``
     cells on that side. Quadrant q of beam direction (sign x, sign y) = (+,+), (-,+), (-,-), (+,-) only
     sees faces a beam of that direction can hit from free space: normal -x or -y for (+,+), and so on.
     """
@@ -132,11 +135,177 @@ def directional_fields(grid: np.ndarray, resolution: float, sigma_m: float = 0.0
         near.append(occ & m)
     px, mx, py, my = near
     # Quadrant q: the faces whose normal points against the beam (beam (+,+) hits faces facing -x or -y).
-    faces = [mx | my, px | my, px | py, mx | py]
-    out = np.empty((4,) + grid.shape, dtype=np.float32)
+    return np.stack([mx | my, px | my, px | py, mx | py])
+
+
+def directional_fields(grid: np.ndarray, resolution: float, sigma_m: float = 0.05, occ_threshold: float = 0.6,
+                       free_threshold: float = -0.35, reach: int = 2, faces: np.ndarray | None = None) -> np.ndarray:
+    """Four side-aware likelihood fields (4, H, W), one per quadrant of beam direction.
+
+    A thin wall seen so far from one side must not attract the points of its other side (they lie a
+    wall's thickness away, and would pull the pose through the wall when a robot passes a doorway).
+    ``face_masks`` says which occupied cells each quadrant can see (pass ``faces`` when already computed).
+    """
+    if faces is None:
+        faces = face_masks(grid, occ_threshold, free_threshold, reach)
+    out = np.empty(faces.shape, dtype=np.float32)
     for q, f in enumerate(faces):
         out[q] = likelihood_field(f.astype(np.int8) * OCCUPIED, resolution, sigma_m)
     return out
+
+
+@dataclass
+class Surfels:
+    """Sub-cell wall model of a map window for the final point-to-line refinement (``refine``).
+
+    The occupancy grid only says which 5 cm cell a wall passes through; a wall a few degrees off the
+    grid axes becomes a staircase, and matching against the staircase pulls the heading toward the grid
+    axes. Each occupied cell here carries the mean of the lidar end points that fell into it (sub-cell
+    position) and the normal of the line through its neighbours' means. ``nearest[l, r, c]`` is the
+    element nearest to cell (r, c) in layer l (-1: none within reach); ``mx, my`` the element means
+    (m, in the grid's frame), ``nx, ny`` their unit normals (NaN at corners and clutter: point element).
+    """
+
+    nearest: np.ndarray
+    mx: np.ndarray
+    my: np.ndarray
+    nx: np.ndarray
+    ny: np.ndarray
+    meta: GridMeta
+
+
+def surfel_model(masks: np.ndarray, off_x: np.ndarray, off_y: np.ndarray, meta: GridMeta, half: int = 2,
+                 line_ratio: float = 0.15, reach_cells: float = 4.0) -> Surfels:
+    """``Surfels`` of a window: ``masks`` (L, H, W) bool occupied cells per layer (``face_masks`` or the
+    occupied cells as one layer), ``off_x, off_y`` (H, W) the mean end-point offset from each cell centre
+    (m). Normals come from the element means in the (2 half + 1)^2 neighbourhood of the same layer."""
+    masks = np.asarray(masks, dtype=bool)
+    if masks.ndim == 2:
+        masks = masks[None]
+    nl, h, w = masks.shape
+    res = meta.resolution
+    nearest = np.full((nl, h, w), -1, dtype=np.int32)
+    mxs, mys, nxs, nys = [], [], [], []
+    base = 0
+    offs = [(dr, dc) for dr in range(-half, half + 1) for dc in range(-half, half + 1)]
+    for q in range(nl):
+        m = masks[q]
+        flat = np.flatnonzero(m.ravel())
+        k = flat.size
+        if k == 0:
+            continue
+        r, c = np.divmod(flat, w)
+        ox, oy = off_x[r, c].astype(np.float64), off_y[r, c].astype(np.float64)
+        # Neighbour means relative to this element's cell centre: moments of the local patch.
+        s0 = np.zeros(k)
+        sx = np.zeros(k)
+        sy = np.zeros(k)
+        sxx = np.zeros(k)
+        sxy = np.zeros(k)
+        syy = np.zeros(k)
+        for dr, dc in offs:
+            rr, cc = r + dr, c + dc
+            ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+            rr, cc = np.where(ok, rr, 0), np.where(ok, cc, 0)
+            ok &= m[rr, cc]
+            px = np.where(ok, dc * res + off_x[rr, cc], 0.0)
+            py = np.where(ok, dr * res + off_y[rr, cc], 0.0)
+            s0 += ok
+            sx += px
+            sy += py
+            sxx += px * px
+            sxy += px * py
+            syy += py * py
+        mean_x, mean_y = sx / s0, sy / s0
+        cxx = sxx / s0 - mean_x * mean_x
+        cxy = sxy / s0 - mean_x * mean_y
+        cyy = syy / s0 - mean_y * mean_y
+        phi = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)  # direction of the line
+        tr = cxx + cyy
+        disc = np.sqrt((cxx - cyy) ** 2 + 4.0 * cxy * cxy)
+        lmin, lmax = 0.5 * (tr - disc), 0.5 * (tr + disc)
+        line = (s0 >= 3) & (lmax > 0) & (lmin <= line_ratio * lmax)
+        nx = np.where(line, -np.sin(phi), np.nan)
+        ny = np.where(line, np.cos(phi), np.nan)
+        mxs.append(meta.origin_x + (c + 0.5) * res + ox)
+        mys.append(meta.origin_y + (r + 0.5) * res + oy)
+        nxs.append(nx)
+        nys.append(ny)
+        # Nearest element of every cell: labels of the distance transform (raster order of the zeros).
+        d, lab = cv2.distanceTransformWithLabels((~m).astype(np.uint8), cv2.DIST_L2, 5,
+                                                 labelType=cv2.DIST_LABEL_PIXEL)
+        nearest[q] = np.where(d <= reach_cells, lab - 1 + base, -1)
+        base += k
+    cat = (lambda a: np.concatenate(a) if a else np.zeros(0))
+    return Surfels(nearest, cat(mxs), cat(mys), cat(nxs), cat(nys), meta)
+
+
+def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | None = None, huber: float = 0.02,
+           max_dist: float = 0.1):
+    """Point-to-line Gauss-Newton (ICP) of robot-frame ``pts`` against the sub-cell elements of ``s``.
+
+    Each point is paired with the element nearest to the cell it falls in (layer ``layer[i]``); the
+    residual is its distance to the element's line (to its mean for point elements). Huber weights and
+    a ``max_dist`` cut make it robust to unmapped objects. ``basis`` (3 x k) restricts the update to
+    its column span. Returns (pose, number of points used).
+    """
+    meta = s.meta
+    inv = 1.0 / meta.resolution
+    nl, h, w = s.nearest.shape
+    flat = s.nearest.ravel()
+    x, y, th = (float(v) for v in pose)
+    px, py = pts[:, 0], pts[:, 1]
+    used = 0
+    for _ in range(iters):
+        c, sn = math.cos(th), math.sin(th)
+        rx = c * px - sn * py
+        ry = sn * px + c * py
+        qx, qy = x + rx, y + ry
+        col = np.floor((qx - meta.origin_x) * inv).astype(np.int64)
+        row = np.floor((qy - meta.origin_y) * inv).astype(np.int64)
+        inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+        k = np.where(inside, flat[np.where(inside, layer * (h * w) + row * w + col, 0)], -1)
+        ok = k >= 0
+        if not ok.any():
+            break
+        k = k[ok]
+        vx, vy = qx[ok] - s.mx[k], qy[ok] - s.my[k]
+        near = vx * vx + vy * vy <= max_dist * max_dist
+        if near.sum() < 10:
+            break
+        k, vx, vy = k[near], vx[near], vy[near]
+        ax, ay = rx[ok][near], ry[ok][near]
+        nx, ny = s.nx[k], s.ny[k]
+        ln = np.isfinite(nx)
+        # Line elements: one residual along the normal. Point elements: x and y residuals.
+        pn = ~ln
+        J = np.concatenate([
+            np.column_stack([nx[ln], ny[ln], -nx[ln] * ay[ln] + ny[ln] * ax[ln]]),
+            np.column_stack([np.ones(pn.sum()), np.zeros(pn.sum()), -ay[pn]]),
+            np.column_stack([np.zeros(pn.sum()), np.ones(pn.sum()), ax[pn]]),
+        ])
+        r = np.concatenate([nx[ln] * vx[ln] + ny[ln] * vy[ln], vx[pn], vy[pn]])
+        a = np.abs(r)
+        wt = np.where(a <= huber, 1.0, huber / np.maximum(a, 1e-12))
+        if basis is not None:
+            J = J @ basis
+        Jw = J * wt[:, None]
+        H = Jw.T @ J
+        g = Jw.T @ r
+        H[np.diag_indices_from(H)] += 1e-6 + 1e-4 * np.trace(H) / len(H)
+        step = -np.linalg.solve(H, g)
+        if basis is not None:
+            step = basis @ step
+        sx, sy, st = step
+        n = math.hypot(sx, sy)
+        if n > meta.resolution:
+            sx, sy = sx * meta.resolution / n, sy * meta.resolution / n
+        st = max(-0.03, min(0.03, st))
+        x, y, th = x + sx, y + sy, th + st
+        used = int(near.sum())
+        if n < 2e-4 and abs(st) < 2e-4:
+            break
+    return (x, y, th), used
 
 
 def beam_quadrant(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
@@ -358,7 +527,7 @@ def _normal_matrix(pts, normals, pose, inlier_mask):
 
 def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, search_xy: float = 0.35,
           search_th: float = math.radians(12.0), params: MatchParams | None = None,
-          normals: np.ndarray | None = None) -> MatchResult:
+          normals: np.ndarray | None = None, surfels: Surfels | None = None) -> MatchResult:
     """Match robot-frame scan points against the map's likelihood pyramid, starting from ``prior_pose``.
 
     Correlative coarse-to-fine search over +-search_xy (m) and +-search_th (rad) on the max-pooled
@@ -391,6 +560,10 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
     sel = np.arange(n) if n <= p.coarse_points else np.linspace(0, n - 1, p.coarse_points).astype(np.int64)
     start, _ = _correlative(levels, meta, pts[sel], layer[sel], prior, search_xy, search_th, p)
     pose, val = _gauss_newton(levels[0], meta, pts, layer, start, p.gn_iters)
+    if surfels is not None:
+        # Sub-cell finish: the bilinear field snaps toward cell centres and grid-aligned headings.
+        pose, _ = refine(surfels, pts, layer, pose, p.refine_iters)
+        _, val = _gauss_newton(levels[0], meta, pts, layer, pose, 0)
     pose = (pose[0], pose[1], _wrap(pose[2]))
     score = float(val.mean())
     inl = val >= p.inlier_field
@@ -417,16 +590,34 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
     if not strong.all():
         res.accepted, res.reason = False, "degenerate"
         res.free_dirs = S @ evec[:, ~strong]
-        if strong.any():
+        # The heading is pinned by any straight wall, so it always stays free: the weak directions are
+        # sought among translations, in the Schur complement of the heading (the translation
+        # information left once the heading is re-solved), and the subspace is the heading plus the
+        # strong translation directions. A weak direction that mixes heading and translation (a near-
+        # degenerate room) would otherwise keep the odometry heading, whose error then goes into the map.
+        B = None
+        if Hs[2, 2] >= p.min_constraint:
+            A = Hs[:2, :2] - np.outer(Hs[:2, 2], Hs[2, :2]) / Hs[2, 2]
+            ev2, evec2 = np.linalg.eigh(A)
+            strong2 = (ev2 >= p.degen_ratio * lmax) & (ev2 >= p.min_constraint)
+            cols = [np.array([evec2[0, i], evec2[1, i], 0.0]) for i in np.flatnonzero(strong2)]
+            B = np.column_stack(cols + [np.array([0.0, 0.0, 1.0])])
+            res.free_dirs = np.array([[evec2[0, i], evec2[1, i], 0.0] for i in np.flatnonzero(~strong2)]).T.reshape(3, -1)
+        elif strong.any():
+            B = S @ evec[:, strong]
+        if B is not None and B.shape[1] == 3:
+            res.constrained_pose = pose  # only the heading-translation coupling was weak
+        elif B is not None:
             # Keep the correction only along the constrained directions: project the full result onto
             # them, then let Gauss-Newton settle within that subspace.
-            B = S @ evec[:, strong]
             Bn = B / np.linalg.norm(B, axis=0)
             d = np.array(pose) - np.array(prior)
             d[2] = _wrap(d[2])
             P = B @ np.linalg.pinv(B)
             start = tuple(np.array(prior) + P @ d)
             cpose, _ = _gauss_newton(levels[0], meta, pts, layer, start, 4, basis=Bn)
+            if surfels is not None:
+                cpose, _ = refine(surfels, pts, layer, cpose, p.refine_iters, basis=Bn)
             res.constrained_pose = (cpose[0], cpose[1], _wrap(cpose[2]))
         else:
             res.constrained_pose = prior

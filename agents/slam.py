@@ -73,6 +73,7 @@ class PoseTracker:
         max_lateral_m: float = 0.015,
         max_jump_m: float = 0.035,
         params: scanmatch.MatchParams | None = None,
+        subcell: bool = True,
     ) -> None:
         self.grid = grid
         self.range_max = float(range_max)
@@ -104,6 +105,10 @@ class PoseTracker:
         self._counts: dict[str, int] = {}
         self._times: dict[str, list[float]] = {"match_ms": [], "match_cpu_ms": [], "field_ms": [], "insert_ms": [], "update_ms": []}
         self.inserts = 0
+        # Sub-cell wall model (docs/slam.md "Sub-cell refinement"): per cell, the sum of the offsets of
+        # the end points that fell into it from the cell centre, and their count.
+        self.subcell = bool(subcell)
+        self._hits = None  # (3, n, n) float32: sum dx, sum dy, count
 
     # ------------------------------------------------------------------ state
     @property
@@ -165,7 +170,8 @@ class PoseTracker:
             self._count("no_map")
         else:
             t0, c0 = time.perf_counter(), time.process_time()
-            res = scanmatch.match(levels, meta, pts, prior, self.search_xy, self.search_th, self.params)
+            res = scanmatch.match(levels, meta, pts, prior, self.search_xy, self.search_th, self.params,
+                                  surfels=self._field[4])
             self._times["match_ms"].append((time.perf_counter() - t0) * 1e3)
             # CPU time as well: on a shared machine wall time also counts other processes' turns.
             self._times["match_cpu_ms"].append((time.process_time() - c0) * 1e3)
@@ -215,11 +221,38 @@ class PoseTracker:
     def _insert(self, ranges) -> None:
         t0 = time.perf_counter()
         self.grid.update(self._pose, ranges, self._inc(ranges), range_max=self.range_max, range_min=self.range_min)
+        if self.subcell:
+            self._add_hits(ranges)
         self._times["insert_ms"].append((time.perf_counter() - t0) * 1e3)
         self._last_insert = self._pose
         self._skipped = 0
         self.inserts += 1
         self._field = None
+
+    def _add_hits(self, ranges) -> None:
+        """Accumulate the end points of the scan's hits (the cells ``grid.update`` marks) per cell."""
+        g = self.grid
+        n = g.size
+        if self._hits is None:
+            self._hits = np.zeros((3, n, n), dtype=np.float32)
+        with np.errstate(invalid="ignore"):
+            ok = np.isfinite(ranges) & (ranges > self.range_min) & (ranges <= self.range_max)
+        idx = np.flatnonzero(ok)
+        if idx.size == 0:
+            return
+        x, y, th = self._pose
+        a = th + idx * self._inc(ranges)
+        r = ranges[idx]
+        res = g.resolution
+        ex = x + r * np.cos(a) - g.meta.origin_x
+        ey = y + r * np.sin(a) - g.meta.origin_y
+        c = np.floor(ex / res).astype(np.int64)
+        rr = np.floor(ey / res).astype(np.int64)
+        inside = (c >= 0) & (c < n) & (rr >= 0) & (rr < n)
+        c, rr, ex, ey = c[inside], rr[inside], ex[inside], ey[inside]
+        np.add.at(self._hits[0], (rr, c), ex - (c + 0.5) * res)
+        np.add.at(self._hits[1], (rr, c), ey - (rr + 0.5) * res)
+        np.add.at(self._hits[2], (rr, c), 1.0)
 
     def _field_for(self, prior):
         """Likelihood pyramid of the map window around ``prior`` (cached between insertions)."""
@@ -237,11 +270,18 @@ class PoseTracker:
         lo = g.logodds[r0:r1, c0:c1]
         occ = int(np.count_nonzero(lo >= g.occ_threshold))
         if self.side_aware:
-            field0 = scanmatch.directional_fields(lo, res, self.sigma_m, g.occ_threshold, g.free_threshold)
+            masks = scanmatch.face_masks(lo, g.occ_threshold, g.free_threshold)
+            field0 = scanmatch.directional_fields(lo, res, self.sigma_m, faces=masks)
         else:
+            masks = (lo >= g.occ_threshold)[None]
             field0 = scanmatch.likelihood_field(lo, res, self.sigma_m, g.occ_threshold)
         levels = scanmatch.build_pyramid(field0, self.params.n_levels)
         meta = GridMeta(res, g.meta.origin_x + c0 * res, g.meta.origin_y + r0 * res)
-        self._field = (levels, meta, (prior[0], prior[1]), occ)
+        surfels = None
+        if self.subcell and self._hits is not None:
+            hx, hy, hn = self._hits[:, r0:r1, c0:c1]
+            cnt = np.maximum(hn, 1.0)
+            surfels = scanmatch.surfel_model(masks, hx / cnt, hy / cnt, meta)
+        self._field = (levels, meta, (prior[0], prior[1]), occ, surfels)
         self._times["field_ms"].append((time.perf_counter() - t0) * 1e3)
         return levels, meta, occ

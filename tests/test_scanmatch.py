@@ -129,3 +129,60 @@ def test_normals_of_a_straight_wall():
     ok = np.isfinite(n[:, 0])
     assert ok[3:-3].all()
     assert np.allclose(np.abs(n[ok, 1]), 1.0, atol=1e-6)
+
+
+def _tracker_field(grid, pose, scans):
+    """The tracker's own field and sub-cell model after inserting ``scans`` at ``pose``."""
+    from agents.slam import PoseTracker
+    tr = PoseTracker(grid)
+    tr._pose = pose
+    for s in scans:
+        tr._insert(s)
+    levels, meta, _ = tr._field_for(pose)
+    return levels, meta, tr._field[4]
+
+
+def test_subcell_refinement_removes_the_grid_alignment_bias():
+    # A room 2.4 deg off the grid axes maps as a staircase; the bilinear field alone pulls the heading
+    # and position toward the grid. The sub-cell point-to-line finish recovers the true pose.
+    tilt = math.radians(2.4)
+    c, s = math.cos(tilt), math.sin(tilt)
+
+    def rot(seg):
+        x0, y0, x1, y1 = seg
+        return (c * x0 - s * y0, s * x0 + c * y0, c * x1 - s * y1, s * x1 + c * y1)
+
+    walls = [rot(w) for w in rect(-1.2, -1.4, 3.3, 1.1) + rect(1.5, 0.2, 1.9, 0.5)]
+    lidar = Lidar(walls)
+    rng = np.random.default_rng(5)
+    pose0 = (0.0, 0.0, 0.0)
+    grid = LogOddsGrid(size_m=24.0)
+    levels, meta, surf = _tracker_field(grid, pose0, [lidar.scan(pose0, rng=rng) for _ in range(2)])
+    assert surf is not None
+    worst_plain, worst_sub = 0.0, 0.0
+    for truth in [(0.37, 0.21, 0.4), (-0.33, -0.41, -0.9), (1.13, 0.52, 2.0)]:
+        pts, _ = sm.scan_points(lidar.scan(truth, rng=rng))
+        plain = sm.match(levels, meta, pts, truth)
+        sub = sm.match(levels, meta, pts, truth, surfels=surf)
+        worst_plain = max(worst_plain, err(plain.pose, truth)[0])
+        worst_sub = max(worst_sub, err(sub.pose, truth)[0])
+        assert err(sub.pose, truth)[0] < 0.006 and err(sub.pose, truth)[1] < 0.15, err(sub.pose, truth)
+    assert worst_sub < worst_plain
+
+
+def test_degenerate_corridor_keeps_the_heading_free():
+    # In a corridor the constrained pose corrects the heading and the cross-corridor position with the
+    # sub-cell model too, and leaves the along-corridor position at the prior.
+    walls = [(-10.0, -0.6, 10.0, -0.6), (10.0, 0.6, -10.0, 0.6)]
+    truth = (0.0, 0.1, 0.2)
+    lidar = Lidar(walls)
+    rng = np.random.default_rng(0)
+    grid = LogOddsGrid(size_m=24.0)
+    levels, meta, surf = _tracker_field(grid, truth, [lidar.scan(truth, rng=rng) for _ in range(3)])
+    pts, _ = sm.scan_points(lidar.scan(truth, rng=rng))
+    prior = (0.2, 0.05, 0.25)
+    res = sm.match(levels, meta, pts, prior, surfels=surf)
+    assert res.reason == "degenerate"
+    cx, cy, cth = res.constrained_pose
+    assert abs(cx - prior[0]) < 0.01
+    assert abs(cy - truth[1]) < 0.005 and abs(math.degrees(cth - truth[2])) < 0.2
