@@ -10,19 +10,14 @@ import math
 
 import numpy as np
 
+from protocol.poses import wrap_angle
+
 __all__ = ["PathFollower", "wrap_angle"]
 
 FOLLOWING = "following"
 ARRIVED = "arrived"
 BLOCKED = "blocked"
 
-
-def wrap_angle(a: float) -> float:
-    """Angle wrapped to (-pi, pi]."""
-    a = math.fmod(a + math.pi, 2.0 * math.pi)
-    if a <= 0.0:
-        a += 2.0 * math.pi
-    return a - math.pi
 
 
 class PathFollower:

@@ -23,27 +23,9 @@ from agents import scanmatch
 from agents.mapping import LogOddsGrid
 from protocol.grid import GridMeta
 
+from protocol.poses import compose, relative, wrap_angle
+
 __all__ = ["PoseTracker", "compose", "relative"]
-
-
-def _wrap(a: float) -> float:
-    a = math.fmod(a + math.pi, 2.0 * math.pi)
-    if a <= 0.0:
-        a += 2.0 * math.pi
-    return a - math.pi
-
-
-def compose(a, b) -> tuple[float, float, float]:
-    """Pose a (+) b: b expressed in a's frame, returned in a's parent frame."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], _wrap(a[2] + b[2])
-
-
-def relative(a, b) -> tuple[float, float, float]:
-    """Pose of b in a's frame (compose(a, relative(a, b)) == b)."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    return c * dx + s * dy, -s * dx + c * dy, _wrap(b[2] - a[2])
 
 
 class PoseTracker:
@@ -185,7 +167,7 @@ class PoseTracker:
             else:
                 self._count(res.reason)
                 low_score = res.reason == "low_score"
-        self._pose = (pose[0], pose[1], _wrap(pose[2]))
+        self._pose = (pose[0], pose[1], wrap_angle(pose[2]))
         if self._moved_enough():
             # A low score may mean the prediction is off (a slip beyond the window): inserting then would
             # draw a displaced copy of the walls. After a few such scans the robot is most likely in new

@@ -21,6 +21,7 @@ from protocol.grid import GridMeta
 from protocol.messages import (Completion, End, EvalIteration, EvalMap, EvalPlacement, FrontierList, MapUpdate,
                                MissionConfig, PassDown, Placement)
 from protocol.node import TickInput, TickOutput
+from protocol.poses import compose, wrap_angle
 from protocol.routing import Router
 
 log = logging.getLogger("central")
@@ -119,7 +120,7 @@ class Station:
         for r, T in sorted(new.items()):
             old = self.transforms.get(r)
             if (old is None or math.hypot(T[0] - old[0], T[1] - old[1]) > self.PLACEMENT_CHANGE_M
-                    or abs(_wrap(T[2] - old[2])) > self.PLACEMENT_CHANGE_RAD):
+                    or abs(wrap_angle(T[2] - old[2])) > self.PLACEMENT_CHANGE_RAD):
                 self.router.send(r, "placement", encode(Placement({r: tuple(T)})), key="placement")
         self.transforms = dict(new)
         self._placement_reported = False
@@ -134,7 +135,7 @@ class Station:
         rel = featuremerge.estimate_transforms(maps, anchor=self.anchor, previous=self._relative)
         self._relative = rel
         base = tuple(self.m.start_poses[self.anchor])
-        self._set_transforms({r: _compose(base, T) for r, T in rel.items()})
+        self._set_transforms({r: compose(base, T) for r, T in rel.items()})
         unplaced = sorted(set(self.maps) - set(rel))
         if unplaced:
             log.info("sim %.1f s: maps of robots %s match nothing yet", t, unplaced)
@@ -256,12 +257,3 @@ class Station:
                 save_map(self.out_dir / "map.yaml", self.merged[0], self.merged[1])
         out.publish.append((keys.CONTROL_END, encode(End(reason, self.iteration, t))))
 
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
-def _compose(a, b) -> tuple:
-    """Pose b (in a's frame) expressed in the frame a lives in."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], _wrap(a[2] + b[2]))
