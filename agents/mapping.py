@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, world_to_cell
+from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world, world_to_cell
 
 __all__ = ["LogOddsGrid"]
 
@@ -163,6 +163,22 @@ class LogOddsGrid:
             return None
         cols = np.flatnonzero(known.any(axis=0))
         return a + int(rows[0]), a + int(rows[-1]), c + int(cols[0]), c + int(cols[-1])
+
+    def clear_disc(self, x: float, y: float, radius: float) -> None:
+        """Mark the cells within ``radius`` of (x, y) free: the robot stands there, and its lidar cannot
+        see the floor under itself (nor can teammates, who leave it out of their scans)."""
+        res = self.resolution
+        r, c = world_to_cell(self.meta, x, y)
+        k = int(math.ceil(radius / res))
+        r0, r1 = max(r - k, 0), min(r + k + 1, self.logodds.shape[0])
+        c0, c1 = max(c - k, 0), min(c + k + 1, self.logodds.shape[1])
+        if r0 >= r1 or c0 >= c1:
+            return
+        rr, cc = np.mgrid[r0:r1, c0:c1]
+        cx, cy = cell_to_world(self.meta, rr, cc)
+        inside = np.hypot(cx - x, cy - y) <= radius
+        win = self.logodds[r0:r1, c0:c1]
+        win[inside] = np.minimum(win[inside], -self.l_max)
 
     def crop_known(self, margin: int = 0):
         """The ternary grid cropped to the known bbox grown by ``margin`` cells, with its GridMeta.

@@ -126,6 +126,7 @@ class Robot:
                 inserts = self.tracker.inserts
                 self.pose = self.tracker.update(odom, self._mask_teammates(inp.scan, t))
                 self.odom_at_estimate = odom
+                self.grid.clear_disc(self.pose[0], self.pose[1], self.cfg.radius)
                 self.map_dirty = self.map_dirty or self.tracker.inserts != inserts
             out.publish.append((keys.eval_estimate(self.id), encode(EvalEstimate(self.id, inp.tick, self.pose))))
         self._maybe_choose(t)

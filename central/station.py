@@ -32,7 +32,8 @@ class Station:
     ITERATION_TIMEOUT_S = 420.0
     SETTLE_TIMEOUT_S = 15.0
     BLACKLIST_M = 0.6  # frontier points this close to a goal failed twice are dropped
-    BLACKLIST_TRIES = 2
+    BLACKLIST_TRIES = 2  # failures
+    BLACKLIST_VISITS = 3  # arrivals or failures: a frontier that survives three visits cannot be seen
     GATHER_S = 90.0  # before an iteration, wait this long for robots that are out of reach to regroup
     UNREACHABLE_S = 60.0  # a robot without a route this long is not waited for (it may be dead)
 
@@ -53,6 +54,7 @@ class Station:
         self.reachable_at: dict[int, float] = {}
         self.all_start_streak = 0
         self.tried: list[tuple[float, float]] = []  # frontier goals robots failed to reach
+        self.visited: list[tuple[float, float]] = []  # frontier goals robots completed (either way)
         # where each robot's frame sits in the common frame: known start poses, or found by feature
         # matching (then only the anchor's start pose is known: it leaves from the station)
         self.features = mission.merge == "features"
@@ -221,13 +223,16 @@ class Station:
 
     def _blacklisted(self, x: float, y: float) -> bool:
         """explore_lite's remedy for unreachable goals: a spot robots failed to reach twice is dropped."""
-        near = sum(1 for gx, gy in self.tried if (gx - x) ** 2 + (gy - y) ** 2 < self.BLACKLIST_M ** 2)
-        return near >= self.BLACKLIST_TRIES
+        def near(goals):
+            return sum(1 for gx, gy in goals if (gx - x) ** 2 + (gy - y) ** 2 < self.BLACKLIST_M ** 2)
+        return near(self.tried) >= self.BLACKLIST_TRIES or near(self.visited) >= self.BLACKLIST_VISITS
 
     def _end_iteration(self, t: float, out: TickOutput) -> None:
         for c in self.completions.values():
-            if c.status == "failed" and c.kind in ("direct", "relay", "backup"):
-                self.tried.append(tuple(c.goal))
+            if c.kind in ("direct", "relay", "backup"):
+                self.visited.append(tuple(c.goal))
+                if c.status == "failed":
+                    self.tried.append(tuple(c.goal))
         self._merged()
         out.publish.append((keys.EVAL_MAP, self._eval_map(t, final=False)))
         kinds = {r: c.kind for r, c in self.completions.items()}

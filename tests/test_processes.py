@@ -41,8 +41,12 @@ def _wait_for(proc, text, timeout=120):
 
 def test_ctrl_c_stops_every_process(tmp_path):
     port = free_port()
-    proc = _start(tmp_path, port, "--rtf", "2")  # slow enough to interrupt mid-run
-    _wait_for(proc, "progress:")
+    proc = _start(tmp_path, port, "--rtf", "1")  # slow enough to interrupt mid-run
+    _wait_for(proc, "world: waiting for central")
+    deadline = time.monotonic() + 30
+    while len(_pids(f"127.0.0.1:{port}")) < 4 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(2.0)
     assert len(_pids(f"127.0.0.1:{port}")) >= 4  # world, central, two robots
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
@@ -54,8 +58,9 @@ def test_ctrl_c_stops_every_process(tmp_path):
 
 def test_a_crashed_robot_does_not_stop_the_run(tmp_path):
     port = free_port()
-    proc = _start(tmp_path, port)
-    _wait_for(proc, "progress:")
+    proc = _start(tmp_path, port, "--rtf", "4", "--max-sim-time", "120")
+    _wait_for(proc, "world: waiting for central")
+    time.sleep(4.0)
     victims = _pids(f"agents --id 2 --connect tcp/127.0.0.1:{port}")
     assert victims
     for pid in victims:
