@@ -30,7 +30,7 @@ class Navigator:
         self.plan_failures = 0
         self.blocked = 0
 
-    def set_goal(self, goal_xy, t: float, pose=(0.0, 0.0, 0.0)) -> None:
+    def set_goal(self, goal_xy, t: float) -> None:
         self.clear()
         self.goal = (float(goal_xy[0]), float(goal_xy[1]))
         self.next_plan = t

@@ -12,7 +12,7 @@ import zlib
 
 import numpy as np
 
-from agents.choice import FrontierPoint, backup, choose  # noqa: F401  (backup is used inside choose)
+from agents.choice import FrontierPoint, choose
 from agents.mapping import LogOddsGrid
 from agents.local_explore import pick_local_goal
 from agents.navigator import Navigator

@@ -122,8 +122,6 @@ class Launcher:
         assert world.stdout is not None
         for line in world.stdout:
             self.print(line.rstrip())
-            if any(p.poll() not in (None, 0) for n, p in self.procs.items() if n == "central"):
-                pass
 
     def _summary(self, wall: float) -> int:
         path = self.out / "result.json"

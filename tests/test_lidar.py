@@ -1,26 +1,21 @@
 import math
-from pathlib import Path
 
-import cv2
 import numpy as np
 import pymunk
 import pytest
-import yaml
+
+from conftest import shared_dir
+from protocol.mapio import load_map as load_map_file
 
 from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world
 from world.geometry import boundary_segments, rect_edges, walls_from_grid
 from world.lidar import Lidar
 
-MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"
+MAPS = shared_dir() / "maps"
 
 
 def load_map(name):
-    info = yaml.safe_load((MAPS / f"{name}.yaml").read_text())
-    img = np.flipud(cv2.imread(str(MAPS / info["image"]), cv2.IMREAD_UNCHANGED))
-    grid = np.full(img.shape, UNKNOWN, dtype=np.int8)
-    grid[img == 254] = FREE
-    grid[img == 0] = OCCUPIED
-    return grid, GridMeta(info["resolution"], info["origin"][0], info["origin"][1])
+    return load_map_file(MAPS / f"{name}.yaml")
 
 
 def box_space(rects, circles=()):
