@@ -37,6 +37,8 @@ __all__ = [
     "Surfels",
     "surfel_model",
     "refine",
+    "WeakFusion",
+    "fuse_weak",
     "beam_quadrant",
     "build_pyramid",
     "scan_points",
@@ -241,13 +243,17 @@ def surfel_model(masks: np.ndarray, off_x: np.ndarray, off_y: np.ndarray, meta: 
 
 
 def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | None = None, huber: float = 0.02,
-           max_dist: float = 0.1):
+           max_dist: float = 0.1, lines_only: bool = False):
     """Point-to-line Gauss-Newton (ICP) of robot-frame ``pts`` against the sub-cell elements of ``s``.
 
     Each point is paired with the element nearest to the cell it falls in (layer ``layer[i]``); the
     residual is its distance to the element's line (to its mean for point elements). Huber weights and
     a ``max_dist`` cut make it robust to unmapped objects. ``basis`` (3 x k) restricts the update to
-    its column span. Returns (pose, number of points used).
+    its column span. ``lines_only`` drops the point elements: the end of a mapped wall whose continuation
+    is not mapped yet is a point element that drags the points of the continuation back along the wall.
+    Returns (pose, number of points used, information): the information is the
+    Huber-weighted normal matrix J^T W J (k x k, in the basis' coordinates) of the last iteration, in
+    "points fully constraining" (zero when nothing was paired).
     """
     meta = s.meta
     inv = 1.0 / meta.resolution
@@ -256,6 +262,8 @@ def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | Non
     x, y, th = (float(v) for v in pose)
     px, py = pts[:, 0], pts[:, 1]
     used = 0
+    k_dim = 3 if basis is None else basis.shape[1]
+    info = np.zeros((k_dim, k_dim))
     for _ in range(iters):
         c, sn = math.cos(th), math.sin(th)
         rx = c * px - sn * py
@@ -278,7 +286,7 @@ def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | Non
         nx, ny = s.nx[k], s.ny[k]
         ln = np.isfinite(nx)
         # Line elements: one residual along the normal. Point elements: x and y residuals.
-        pn = ~ln
+        pn = np.zeros_like(ln) if lines_only else ~ln
         J = np.concatenate([
             np.column_stack([nx[ln], ny[ln], -nx[ln] * ay[ln] + ny[ln] * ax[ln]]),
             np.column_stack([np.ones(pn.sum()), np.zeros(pn.sum()), -ay[pn]]),
@@ -291,6 +299,7 @@ def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | Non
             J = J @ basis
         Jw = J * wt[:, None]
         H = Jw.T @ J
+        info = H.copy()
         g = Jw.T @ r
         H[np.diag_indices_from(H)] += 1e-6 + 1e-4 * np.trace(H) / len(H)
         step = -np.linalg.solve(H, g)
@@ -305,7 +314,65 @@ def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | Non
         used = int(near.sum())
         if n < 2e-4 and abs(st) < 2e-4:
             break
-    return (x, y, th), used
+    return (x, y, th), used, info
+
+
+@dataclass
+class WeakFusion:
+    """Outcome of ``fuse_weak`` along one weak direction: the ICP measurement ``z`` (m along
+    ``direction``), its variance ``r_var``, the prior and posterior variances, and whether it was used
+    (``used``) or refused as an outlier (``outlier``)."""
+
+    direction: tuple
+    z: float
+    r_var: float
+    prior_var: float
+    post_var: float
+    used: bool
+    outlier: bool
+
+
+def fuse_weak(surfels: Surfels, pts, pose, direction, prior_var: float, sigma_m: float = 0.02,
+              floor_m: float = 0.02, gate: float = 3.0, iters: int = 8, min_info: float = 1.0):
+    """Information-weighted correction of ``pose`` along one weak translation ``direction`` (unit (dx, dy)).
+
+    The degeneracy gate of ``match`` keeps the odometry along the weak direction of a corridor. That
+    direction is weak, not empty: door jambs and wall ends still say something. A Kalman update weighs
+    it against the odometry: point-to-line ICP (``refine``) restricted to ``direction`` and started at
+    ``pose`` gives a measurement ``z`` with information ``lam`` (points fully constraining); its variance
+    is ``max(sigma_m^2 / lam, floor_m^2)`` (the floor because neighbouring points of one jamb are not
+    independent); the pose moves by ``K z`` with ``K = P / (P + R)``, unless ``|z|`` exceeds ``gate``
+    standard deviations of ``P + R`` (an aliased pairing, refused) or ``lam < min_info`` (nothing seen).
+    Returns (pose, WeakFusion).
+    """
+    pts = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+    d = np.array([float(direction[0]), float(direction[1]), 0.0])
+    d /= max(np.linalg.norm(d), 1e-12)
+    x, y, th = (float(v) for v in pose)
+    c, s = math.cos(th), math.sin(th)
+    layer = beam_quadrant(c * pts[:, 0] - s * pts[:, 1], s * pts[:, 0] + c * pts[:, 1]) \
+        if surfels.nearest.shape[0] == 4 else np.zeros(len(pts), dtype=np.int64)
+    # Full 3-DOF ICP, then read the weak component: restricting the ICP to the weak direction would let
+    # nearly parallel walls turn a small residual across the corridor into a large move along it.
+    B = np.column_stack([d, [-d[1], d[0], 0.0], [0.0, 0.0, 1.0]])
+    moved, _, info = refine(surfels, pts, layer, (x, y, th), iters, basis=B, lines_only=True)
+    # Information along d with the other two directions free (Schur complement).
+    lam = 0.0
+    if info.shape == (3, 3) and info[0, 0] > 0.0:
+        rest = info[1:, 1:] + 1e-9 * np.eye(2)
+        lam = float(info[0, 0] - info[0, 1:] @ np.linalg.solve(rest, info[1:, 0]))
+    z = (moved[0] - x) * d[0] + (moved[1] - y) * d[1]
+    P = max(float(prior_var), 0.0)
+    R = max(sigma_m * sigma_m / max(lam, 1e-9), floor_m * floor_m)
+    out = WeakFusion((float(d[0]), float(d[1])), float(z), R, P, P, False, False)
+    if lam < min_info or P <= 0.0:
+        return (x, y, th), out
+    if abs(z) > gate * math.sqrt(P + R):
+        out.outlier = True
+        return (x, y, th), out
+    K = P / (P + R)
+    out.used, out.post_var = True, (1.0 - K) * P
+    return (x + K * z * d[0], y + K * z * d[1], th), out
 
 
 def beam_quadrant(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
@@ -562,7 +629,7 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
     pose, val = _gauss_newton(levels[0], meta, pts, layer, start, p.gn_iters)
     if surfels is not None:
         # Sub-cell finish: the bilinear field snaps toward cell centres and grid-aligned headings.
-        pose, _ = refine(surfels, pts, layer, pose, p.refine_iters)
+        pose, _, _ = refine(surfels, pts, layer, pose, p.refine_iters)
         _, val = _gauss_newton(levels[0], meta, pts, layer, pose, 0)
     pose = (pose[0], pose[1], _wrap(pose[2]))
     score = float(val.mean())
@@ -617,7 +684,7 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
             start = tuple(np.array(prior) + P @ d)
             cpose, _ = _gauss_newton(levels[0], meta, pts, layer, start, 4, basis=Bn)
             if surfels is not None:
-                cpose, _ = refine(surfels, pts, layer, cpose, p.refine_iters, basis=Bn)
+                cpose, _, _ = refine(surfels, pts, layer, cpose, p.refine_iters, basis=Bn)
             res.constrained_pose = (cpose[0], cpose[1], _wrap(cpose[2]))
         else:
             res.constrained_pose = prior

@@ -56,6 +56,11 @@ class PoseTracker:
         max_jump_m: float = 0.035,
         params: scanmatch.MatchParams | None = None,
         subcell: bool = True,
+        fuse_weak: bool = False,
+        odom_sigma_frac: float = 0.1,
+        slip_sigma_m: float = 0.1,
+        hold_after_m: float = 0.25,
+        hold_min_score: float = 0.75,
     ) -> None:
         self.grid = grid
         self.range_max = float(range_max)
@@ -91,6 +96,20 @@ class PoseTracker:
         # the end points that fell into it from the cell centre, and their count.
         self.subcell = bool(subcell)
         self._hits = None  # (3, n, n) float32: sum dx, sum dy, count
+        # Translation covariance (2x2, m^2) of the estimate relative to the map, for the weak-direction
+        # fusion: grows with odometry (odom_sigma_frac of each step's length, a robot-side assumption about
+        # its wheels, not the world's noise), shrinks with matches.
+        self.fuse = bool(fuse_weak) and self.subcell
+        self.odom_sigma_frac = float(odom_sigma_frac)
+        self.slip_sigma_m = float(slip_sigma_m)
+        self._cov = np.zeros((2, 2))
+        self.last_fusion: list[scanmatch.WeakFusion] = []
+        # Map hold (docs/slam.md): after hold_after_m of travel without a fully constrained match, scans
+        # are not inserted as long as the map still explains them (score >= hold_min_score), so that the
+        # walls and jambs ahead stay where a well-localised scan put them.
+        self.hold_after_m = float(hold_after_m)
+        self.hold_min_score = float(hold_min_score)
+        self._unconstrained_m = 0.0
 
     # ------------------------------------------------------------------ state
     @property
@@ -142,10 +161,14 @@ class PoseTracker:
             lx, ly, _ = self._last_step
             step = (lx, ly, step[2])
             self._count("slip_suspected")
+            self._cov += self.slip_sigma_m ** 2 * np.eye(2)
         self._last_step = step
+        self._cov += (self.odom_sigma_frac * math.hypot(step[0], step[1])) ** 2 * np.eye(2) + 1e-8 * np.eye(2)
+        self._unconstrained_m += math.hypot(step[0], step[1])
         prior = compose(self._pose, step)
         pose = prior
         low_score = False
+        hold = False
         pts, _ = scanmatch.scan_points(ranges, self._inc(ranges), self.range_min, self.range_max)
         levels, meta, occ = self._field_for(prior)
         if occ < self.min_map_cells:
@@ -158,12 +181,19 @@ class PoseTracker:
             # CPU time as well: on a shared machine wall time also counts other processes' turns.
             self._times["match_cpu_ms"].append((time.process_time() - c0) * 1e3)
             self.last_result = res
+            self.last_fusion = []
             if res.accepted:
                 pose = res.pose
                 self._count("accepted")
+                self._unconstrained_m = 0.0
+                self._cov = self._matched_cov(res)
             elif res.reason == "degenerate" and self.use_partial:
                 pose = res.constrained_pose
                 self._count("partial")
+                if self.fuse:
+                    pose = self._fuse(res, pts, pose)
+                hold = (self.hold_after_m > 0.0 and res.score >= self.hold_min_score
+                        and self._unconstrained_m > self.hold_after_m)
             else:
                 self._count(res.reason)
                 low_score = res.reason == "low_score"
@@ -174,12 +204,43 @@ class PoseTracker:
             # space the map does not cover yet, so it maps anyway rather than stay blind.
             if low_score and self._skipped < self.max_skipped_inserts:
                 self._skipped += 1
+            elif hold:
+                self._count("held")
             else:
                 self._insert(ranges)
         self._times["update_ms"].append((time.perf_counter() - t_start) * 1e3)
         return self._pose
 
     # ------------------------------------------------------------------ helpers
+    def _matched_cov(self, res) -> np.ndarray:
+        """Translation covariance after an accepted match: the match's own, kept above a 5 mm floor (the
+        point residuals are not independent, so the formal covariance is optimistic)."""
+        cov = np.asarray(res.covariance, dtype=np.float64)[:2, :2]
+        if not np.all(np.isfinite(cov)):
+            return self._cov
+        return cov + 0.005 ** 2 * np.eye(2)
+
+    def _fuse(self, res, pts, pose):
+        """Weak directions of a degenerate match: Kalman update of the odometry position along each
+        (``scanmatch.fuse_weak``); the strong directions come from the match, so their variance resets."""
+        dirs = []
+        for i in range(res.free_dirs.shape[1]):
+            v = np.asarray(res.free_dirs[:2, i], dtype=np.float64)
+            n = float(np.linalg.norm(v))
+            if n > 0.5:
+                dirs.append(v / n)
+        if len(dirs) != 1 or self._field[4] is None:
+            # Two free translations: nothing constrains the position, the match only set the heading.
+            return pose
+        d = dirs[0]
+        p_d = float(d @ self._cov @ d)
+        pose, fz = scanmatch.fuse_weak(self._field[4], pts, pose, d, p_d)
+        self.last_fusion = [fz]
+        self._count("weak_fused" if fz.used else ("weak_outlier" if fz.outlier else "weak_none"))
+        strong = np.array([-d[1], d[0]])
+        self._cov = fz.post_var * np.outer(d, d) + 0.005 ** 2 * np.outer(strong, strong)
+        return pose
+
     def _inc(self, ranges) -> float:
         return self.angle_increment if self.angle_increment is not None else 2.0 * math.pi / max(1, ranges.size)
 

@@ -59,6 +59,16 @@ MAX_REFINE_TH_RAD = math.radians(3.0)
 ICP_MAX_POINTS = 1500         # per hypothesis; the final joint refinement uses more
 ICP_FINAL_POINTS = 6000
 JOINT_ROUNDS = 1
+# Correlative hypotheses (small maps give ORB too few repeatable corners): every rotation, FFT over
+# translations, on a coarse likelihood field of a's walls minus a penalty for b's walls in a's rooms.
+CORR_RES_M = 0.1
+CORR_STEP_RAD = math.radians(2.0)
+CORR_SIGMA_M = 0.1
+CORR_FREE_PENALTY = 0.5
+CORR_PEAKS = 4                # distinct peaks kept as hypotheses (the runners-up expose symmetry)
+CORR_DISTINCT_M = 0.5
+CORR_DISTINCT_RAD = math.radians(10.0)
+CORR_MIN_SCORE = 0.35         # mean field value of b's walls at the peak
 ORB_FEATURES = 3000
 ORB_PATCH = 31
 ORB_LEVELS = 6
@@ -184,6 +194,22 @@ class _MapData:
         self.cls[grid == FREE] = 1
         self.cls[occ] = 2
         self.dist = cv2.distanceTransform((~occ).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        self._coarse = None
+
+    def coarse(self):
+        """(field, meta, wall points) at CORR_RES_M for the correlative search: the field is
+        exp(-d^2 / 2 sigma^2) of the distance d to a wall, minus CORR_FREE_PENALTY on free cells more
+        than two cells from any wall; the wall points are the coarse occupied cell centres (metres)."""
+        if self._coarse is None:
+            g, m = _resample(self.grid, self.meta, max(CORR_RES_M, self.meta.resolution))
+            occ = g == OCCUPIED
+            d = cv2.distanceTransform((~occ).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * m.resolution
+            field = np.exp(-(d * d) / (2.0 * CORR_SIGMA_M ** 2)).astype(np.float32)
+            field[(g == FREE) & (d > 2.0 * m.resolution)] -= CORR_FREE_PENALTY
+            rr, cc = np.nonzero(occ)
+            pts = np.column_stack((m.origin_x + (cc + 0.5) * m.resolution, m.origin_y + (rr + 0.5) * m.resolution))
+            self._coarse = (field, m, pts)
+        return self._coarse
 
 
 # ------------------------------------------------------------------------------------------- matching
@@ -294,6 +320,56 @@ def _passes(a, b, agreement, conflict, overlap, n_occ, blob):
             and overlap * res * res >= MIN_OVERLAP_M2 and n_occ * res >= MIN_OVERLAP_WALL_M)
 
 
+def _correlative(a: _MapData, b: _MapData):
+    """Distinct T_a_b hypotheses ``[(T, score)]``, best first, from an exhaustive correlative search.
+
+    For every rotation (CORR_STEP_RAD apart) b's coarse wall points are rasterised and cross-correlated
+    with a's coarse field by FFT, which scores every translation at once (Olson 2009's correlative
+    matching, on whole maps). Peaks closer than CORR_DISTINCT_M / CORR_DISTINCT_RAD to a better one are
+    the same hypothesis. Each is only a start: ``_estimate`` refines and verifies it like an ORB one.
+    """
+    fa, ma, _ = a.coarse()
+    _, _, pb = b.coarse()
+    if len(pb) < 10 or not np.any(fa > 0.5):
+        return []
+    res = ma.resolution
+    ha, wa = fa.shape
+    ext = int(math.ceil(2.0 * np.abs(pb - pb.mean(0)).max() / res)) + 3   # any rotation of b fits
+    sh, sw = cv2.getOptimalDFTSize(ha + ext), cv2.getOptimalDFTSize(wa + ext)
+    Fa = np.fft.rfft2(fa, (sh, sw))
+    centre = pb.mean(0)
+    q0 = pb - centre
+    n = float(len(pb))
+    cands = []
+    for th in np.arange(-math.pi, math.pi, CORR_STEP_RAD):
+        c, s = math.cos(th), math.sin(th)
+        q = np.column_stack((c * q0[:, 0] - s * q0[:, 1], s * q0[:, 0] + c * q0[:, 1]))
+        qmin = q.min(0)
+        u = np.floor((q - qmin) / res).astype(np.int64)
+        img = np.zeros((sh, sw), np.float32)
+        np.add.at(img, (u[:, 1], u[:, 0]), 1.0)
+        corr = np.fft.irfft2(Fa * np.conj(np.fft.rfft2(img)), (sh, sw)) / n
+        # corr[dr, dc]: b's point in raster cell u lands on a's cell u + (dc, dr); negative shifts wrap.
+        flat = np.argpartition(corr.ravel(), -3)[-3:]
+        for f in flat:
+            dr, dc = divmod(int(f), sw)
+            dr = dr - sh if dr > sh - ext else dr
+            dc = dc - sw if dc > sw - ext else dc
+            # p_a = R (p_b - centre) + t': t' puts the raster cell centres on a's cell centres.
+            tx = ma.origin_x + dc * res - qmin[0]
+            ty = ma.origin_y + dr * res - qmin[1]
+            cx, cy = c * centre[0] - s * centre[1], s * centre[0] + c * centre[1]
+            cands.append((float(corr.ravel()[f]), (tx - cx, ty - cy, _wrap(th))))
+    cands.sort(key=lambda x: -x[0])
+    out = []
+    for score, T in cands:
+        if score < CORR_MIN_SCORE or len(out) >= CORR_PEAKS:
+            break
+        if all(not _close(T, o[0], CORR_DISTINCT_M, CORR_DISTINCT_RAD) for o in out):
+            out.append((T, score))
+    return out
+
+
 def _estimate(a: _MapData, b: _MapData, prior=None):
     """Best verified T_a_b as a PairMatch, or None if no hypothesis or more than one distinct one passes.
 
@@ -324,6 +400,7 @@ def _estimate(a: _MapData, b: _MapData, prior=None):
             left = left[~inl]
     if prior is not None:
         hyps.append((tuple(prior), None))
+    hyps += [(T, None) for T, _ in _correlative(a, b)]
 
     passing = []                                           # (T, conf, inliers, agree, conflict, overlap)
     for T0, k in hyps:

@@ -186,3 +186,45 @@ def test_degenerate_corridor_keeps_the_heading_free():
     cx, cy, cth = res.constrained_pose
     assert abs(cx - prior[0]) < 0.01
     assert abs(cy - truth[1]) < 0.005 and abs(math.degrees(cth - truth[2])) < 0.2
+
+
+def _corridor_surfels(walls, truth, seed=0):
+    lidar = Lidar(walls)
+    rng = np.random.default_rng(seed)
+    grid = LogOddsGrid(size_m=24.0)
+    _, _, surf = _tracker_field(grid, truth, [lidar.scan(truth, rng=rng) for _ in range(3)])
+    pts, _ = sm.scan_points(lidar.scan(truth, rng=rng))
+    return surf, pts
+
+
+CORRIDOR = [(-10.0, -0.6, 10.0, -0.6), (10.0, 0.6, -10.0, 0.6)]
+
+
+def test_fuse_weak_weighs_an_end_wall_against_odometry():
+    # A corridor closed 2.5 m ahead: the end wall says where the robot is along the corridor.
+    walls = [(-10.0, -0.6, 2.5, -0.6), (2.5, -0.6, 2.5, 0.6), (2.5, 0.6, -10.0, 0.6)]
+    truth = (0.0, 0.1, 0.2)
+    surf, pts = _corridor_surfels(walls, truth)
+    pose = (0.06, 0.1, 0.2)  # 6 cm of along-corridor odometry error
+    fused, out = sm.fuse_weak(surf, pts, pose, (1.0, 0.0), prior_var=0.05 ** 2)
+    assert out.used and not out.outlier
+    assert abs(out.z + 0.06) < 0.02  # the measurement sees the error
+    assert abs(fused[0] - truth[0]) < 0.03 and out.post_var < out.prior_var
+    assert fused[1:] == pose[1:]  # only the weak direction moves
+    # Odometry trusted far more than the floor of the measurement: the pose barely moves.
+    near = (0.03, 0.1, 0.2)
+    fused2, out2 = sm.fuse_weak(surf, pts, near, (1.0, 0.0), prior_var=0.002 ** 2)
+    assert out2.used and abs(fused2[0] - near[0]) < 0.005
+
+
+def test_fuse_weak_leaves_a_featureless_corridor_and_refuses_outliers():
+    truth = (0.0, 0.1, 0.2)
+    surf, pts = _corridor_surfels(CORRIDOR, truth)
+    pose = (0.06, 0.1, 0.2)
+    fused, out = sm.fuse_weak(surf, pts, pose, (1.0, 0.0), prior_var=0.05 ** 2)
+    assert not out.used and fused == pose  # nothing along the corridor to measure
+    walls = [(-10.0, -0.6, 2.5, -0.6), (2.5, -0.6, 2.5, 0.6), (2.5, 0.6, -10.0, 0.6)]
+    surf, pts = _corridor_surfels(walls, truth)
+    far = (0.08, 0.1, 0.2)  # 8 cm off while odometry claims 5 mm: taken for an aliased pairing
+    fused, out = sm.fuse_weak(surf, pts, far, (1.0, 0.0), prior_var=0.005 ** 2)
+    assert fused == far and out.outlier and not out.used

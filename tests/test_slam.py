@@ -92,3 +92,23 @@ def test_compose_relative_roundtrip():
     a, b = (1.0, -2.0, 0.7), (-0.3, 0.4, -2.9)
     c = compose(a, relative(a, b))
     assert np.allclose(c[:2], b[:2]) and abs(wrap_angle(c[2] - b[2])) < 1e-12
+
+
+def test_map_is_held_along_an_unconstrained_corridor():
+    # Driving straight down a featureless corridor: after hold_after_m without a fully constrained match
+    # the scans stop going into the map while the map still explains them.
+    from world.lidar import Lidar
+    lidar = Lidar([(-10.0, -0.6, 10.0, -0.6), (10.0, 0.6, -10.0, 0.6)])
+    rng = np.random.default_rng(2)
+
+    def run(hold):
+        tr = PoseTracker(LogOddsGrid(size_m=24.0), hold_after_m=hold)
+        for k in range(60):
+            pose = (0.025 * k, 0.0, 0.0)
+            tr.update(pose, lidar.scan(pose, rng=rng))
+        return tr
+
+    held, plain = run(0.25), run(0.0)
+    assert held.stats.get("partial", 0) > 50
+    assert held.stats.get("held", 0) > 10 and "held" not in plain.stats
+    assert held.inserts < plain.inserts
