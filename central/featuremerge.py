@@ -7,6 +7,8 @@ spanning tree of accepted pairs and refined (each map re-aligned by ICP on the o
 - keypoints are converted to metres in their map's own frame (resolution and origin) before any
   estimation, so every transform is in metres and radians and maps of different resolutions match;
 - the similarity from RANSAC must have scale 1 within ``SCALE_TOL`` and is made rigid;
+- small maps give ORB too few repeatable corners, so an exhaustive correlative search (every rotation,
+  FFT over translations) adds its best distinct peaks as hypotheses of their own;
 - each hypothesis is refined by ICP on occupied cells and then verified geometrically: walls of one map
   must land on walls of the other, not in its free space. A pair with two distinct hypotheses that both
   pass (self-similar rooms) is rejected as ambiguous rather than guessed;
@@ -45,7 +47,17 @@ AGREE_TOL_CELLS = 2.0
 PRECHECK_AGREEMENT = 0.3      # at the RANSAC pose, before ICP
 MIN_AGREEMENT = 0.8           # fraction of occupied cells in the overlap matched by the other map
 MAX_CONFLICT = 0.05           # fraction of them lying in the other map's free space, away from walls
-MAX_CONFLICT_BLOB_M = 0.4    # a wall's worth of conflict in one place (noise scatters, a wrong merge doesn't)
+# Longest side of one connected patch of conflict: noise scatters, and a teammate seen in one map (a
+# 0.4 m robot, not masked while unplaced) is an arc no longer than its diameter; a wall of a wrong merge
+# laid across a room is longer.
+MAX_CONFLICT_BLOB_M = 0.55
+# A hypothesis that fails the gate but fits about as well as the one that passes still makes the pair
+# ambiguous: a true placement that fails only on a bit of map noise must not leave a wrong one as the
+# "only" fit. About as well: agreement within RIVAL_AGREEMENT_GAP and conflict within RIVAL_CONFLICT_RATIO
+# times (plus RIVAL_CONFLICT_SLACK) of the passing one's, with at least half the overlap the gate asks for.
+RIVAL_AGREEMENT_GAP = 0.05
+RIVAL_CONFLICT_RATIO = 1.5
+RIVAL_CONFLICT_SLACK = 0.01
 # Enough shared room that a near-symmetric building (tb3_sandbox's halves) cannot fit by chance; a map
 # short of it waits until it grows.
 MIN_OVERLAP_M2 = 10.0
@@ -65,10 +77,10 @@ CORR_RES_M = 0.1
 CORR_STEP_RAD = math.radians(2.0)
 CORR_SIGMA_M = 0.1
 CORR_FREE_PENALTY = 0.5
-CORR_PEAKS = 4                # distinct peaks kept as hypotheses (the runners-up expose symmetry)
+CORR_PEAKS = 24               # distinct peaks kept as hypotheses (the runners-up expose symmetry)
 CORR_DISTINCT_M = 0.5
 CORR_DISTINCT_RAD = math.radians(10.0)
-CORR_MIN_SCORE = 0.35         # mean field value of b's walls at the peak
+CORR_MIN_SCORE = 0.25        # mean field value of b's walls at the peak
 ORB_FEATURES = 3000
 ORB_PATCH = 31
 ORB_LEVELS = 6
@@ -309,14 +321,15 @@ def _verify(a: _MapData, b: _MapData, T_a_b):
     bad = (a_occ & (bcls == 1) & (bdist > tol)) | (b_occ & (a.cls == 1) & (a.dist > tol))
     conflict = int((a_occ & (bcls == 1) & (bdist > tol)).sum() + (b_occ & (a.cls == 1) & (a.dist > tol)).sum())
     n, _, stats, _ = cv2.connectedComponentsWithStats(bad.view(np.uint8), connectivity=8)
-    # Largest conflict in cells of the coarser map: a's finer cells would inflate a coarse map's one.
-    blob = float(stats[1:, cv2.CC_STAT_AREA].max()) * (a.meta.resolution / coarse) ** 2 if n > 1 else 0.0
+    # Longest side (m) of the largest conflict patch.
+    blob = (float(np.maximum(stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT]).max()) * a.meta.resolution
+            if n > 1 else 0.0)
     return matched / n_occ, conflict / n_occ, overlap, n_occ, blob
 
 
 def _passes(a, b, agreement, conflict, overlap, n_occ, blob):
     res, coarse = a.meta.resolution, max(a.meta.resolution, b.meta.resolution)
-    return (agreement >= MIN_AGREEMENT and conflict <= MAX_CONFLICT and blob * coarse <= MAX_CONFLICT_BLOB_M
+    return (agreement >= MIN_AGREEMENT and conflict <= MAX_CONFLICT and blob <= MAX_CONFLICT_BLOB_M
             and overlap * res * res >= MIN_OVERLAP_M2 and n_occ * res >= MIN_OVERLAP_WALL_M)
 
 
@@ -403,6 +416,7 @@ def _estimate(a: _MapData, b: _MapData, prior=None):
     hyps += [(T, None) for T, _ in _correlative(a, b)]
 
     passing = []                                           # (T, conf, inliers, agree, conflict, overlap)
+    rivals = []                                            # near misses, for the ambiguity test only
     for T0, k in hyps:
         # A cheap look before ICP: a hypothesis whose walls barely meet is not worth refining.
         if _verify(a, b, T0)[0] < PRECHECK_AGREEMENT:
@@ -412,6 +426,11 @@ def _estimate(a: _MapData, b: _MapData, prior=None):
             continue                                       # ICP ran away: the hypothesis was poor
         agree, conflict, overlap, n_occ, blob = _verify(a, b, T)
         if not _passes(a, b, agree, conflict, overlap, n_occ, blob):
+            # Half the overlap the gate asks for is enough to be a rival: a good fit of a smaller
+            # overlap still says the bigger one is not the only explanation.
+            ares = a.meta.resolution
+            if overlap * ares * ares >= 0.5 * MIN_OVERLAP_M2 and n_occ * ares >= 0.5 * MIN_OVERLAP_WALL_M:
+                rivals.append((T, agree, conflict))
             continue
         if k is None:
             # The prior has no RANSAC support of its own: count the matches it explains.
@@ -431,6 +450,10 @@ def _estimate(a: _MapData, b: _MapData, prior=None):
     if len(passing) != 1:
         return None                                        # nothing fits, or ambiguous
     T, conf, k, agree, conflict, overlap = passing[0]
+    for T_r, agree_r, conflict_r in rivals:
+        if (not _close(T, T_r) and agree_r >= agree - RIVAL_AGREEMENT_GAP
+                and conflict_r <= RIVAL_CONFLICT_RATIO * conflict + RIVAL_CONFLICT_SLACK):
+            return None                                    # a distinct near miss fits as well: ambiguous
     return PairMatch(T=(float(T[0]), float(T[1]), float(_wrap(T[2]))), confidence=float(conf),
                      inliers=int(k), agreement=float(agree), overlap_cells=int(overlap),
                      conflict=float(conflict), matches=int(n))
