@@ -97,12 +97,21 @@ def main() -> int:
         known_merge()
         t_known.append(time.perf_counter() - t0)
     mf, mk = statistics.median(t_feat), statistics.median(t_known)
+    # What central pays once every robot is placed: the previous transforms verify, no correlative search.
+    t_again = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        T2 = estimate_transforms(maps, previous=T)
+        merge_known([(g, m, T2[i]) for i, (g, m) in maps.items() if i in T2])
+        t_again.append(time.perf_counter() - t0)
+    ma = statistics.median(t_again)
 
     sizes = ", ".join(f"{i}: {g.shape[1]}x{g.shape[0]}" for i, (g, m) in maps.items())
     print(f"office, 4 robot maps ({sizes} cells at {wmeta.resolution} m), median of {runs} runs")
     print(f"features merge (estimate_transforms + merge_known): {mf * 1000:8.1f} ms")
     print(f"known merge    (merge_known, true transforms):      {mk * 1000:8.1f} ms")
     print(f"ratio features / known: {mf / mk:.1f}x")
+    print(f"features re-merge with the previous transforms: {ma * 1000:8.1f} ms ({ma / mk:.1f}x known)")
     ok = True
     for rid in sorted(truth):
         if rid not in T:

@@ -386,7 +386,16 @@ def _correlative(a: _MapData, b: _MapData):
 def _estimate(a: _MapData, b: _MapData, prior=None):
     """Best verified T_a_b as a PairMatch, or None if no hypothesis or more than one distinct one passes.
 
-    ``prior`` is an earlier T_a_b, tried as one more hypothesis (it is verified like the others)."""
+    ``prior`` is an earlier T_a_b, tried as one more hypothesis (it is verified like the others). A pair
+    whose prior still verifies skips the correlative search (it had it when it was first accepted)."""
+    if prior is not None:
+        m = _estimate_from(a, b, prior, correlative=False)
+        if m is not None and _close(m.T, prior):
+            return m
+    return _estimate_from(a, b, prior, correlative=True)
+
+
+def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool):
     res = max(a.meta.resolution, b.meta.resolution)
     pairs = _match(a, b)
     n = len(pairs)
@@ -413,7 +422,8 @@ def _estimate(a: _MapData, b: _MapData, prior=None):
             left = left[~inl]
     if prior is not None:
         hyps.append((tuple(prior), None))
-    hyps += [(T, None) for T, _ in _correlative(a, b)]
+    if correlative:
+        hyps += [(T, None) for T, _ in _correlative(a, b)]
 
     passing = []                                           # (T, conf, inliers, agree, conflict, overlap)
     rivals = []                                            # near misses, for the ambiguity test only
