@@ -81,6 +81,7 @@ class Robot:
         # motion is commanded without acceleration limits, so a step may jump from 0 to full speed: only
         # a step beyond top speed (or sideways) says "slip"
         self.tracker = PoseTracker(self.grid, range_max=cfg.lidar_range_max, max_jump_m=1.0, max_lateral_m=0.03)
+        self.tracker.clear_radius = cfg.radius
         self.odom_at_estimate = None  # odometry reading at the tracker's last update
         self.nav = Navigator(cfg)
         self.pose = (0.0, 0.0, 0.0)
@@ -123,11 +124,11 @@ class Robot:
             # map from 1 s on, when teammates' beacons are in (masking them needs our transform, which
             # with known start poses arrives well before; with feature merging it follows the map)
             if odom is not None and t >= self.MAP_AFTER_S:
-                inserts = self.tracker.inserts
+                changes = self.tracker.map_changes
                 self.pose = self.tracker.update(odom, self._mask_teammates(inp.scan, t))
                 self.odom_at_estimate = odom
                 self.grid.clear_disc(self.pose[0], self.pose[1], self.cfg.radius)
-                self.map_dirty = self.map_dirty or self.tracker.inserts != inserts
+                self.map_dirty = self.map_dirty or self.tracker.map_changes != changes
             out.publish.append((keys.eval_estimate(self.id), encode(EvalEstimate(self.id, inp.tick, self.pose))))
         self._maybe_choose(t)
         out.cmd = self._drive(t)

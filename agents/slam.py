@@ -19,8 +19,9 @@ import time
 
 import numpy as np
 
-from agents import scanmatch
+from agents import loopclosure, scanmatch
 from agents.mapping import LogOddsGrid
+from agents.posegraph import PoseGraph, edge_information
 from protocol.grid import GridMeta
 
 from protocol.poses import compose, relative, wrap_angle
@@ -61,6 +62,8 @@ class PoseTracker:
         slip_sigma_m: float = 0.1,
         hold_after_m: float = 0.25,
         hold_min_score: float = 0.75,
+        loop_closure: bool = False,
+        loop: loopclosure.LoopParams | None = None,
     ) -> None:
         self.grid = grid
         self.range_max = float(range_max)
@@ -110,6 +113,21 @@ class PoseTracker:
         self.hold_after_m = float(hold_after_m)
         self.hold_min_score = float(hold_min_score)
         self._unconstrained_m = 0.0
+        # Pose graph (docs/slam.md "Loop closure"): a node per map insertion with its scan; chain edges
+        # from the estimate, loose along the weak direction of degenerate stretches; loop edges from
+        # matching against old nodes' submaps. After an optimisation that moves the nodes, the map is
+        # re-rendered from the scans.
+        self.loop_closure = bool(loop_closure)
+        self.loop = loop or loopclosure.LoopParams()
+        self.graph = PoseGraph()
+        self._scans: list[np.ndarray] = []
+        self._edge_du = 0.0            # travel without a full match since the last node
+        self._weak_dir = None          # world-frame weak direction of the latest degenerate match
+        self._pre_snap = None          # prediction before a full match that ended an unconstrained stretch
+        self.loops = 0
+        self.rerenders = 0
+        self.map_changes = 0           # insertions plus re-renders: the map the robot sends changed
+        self.clear_radius = 0.0        # the robot's footprint, cleared at every node on a re-render
 
     # ------------------------------------------------------------------ state
     @property
@@ -165,6 +183,7 @@ class PoseTracker:
         self._last_step = step
         self._cov += (self.odom_sigma_frac * math.hypot(step[0], step[1])) ** 2 * np.eye(2) + 1e-8 * np.eye(2)
         self._unconstrained_m += math.hypot(step[0], step[1])
+        self._edge_du += math.hypot(step[0], step[1])
         prior = compose(self._pose, step)
         pose = prior
         low_score = False
@@ -185,11 +204,18 @@ class PoseTracker:
             if res.accepted:
                 pose = res.pose
                 self._count("accepted")
+                if self._unconstrained_m > self.hold_after_m:
+                    # Out of a stretch the map did not constrain: the jump to the match is a loop
+                    # closure in disguise, so the chain edge takes the prediction instead (below).
+                    self._pre_snap = prior
                 self._unconstrained_m = 0.0
                 self._cov = self._matched_cov(res)
             elif res.reason == "degenerate" and self.use_partial:
                 pose = res.constrained_pose
                 self._count("partial")
+                dirs = [res.free_dirs[:2, i] for i in range(res.free_dirs.shape[1])
+                        if np.linalg.norm(res.free_dirs[:2, i]) > 0.5]
+                self._weak_dir = dirs[0] / np.linalg.norm(dirs[0]) if len(dirs) == 1 else None
                 if self.fuse:
                     pose = self._fuse(res, pts, pose)
                 hold = (self.hold_after_m > 0.0 and res.score >= self.hold_min_score
@@ -270,7 +296,84 @@ class PoseTracker:
         self._last_insert = self._pose
         self._skipped = 0
         self.inserts += 1
+        self.map_changes += 1
         self._field = None
+        if self.loop_closure:
+            self._add_node(ranges)
+
+    # ------------------------------------------------------------------ pose graph
+    def _add_node(self, ranges) -> None:
+        """Chain edge to the previous node, then maybe a loop edge and an optimisation."""
+        g = self.graph
+        c = g.add_node(self._pose)
+        self._scans.append(np.asarray(ranges, dtype=np.float32).copy())
+        snap = self._pre_snap is not None
+        if c > 0:
+            prev = g.poses[c - 1]
+            z = relative(prev, self._pre_snap if snap else self._pose)
+            du = self._edge_du
+            if du > 1e-3 and (self._weak_dir is not None or snap):
+                d = self._weak_dir if self._weak_dir is not None else np.array([math.cos(prev[2]), math.sin(prev[2])])
+                cp, sp = math.cos(prev[2]), math.sin(prev[2])
+                local = (cp * d[0] + sp * d[1], -sp * d[0] + cp * d[1])
+                info = edge_information(0.01 + 0.05 * du, 0.01, math.radians(0.5), local)
+            else:
+                info = edge_information(self.loop.chain_sigma_m, self.loop.chain_sigma_m,
+                                        math.radians(self.loop.chain_sigma_deg))
+            g.add_edge(c - 1, c, z, info)
+        self._edge_du = 0.0
+        self._pre_snap = None
+        if snap or c % self.loop.every == 0:
+            self._try_loop(c)
+
+    def _tracker_for_submap(self, grid):
+        return PoseTracker(grid, range_max=self.range_max, range_min=self.range_min,
+                           angle_increment=self.angle_increment, sigma_m=self.sigma_m,
+                           side_aware=self.side_aware, params=self.params, subcell=self.subcell,
+                           loop_closure=False)
+
+    def _try_loop(self, c: int) -> None:
+        g = self.graph
+        nodes = loopclosure.submap_nodes(g.poses, c, self.loop)
+        if not nodes:
+            return
+        found = loopclosure.match_submap(g.poses, self._scans, nodes, c, self._tracker_for_submap, self.loop)
+        if found is None:
+            return
+        measured, _ = found
+        a = nodes[0]
+        g.add_edge(a, c, relative(g.poses[a], measured),
+                   edge_information(self.loop.loop_sigma_m, self.loop.loop_sigma_m,
+                                    math.radians(self.loop.loop_sigma_deg)), loop=True)
+        self.loops += 1
+        self._count("loop_edges")
+        before = np.array(g.poses)
+        g.optimize()
+        moved = float(np.hypot(*(np.array(g.poses)[:, :2] - before[:, :2]).T).max())
+        if moved > self.loop.rerender_m:
+            self._rerender()
+
+    def _rerender(self) -> None:
+        """The map again from every node's scan at its optimised pose; the estimate follows the newest."""
+        t0 = time.perf_counter()
+        grid = self.grid
+        grid.logodds[...] = 0.0
+        if self._hits is not None:
+            self._hits[...] = 0.0
+        for pose, ranges in zip(self.graph.poses, self._scans):
+            self._pose = pose
+            grid.update(pose, ranges, self._inc(ranges), range_max=self.range_max, range_min=self.range_min)
+            if self.subcell:
+                self._add_hits(ranges)
+            if self.clear_radius > 0.0:
+                grid.clear_disc(pose[0], pose[1], self.clear_radius)
+        self._pose = self.graph.poses[-1]
+        self._last_insert = self._pose
+        self._field = None
+        self.rerenders += 1
+        self.map_changes += 1
+        self._count("rerenders")
+        self._times.setdefault("rerender_ms", []).append((time.perf_counter() - t0) * 1e3)
 
     def _add_hits(self, ranges) -> None:
         """Accumulate the end points of the scan's hits (the cells ``grid.update`` marks) per cell."""

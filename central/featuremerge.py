@@ -70,6 +70,11 @@ MAX_REFINE_T_M = 0.25
 MAX_REFINE_TH_RAD = math.radians(3.0)
 ICP_MAX_POINTS = 1500         # per hypothesis; the final joint refinement uses more
 ICP_FINAL_POINTS = 6000
+# The final refinement aligns the walls near each robot's start: the transform is the start pose, and a
+# SLAM map is most accurate around where it began (drift grows with the path). Fewer walls than this
+# there: all of them.
+START_AREA_M = 4.0
+START_AREA_MIN_CELLS = 300
 JOINT_ROUNDS = 1
 # Correlative hypotheses (small maps give ORB too few repeatable corners): every rotation, FFT over
 # translations, on a coarse likelihood field of a's walls minus a penalty for b's walls in a's rooms.
@@ -548,7 +553,8 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
 
 
 def _joint_icp(placed, anchor, data):
-    """Align each placed map against the others' occupied cells in the common frame, a bounded nudge."""
+    """Align each placed map's walls near its start (START_AREA_M) against the others' occupied cells
+    in the common frame, a bounded nudge."""
     out = dict(placed)
     for i in placed:
         if i == anchor:
@@ -558,8 +564,11 @@ def _joint_icp(placed, anchor, data):
             continue
         dst = np.concatenate(others)
         res = data[i].meta.resolution
-        T = _icp(out[i], data[i].occ, cKDTree(dst), dst, res, gates=(2.0, 1.5),
-                 max_points=ICP_FINAL_POINTS)
+        src = data[i].occ
+        near = np.hypot(src[:, 0], src[:, 1]) <= START_AREA_M
+        if near.sum() >= START_AREA_MIN_CELLS:
+            src = src[near]
+        T = _icp(out[i], src, cKDTree(dst), dst, res, gates=(2.0, 1.5), max_points=ICP_FINAL_POINTS)
         if _close(T, out[i], MAX_REFINE_T_M, MAX_REFINE_TH_RAD):
             out[i] = T
     return out
