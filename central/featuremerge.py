@@ -72,7 +72,7 @@ ICP_MAX_POINTS = 1500         # per hypothesis; the final joint refinement uses 
 ICP_FINAL_POINTS = 6000
 # The final refinement aligns the walls near each robot's start: the transform is the start pose, and a
 # SLAM map is most accurate around where it began (drift grows with the path). Fewer walls than this
-# there: all of them.
+# there that the other maps also have: all of them.
 START_AREA_M = 4.0
 START_AREA_MIN_CELLS = 300
 JOINT_ROUNDS = 1
@@ -565,10 +565,14 @@ def _joint_icp(placed, anchor, data):
         dst = np.concatenate(others)
         res = data[i].meta.resolution
         src = data[i].occ
-        near = np.hypot(src[:, 0], src[:, 1]) <= START_AREA_M
-        if near.sum() >= START_AREA_MIN_CELLS:
-            src = src[near]
-        T = _icp(out[i], src, cKDTree(dst), dst, res, gates=(2.0, 1.5), max_points=ICP_FINAL_POINTS)
+        tree = cKDTree(dst)
+        near = src[np.hypot(src[:, 0], src[:, 1]) <= START_AREA_M]
+        if len(near):
+            # Only where the others mapped the start area too: walls there must have partners.
+            d, _ = tree.query(_apply(out[i], near), distance_upper_bound=2.0 * res)
+            if int(np.isfinite(d).sum()) >= START_AREA_MIN_CELLS:
+                src = near
+        T = _icp(out[i], src, tree, dst, res, gates=(2.0, 1.5), max_points=ICP_FINAL_POINTS)
         if _close(T, out[i], MAX_REFINE_T_M, MAX_REFINE_TH_RAD):
             out[i] = T
     return out
