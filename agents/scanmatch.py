@@ -300,16 +300,7 @@ def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | Non
         Jw = J * wt[:, None]
         H = Jw.T @ J
         info = H.copy()
-        g = Jw.T @ r
-        H[np.diag_indices_from(H)] += 1e-6 + 1e-4 * np.trace(H) / len(H)
-        step = -np.linalg.solve(H, g)
-        if basis is not None:
-            step = basis @ step
-        sx, sy, st = step
-        n = math.hypot(sx, sy)
-        if n > meta.resolution:
-            sx, sy = sx * meta.resolution / n, sy * meta.resolution / n
-        st = max(-0.03, min(0.03, st))
+        sx, sy, st, n = _clipped_step(H, -(Jw.T @ r), basis, 1e-4, meta.resolution, 0.03)
         x, y, th = x + sx, y + sy, th + st
         used = int(near.sum())
         if n < 2e-4 and abs(st) < 2e-4:
@@ -373,6 +364,23 @@ def fuse_weak(surfels: Surfels, pts, pose, direction, prior_var: float, sigma_m:
     K = P / (P + R)
     out.used, out.post_var = True, (1.0 - K) * P
     return (x + K * z * d[0], y + K * z * d[1], th), out
+
+
+def _clipped_step(H: np.ndarray, g: np.ndarray, basis, damping: float, max_m: float, max_rad: float):
+    """Gauss-Newton step ``H^-1 g`` (in the span of ``basis`` when given) as (dx, dy, dtheta, |dx, dy|)
+    before clipping. Small Levenberg damping (``damping`` x mean diagonal) keeps it finite where a
+    direction has no gradient at all; a step beyond ``max_m`` or ``max_rad`` means the linearisation is
+    off, so it is clipped and the iteration goes on."""
+    H = H.copy()
+    H[np.diag_indices_from(H)] += 1e-6 + damping * np.trace(H) / len(H)
+    step = np.linalg.solve(H, g)
+    if basis is not None:
+        step = basis @ step
+    sx, sy, st = step
+    n = math.hypot(sx, sy)
+    if n > max_m:
+        sx, sy = sx * max_m / n, sy * max_m / n
+    return sx, sy, max(-max_rad, min(max_rad, st)), n
 
 
 def beam_quadrant(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
@@ -497,19 +505,7 @@ def _gauss_newton(f, meta: GridMeta, pts, layer, pose, iters: int, basis: np.nda
         r = 1.0 - val
         if basis is not None:
             J = J @ basis
-        H = J.T @ J
-        g = J.T @ r
-        # Small Levenberg damping keeps the step finite where a direction has no gradient at all.
-        H[np.diag_indices_from(H)] += 1e-6 + 1e-3 * np.trace(H) / len(H)
-        step = np.linalg.solve(H, g)
-        if basis is not None:
-            step = basis @ step
-        # A step beyond one cell or ~3 deg means the linearisation is off; clip it, GN will iterate.
-        sx, sy, st = step
-        n = math.hypot(sx, sy)
-        if n > meta.resolution:
-            sx, sy = sx * meta.resolution / n, sy * meta.resolution / n
-        st = max(-0.05, min(0.05, st))
+        sx, sy, st, n = _clipped_step(J.T @ J, J.T @ r, basis, 1e-3, meta.resolution, 0.05)
         x, y, th = x + sx, y + sy, th + st
         if n < 1e-4 and abs(st) < 1e-4:
             break

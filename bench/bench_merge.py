@@ -24,6 +24,7 @@ from central.featuremerge import estimate_transforms  # noqa: E402
 from central.merge import merge_known  # noqa: E402
 from protocol.grid import UNKNOWN, GridMeta  # noqa: E402
 from protocol.mapio import load_map  # noqa: E402
+from protocol.poses import compose, relative  # noqa: E402
 
 # Start poses in the office's world frame; robot 1 is the anchor, so truth is inv(P1) * Pk.
 POSES = {1: (2.0, 3.0, 0.4), 2: (18.0, 2.5, -2.2), 3: (3.0, 11.0, 1.3), 4: (19.0, 12.0, 2.9)}
@@ -31,14 +32,8 @@ POSES = {1: (2.0, 3.0, 0.4), 2: (18.0, 2.5, -2.2), 3: (3.0, 11.0, 1.3), 4: (19.0
 BOXES = {1: (0, 0, 0.65, 0.65), 2: (0.35, 0, 1, 0.65), 3: (0, 0.35, 0.65, 1), 4: (0.35, 0.35, 1, 1)}
 
 
-def compose(a, b):
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2])
-
-
 def invert(a):
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (-(c * a[0] + s * a[1]), s * a[0] - c * a[1], -a[2])
+    return relative(a, (0.0, 0.0, 0.0))
 
 
 def robot_map(wgrid, wmeta, box, pose, shift):

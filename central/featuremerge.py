@@ -28,6 +28,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
+from protocol.poses import compose, relative, wrap_angle
 
 __all__ = ["PairMatch", "estimate_pair", "estimate_transforms"]
 
@@ -106,22 +107,8 @@ class PairMatch:
 
 # ---------------------------------------------------------------------------------------------- poses
 
-def _compose(a, b):
-    """a ∘ b: first b, then a."""
-    ax, ay, at = a
-    bx, by, bt = b
-    c, s = math.cos(at), math.sin(at)
-    return (ax + c * bx - s * by, ay + s * bx + c * by, _wrap(at + bt))
-
-
 def _invert(a):
-    x, y, t = a
-    c, s = math.cos(t), math.sin(t)
-    return (-(c * x + s * y), s * x - c * y, _wrap(-t))
-
-
-def _wrap(t):
-    return math.atan2(math.sin(t), math.cos(t))
+    return relative(a, (0.0, 0.0, 0.0))
 
 
 def _apply(T, pts):
@@ -130,7 +117,7 @@ def _apply(T, pts):
 
 
 def _close(a, b, dt=SAME_T_M, dth=SAME_TH_RAD):
-    return math.hypot(a[0] - b[0], a[1] - b[1]) <= dt and abs(_wrap(a[2] - b[2])) <= dth
+    return math.hypot(a[0] - b[0], a[1] - b[1]) <= dt and abs(wrap_angle(a[2] - b[2])) <= dth
 
 
 # ------------------------------------------------------------------------------------- per-map features
@@ -281,7 +268,7 @@ def _icp(T, src, tree, dst, res, gates=(4.0, 2.0, 1.5), iters=8, max_points=ICP_
             if ok.sum() < 10:
                 return T
             T_new = _kabsch(src[ok], dst[idx[ok]])
-            step = _compose(T_new, _invert(T))
+            step = compose(T_new, _invert(T))
             T = T_new
             if math.hypot(step[0], step[1]) < 1e-2 * res and abs(step[2]) < 1e-4:
                 break
@@ -333,7 +320,7 @@ def _verify(a: _MapData, b: _MapData, T_a_b):
 
 
 def _passes(a, b, agreement, conflict, overlap, n_occ, blob):
-    res, coarse = a.meta.resolution, max(a.meta.resolution, b.meta.resolution)
+    res = a.meta.resolution
     return (agreement >= MIN_AGREEMENT and conflict <= MAX_CONFLICT and blob <= MAX_CONFLICT_BLOB_M
             and overlap * res * res >= MIN_OVERLAP_M2 and n_occ * res >= MIN_OVERLAP_WALL_M)
 
@@ -377,7 +364,7 @@ def _correlative(a: _MapData, b: _MapData):
             tx = ma.origin_x + dc * res - qmin[0]
             ty = ma.origin_y + dr * res - qmin[1]
             cx, cy = c * centre[0] - s * centre[1], s * centre[0] + c * centre[1]
-            cands.append((float(corr.ravel()[f]), (tx - cx, ty - cy, _wrap(th))))
+            cands.append((float(corr.ravel()[f]), (tx - cx, ty - cy, wrap_angle(th))))
     cands.sort(key=lambda x: -x[0])
     out = []
     for score, T in cands:
@@ -469,7 +456,7 @@ def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool):
         if (not _close(T, T_r) and agree_r >= agree - RIVAL_AGREEMENT_GAP
                 and conflict_r <= RIVAL_CONFLICT_RATIO * conflict + RIVAL_CONFLICT_SLACK):
             return None                                    # a distinct near miss fits as well: ambiguous
-    return PairMatch(T=(float(T[0]), float(T[1]), float(_wrap(T[2]))), confidence=float(conf),
+    return PairMatch(T=(float(T[0]), float(T[1]), float(wrap_angle(T[2]))), confidence=float(conf),
                      inliers=int(k), agreement=float(agree), overlap_cells=int(overlap),
                      conflict=float(conflict), matches=int(n))
 
@@ -520,7 +507,7 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
     for i, j in itertools.combinations(ids, 2):
         prior = None
         if i in previous and j in previous:
-            prior = _compose(_invert(previous[i]), previous[j])
+            prior = compose(_invert(previous[i]), previous[j])
         res = min(maps[i][1].resolution, maps[j][1].resolution)
         m = _estimate(data(i, res), data(j, res), prior)
         if m is not None:
@@ -540,7 +527,7 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
         if best is None:
             break
         _, u, v = best
-        placed[v] = _compose(placed[u], edge_T(u, v))
+        placed[v] = compose(placed[u], edge_T(u, v))
 
     if len(placed) > 1:
         # Refined on the maps themselves rather than by a pose graph over the pair estimates: those
@@ -549,7 +536,7 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
         own = {i: data(i, maps[i][1].resolution) for i in placed}
         for _ in range(JOINT_ROUNDS):
             placed = _joint_icp(placed, anchor, own)
-    return {i: (float(t[0]), float(t[1]), float(_wrap(t[2]))) for i, t in placed.items()}
+    return {i: (float(t[0]), float(t[1]), float(wrap_angle(t[2]))) for i, t in placed.items()}
 
 
 def _joint_icp(placed, anchor, data):

@@ -5,12 +5,11 @@ process so that a failing scenario can be inspected and stepped.
 """
 from __future__ import annotations
 
-import numpy as np
 
 from agents.robot import Robot
 from central.station import Station
 from protocol.codec import decode, encode
-from protocol.messages import Frame, MissionConfig, RobotConfig
+from protocol.messages import Frame, RobotConfig
 from protocol.node import TickInput
 from world.sim import World
 

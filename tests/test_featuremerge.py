@@ -12,6 +12,7 @@ import pytest
 from central.featuremerge import PairMatch, estimate_pair, estimate_transforms
 from central.merge import merge_known
 from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
+from protocol.poses import compose, relative
 from protocol.mapio import load_map
 ROOT = Path(__file__).resolve().parents[1]
 MAPS = Path(os.environ.get("RELAYMAP_SHARED", ROOT.parent / "shared")) / "maps"
@@ -26,14 +27,8 @@ def world(name):
     return load_map(path)
 
 
-def compose(a, b):
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2])
-
-
 def invert(a):
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (-(c * a[0] + s * a[1]), s * a[0] - c * a[1], -a[2])
+    return relative(a, (0.0, 0.0, 0.0))
 
 
 def error(T, truth):

@@ -1,7 +1,6 @@
 """The routing layer as pure code: a tiny disk medium moves frames between Routers tick by tick."""
 import math
 
-import pytest
 
 from protocol.codec import decode, encode
 from protocol.messages import BROADCAST, Frame

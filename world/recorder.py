@@ -4,7 +4,6 @@ It sits in the world process because that is where ground truth is; no robot or 
 """
 from __future__ import annotations
 
-import json
 import logging
 import math
 import zlib
