@@ -40,6 +40,7 @@ __all__ = [
     "WeakFusion",
     "fuse_weak",
     "beam_quadrant",
+    "point_layers",
     "build_pyramid",
     "scan_points",
     "scan_normals",
@@ -340,9 +341,7 @@ def fuse_weak(surfels: Surfels, pts, pose, direction, prior_var: float, sigma_m:
     d = np.array([float(direction[0]), float(direction[1]), 0.0])
     d /= max(np.linalg.norm(d), 1e-12)
     x, y, th = (float(v) for v in pose)
-    c, s = math.cos(th), math.sin(th)
-    layer = beam_quadrant(c * pts[:, 0] - s * pts[:, 1], s * pts[:, 0] + c * pts[:, 1]) \
-        if surfels.nearest.shape[0] == 4 else np.zeros(len(pts), dtype=np.int64)
+    layer = point_layers(pts, th, surfels.nearest.shape[0])
     # Full 3-DOF ICP, then read the weak component: restricting the ICP to the weak direction would let
     # nearly parallel walls turn a small residual across the corridor into a large move along it.
     B = np.column_stack([d, [-d[1], d[0], 0.0], [0.0, 0.0, 1.0]])
@@ -387,6 +386,15 @@ def beam_quadrant(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
     """Quadrant index (0..3) of world beam directions, as used by ``directional_fields``."""
     q = np.where(dx >= 0, np.where(dy >= 0, 0, 3), np.where(dy >= 0, 1, 2))
     return q.astype(np.int64)
+
+
+def point_layers(pts: np.ndarray, heading: float, n_layers: int) -> np.ndarray:
+    """Layer index of each robot-frame point: its world beam quadrant at ``heading`` for the four
+    side-aware layers, 0 for a single layer."""
+    if n_layers != 4:
+        return np.zeros(len(pts), dtype=np.int64)
+    c, s = math.cos(heading), math.sin(heading)
+    return beam_quadrant(c * pts[:, 0] - s * pts[:, 1], s * pts[:, 0] + c * pts[:, 1])
 
 
 def build_pyramid(field0: np.ndarray, n_levels: int = 3) -> list[np.ndarray]:
@@ -613,13 +621,9 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
         normals = scan_normals(pts)
 
     # The search only needs a spread-out subset; every point goes into Gauss-Newton.
-    if len(levels[0]) == 4:
-        # Side-aware fields: each point reads the layer of its world beam direction at the prior heading
-        # (a +-12 deg rotation keeps the face it hits in the neighbouring quadrant's layer too).
-        c, s = math.cos(prior[2]), math.sin(prior[2])
-        layer = beam_quadrant(c * pts[:, 0] - s * pts[:, 1], s * pts[:, 0] + c * pts[:, 1])
-    else:
-        layer = np.zeros(n, dtype=np.int64)
+    # Side-aware fields: each point reads the layer of its world beam direction at the prior heading
+    # (a +-12 deg rotation keeps the face it hits in the neighbouring quadrant's layer too).
+    layer = point_layers(pts, prior[2], len(levels[0]))
     sel = np.arange(n) if n <= p.coarse_points else np.linspace(0, n - 1, p.coarse_points).astype(np.int64)
     start, _ = _correlative(levels, meta, pts[sel], layer[sel], prior, search_xy, search_th, p)
     pose, val = _gauss_newton(levels[0], meta, pts, layer, start, p.gn_iters)

@@ -124,8 +124,6 @@ class PoseTracker:
         self._edge_du = 0.0            # travel without a full match since the last node
         self._weak_dir = None          # world-frame weak direction of the latest degenerate match
         self._pre_snap = None          # prediction before a full match that ended an unconstrained stretch
-        self.loops = 0
-        self.rerenders = 0
         self.map_changes = 0           # insertions plus re-renders: the map the robot sends changed
         self.clear_radius = 0.0        # the robot's footprint, cleared at every node on a re-render
 
@@ -179,11 +177,14 @@ class PoseTracker:
             lx, ly, _ = self._last_step
             step = (lx, ly, step[2])
             self._count("slip_suspected")
-            self._cov += self.slip_sigma_m ** 2 * np.eye(2)
+            if self.fuse:
+                self._cov += self.slip_sigma_m ** 2 * np.eye(2)
         self._last_step = step
-        self._cov += (self.odom_sigma_frac * math.hypot(step[0], step[1])) ** 2 * np.eye(2) + 1e-8 * np.eye(2)
-        self._unconstrained_m += math.hypot(step[0], step[1])
-        self._edge_du += math.hypot(step[0], step[1])
+        dist = math.hypot(step[0], step[1])
+        if self.fuse:
+            self._cov += ((self.odom_sigma_frac * dist) ** 2 + 1e-8) * np.eye(2)
+        self._unconstrained_m += dist
+        self._edge_du += dist
         prior = compose(self._pose, step)
         pose = prior
         low_score = False
@@ -209,12 +210,13 @@ class PoseTracker:
                     # closure in disguise, so the chain edge takes the prediction instead (below).
                     self._pre_snap = prior
                 self._unconstrained_m = 0.0
-                self._cov = self._matched_cov(res)
+                if self.fuse:
+                    self._cov = self._matched_cov(res)
             elif res.reason == "degenerate" and self.use_partial:
                 pose = res.constrained_pose
                 self._count("partial")
-                dirs = [res.free_dirs[:2, i] for i in range(res.free_dirs.shape[1])
-                        if np.linalg.norm(res.free_dirs[:2, i]) > 0.5]
+                # The one weak translation (unit, world frame), or None when both are weak.
+                dirs = [v for v in np.asarray(res.free_dirs[:2].T, dtype=np.float64) if np.linalg.norm(v) > 0.5]
                 self._weak_dir = dirs[0] / np.linalg.norm(dirs[0]) if len(dirs) == 1 else None
                 if self.fuse:
                     pose = self._fuse(res, pts, pose)
@@ -247,18 +249,12 @@ class PoseTracker:
         return cov + 0.005 ** 2 * np.eye(2)
 
     def _fuse(self, res, pts, pose):
-        """Weak directions of a degenerate match: Kalman update of the odometry position along each
-        (``scanmatch.fuse_weak``); the strong directions come from the match, so their variance resets."""
-        dirs = []
-        for i in range(res.free_dirs.shape[1]):
-            v = np.asarray(res.free_dirs[:2, i], dtype=np.float64)
-            n = float(np.linalg.norm(v))
-            if n > 0.5:
-                dirs.append(v / n)
-        if len(dirs) != 1 or self._field[4] is None:
+        """The weak direction of a degenerate match: Kalman update of the odometry position along it
+        (``scanmatch.fuse_weak``); the strong direction comes from the match, so its variance resets."""
+        if self._weak_dir is None or self._field[4] is None:
             # Two free translations: nothing constrains the position, the match only set the heading.
             return pose
-        d = dirs[0]
+        d = self._weak_dir
         p_d = float(d @ self._cov @ d)
         pose, fz = scanmatch.fuse_weak(self._field[4], pts, pose, d, p_d)
         self.last_fusion = [fz]
@@ -345,7 +341,6 @@ class PoseTracker:
         g.add_edge(a, c, relative(g.poses[a], measured),
                    edge_information(self.loop.loop_sigma_m, self.loop.loop_sigma_m,
                                     math.radians(self.loop.loop_sigma_deg)), loop=True)
-        self.loops += 1
         self._count("loop_edges")
         before = np.array(g.poses)
         g.optimize()
@@ -370,7 +365,6 @@ class PoseTracker:
         self._pose = self.graph.poses[-1]
         self._last_insert = self._pose
         self._field = None
-        self.rerenders += 1
         self.map_changes += 1
         self._count("rerenders")
         self._times.setdefault("rerender_ms", []).append((time.perf_counter() - t0) * 1e3)

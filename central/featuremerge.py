@@ -319,10 +319,15 @@ def _verify(a: _MapData, b: _MapData, T_a_b):
     return matched / n_occ, conflict / n_occ, overlap, n_occ, blob
 
 
-def _passes(a, b, agreement, conflict, overlap, n_occ, blob):
+def _enough_overlap(a, overlap, n_occ, share=1.0):
+    """At least ``share`` of the shared room and wall the gate asks for (counted on a's lattice)."""
     res = a.meta.resolution
+    return overlap * res * res >= share * MIN_OVERLAP_M2 and n_occ * res >= share * MIN_OVERLAP_WALL_M
+
+
+def _passes(a, agreement, conflict, overlap, n_occ, blob):
     return (agreement >= MIN_AGREEMENT and conflict <= MAX_CONFLICT and blob <= MAX_CONFLICT_BLOB_M
-            and overlap * res * res >= MIN_OVERLAP_M2 and n_occ * res >= MIN_OVERLAP_WALL_M)
+            and _enough_overlap(a, overlap, n_occ))
 
 
 def _correlative(a: _MapData, b: _MapData):
@@ -356,6 +361,7 @@ def _correlative(a: _MapData, b: _MapData):
         corr = np.fft.irfft2(Fa * np.conj(np.fft.rfft2(img)), (sh, sw)) / n
         # corr[dr, dc]: b's point in raster cell u lands on a's cell u + (dc, dr); negative shifts wrap.
         flat = np.argpartition(corr.ravel(), -3)[-3:]
+        cx, cy = c * centre[0] - s * centre[1], s * centre[0] + c * centre[1]
         for f in flat:
             dr, dc = divmod(int(f), sw)
             dr = dr - sh if dr > sh - ext else dr
@@ -363,7 +369,6 @@ def _correlative(a: _MapData, b: _MapData):
             # p_a = R (p_b - centre) + t': t' puts the raster cell centres on a's cell centres.
             tx = ma.origin_x + dc * res - qmin[0]
             ty = ma.origin_y + dr * res - qmin[1]
-            cx, cy = c * centre[0] - s * centre[1], s * centre[0] + c * centre[1]
             cands.append((float(corr.ravel()[f]), (tx - cx, ty - cy, wrap_angle(th))))
     cands.sort(key=lambda x: -x[0])
     out = []
@@ -427,11 +432,10 @@ def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool):
         if not _close(T, T0, 2 * SAME_T_M, 2 * SAME_TH_RAD):
             continue                                       # ICP ran away: the hypothesis was poor
         agree, conflict, overlap, n_occ, blob = _verify(a, b, T)
-        if not _passes(a, b, agree, conflict, overlap, n_occ, blob):
+        if not _passes(a, agree, conflict, overlap, n_occ, blob):
             # Half the overlap the gate asks for is enough to be a rival: a good fit of a smaller
             # overlap still says the bigger one is not the only explanation.
-            ares = a.meta.resolution
-            if overlap * ares * ares >= 0.5 * MIN_OVERLAP_M2 and n_occ * ares >= 0.5 * MIN_OVERLAP_WALL_M:
+            if _enough_overlap(a, overlap, n_occ, 0.5):
                 rivals.append((T, agree, conflict))
             continue
         if k is None:
