@@ -30,6 +30,19 @@ log = logging.getLogger("agents")
 CENTRAL = 0
 
 
+def new_tracker(grid: LogOddsGrid, range_max: float, radius: float, **overrides) -> PoseTracker:
+    """The robot's SLAM tracker on ``grid`` (also used by bench/bench_slam_team.py to replay a run).
+
+    Motion is commanded without acceleration limits, so a step may jump from 0 to full speed: only a step
+    beyond top speed (or sideways) says "slip". ``overrides`` are PoseTracker arguments (bench variants).
+    """
+    kw = dict(range_max=range_max, max_jump_m=1.0, max_lateral_m=0.03)
+    kw.update(overrides)
+    tracker = PoseTracker(grid, **kw)
+    tracker.clear_radius = radius
+    return tracker
+
+
 def to_frame(T, x, y):
     """Common-frame point to the frame whose pose in the common frame is T."""
     tx, ty, th = T
@@ -78,10 +91,7 @@ class Robot:
         self.rejects = RejectLog(f"robot {self.id}")
         self.router = Router(self.id)
         self.grid = LogOddsGrid()
-        # motion is commanded without acceleration limits, so a step may jump from 0 to full speed: only
-        # a step beyond top speed (or sideways) says "slip"
-        self.tracker = PoseTracker(self.grid, range_max=cfg.lidar_range_max, max_jump_m=1.0, max_lateral_m=0.03)
-        self.tracker.clear_radius = cfg.radius
+        self.tracker = new_tracker(self.grid, cfg.lidar_range_max, cfg.radius)
         self.odom_at_estimate = None  # odometry reading at the tracker's last update
         self.nav = Navigator(cfg)
         self.pose = (0.0, 0.0, 0.0)

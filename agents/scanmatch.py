@@ -63,6 +63,8 @@ class MatchParams:
     min_constraint: float = 6.0  # gate: smallest eigenvalue (in "points fully constraining") below this
     range_sigma: float = 0.02  # m, per-point residual std for the reported covariance
     refine_iters: int = 8  # point-to-line iterations on the sub-cell model (only with ``surfels``)
+    refine_lines_only: bool = False  # sub-cell finish on line elements only (no corner/end points)
+    degenerate_full_heading: bool = True  # degenerate: heading of the full solve, not re-solved in the subspace
 
 
 @dataclass
@@ -629,7 +631,7 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
     pose, val = _gauss_newton(levels[0], meta, pts, layer, start, p.gn_iters)
     if surfels is not None:
         # Sub-cell finish: the bilinear field snaps toward cell centres and grid-aligned headings.
-        pose, _, _ = refine(surfels, pts, layer, pose, p.refine_iters)
+        pose, _, _ = refine(surfels, pts, layer, pose, p.refine_iters, lines_only=p.refine_lines_only)
         _, val = _gauss_newton(levels[0], meta, pts, layer, pose, 0)
     pose = (pose[0], pose[1], _wrap(pose[2]))
     score = float(val.mean())
@@ -682,9 +684,16 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
             d[2] = _wrap(d[2])
             P = B @ np.linalg.pinv(B)
             start = tuple(np.array(prior) + P @ d)
+            if p.degenerate_full_heading:
+                # The full solve's heading: re-solving inside the subspace, with the weak translation
+                # pinned at the odometry's value, lets the two trade off and drags the heading towards
+                # the odometry's (which drifts 0.9 deg per metre with the default noise).
+                res.constrained_pose = (start[0], start[1], pose[2])
+                return res
             cpose, _ = _gauss_newton(levels[0], meta, pts, layer, start, 4, basis=Bn)
             if surfels is not None:
-                cpose, _, _ = refine(surfels, pts, layer, cpose, p.refine_iters, basis=Bn)
+                cpose, _, _ = refine(surfels, pts, layer, cpose, p.refine_iters, basis=Bn,
+                                     lines_only=p.refine_lines_only)
             res.constrained_pose = (cpose[0], cpose[1], _wrap(cpose[2]))
         else:
             res.constrained_pose = prior

@@ -1,0 +1,193 @@
+"""Team SLAM bench: record every robot's odometry and scans in a whole exploration run, replay variants.
+
+The single-robot bench (bench_slam.py) drives one scripted route through the house. The office's map
+quality, though, is decided by long multi-robot explorations: hundreds of metres per robot, teammates in
+the scans, rooms entered once through a door. This bench records such a run in process (the same World,
+Station and Robot logic as ``relaymap run``, stepped without Zenoh, tests/harness.py) and stores, for each
+robot, what its tracker was given at every scan (odometry pose and the scan with teammates masked) and,
+for the evaluation only, the true pose in the robot's frame.
+
+Replaying the recording gives the tracker exactly the inputs it had in the run: the default tracker
+reproduces the run's ATE to the millimetre. The path does not depend on the variant (the robots drove
+it with the default tracker), so variants are compared on the same data in one process:
+
+    python bench/bench_slam_team.py --scenario office --robots 3 --range 4 --seed 1 --out /tmp/office1.npz
+    python bench/bench_slam_team.py --replay /tmp/office1.npz --variant hold_after_m=0 --variant insert_dist=0.2
+
+For each robot and variant it prints the ATE (RMSE / max), odometry alone (the baseline, as a ratio),
+the occupied / free precision of the robot's own map and of the merge of all of them at the true start
+poses (world.evaluate.map_quality), and the matcher's median time per scan.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+for p in (ROOT, ROOT / "tests"):
+    if str(p) not in sys.path:
+        sys.path.insert(0, str(p))
+
+from agents.mapping import LogOddsGrid  # noqa: E402
+from agents.robot import new_tracker  # noqa: E402
+from agents.scanmatch import MatchParams  # noqa: E402
+from central.merge import merge_known  # noqa: E402
+from protocol.poses import relative  # noqa: E402
+from world import evaluate  # noqa: E402
+from world.scenario import load_scenario  # noqa: E402
+
+
+def record(path: Path, scenario: str, robots: int, range_m: float, seed: int, until_s: float | None) -> Path:
+    """Run the scenario in process and store every robot's tracker inputs and true poses in ``path``."""
+    import harness
+
+    sc = load_scenario(scenario, robots=robots, range_m=range_m, seed=seed)
+    h = harness.InProcess(sc, seed)
+    start = {i: r.pose for i, r in h.world.robots.items()}
+    rec = {i: {"odom": [], "ranges": [], "truth": [], "t": [], "est": []} for i in h.robots}
+    for i, robot in h.robots.items():
+        def update(odom, ranges, _update=robot.tracker.update, _i=i):
+            r = rec[_i]
+            r["odom"].append(tuple(odom))
+            r["ranges"].append(np.asarray(ranges, np.float32))
+            r["truth"].append(relative(start[_i], h.world.robots[_i].pose))
+            r["t"].append(h.world.t)
+            est = _update(odom, ranges)
+            r["est"].append(tuple(est))
+            return est
+        robot.tracker.update = update
+    limit = until_s or sc.limits.max_sim_time_s
+    while h.world.t < limit and h.station.ended is None:
+        h.step()
+    arrays = {"scenario": scenario, "seed": seed, "range_m": range_m, "range_max": sc.lidar.range_max,
+              "radius": sc.robot.radius, "ids": np.array(sorted(rec))}
+    for i, r in rec.items():
+        arrays[f"r{i}_odom"] = np.array(r["odom"])
+        arrays[f"r{i}_ranges"] = np.array(r["ranges"], dtype=np.float32)
+        arrays[f"r{i}_truth"] = np.array(r["truth"])
+        arrays[f"r{i}_t"] = np.array(r["t"])
+        arrays[f"r{i}_start"] = np.array(start[i])
+        arrays[f"r{i}_est"] = np.array(r["est"])  # what the tracker returned in the run
+    np.savez_compressed(path, **arrays)
+    return path
+
+
+def _ate(est, truth) -> tuple[float, float]:
+    d = np.hypot(*(np.asarray(est)[:, :2] - np.asarray(truth)[:, :2]).T)
+    return float(np.sqrt(np.mean(d * d))), float(d.max())
+
+
+def replay(path: Path, overrides: dict) -> dict:
+    """Every robot's stream through a fresh tracker with ``overrides``; ATE and map quality.
+
+    Keys ``match.NAME`` set MatchParams fields, the others PoseTracker arguments."""
+    match = {k[len("match."):]: v for k, v in overrides.items() if k.startswith("match.")}
+    overrides = {k: v for k, v in overrides.items() if not k.startswith("match.")}
+    if match:
+        overrides["params"] = MatchParams(**match)
+    d = np.load(path)
+    sc = load_scenario(str(d["scenario"]))
+    rmax, radius = float(d["range_max"]), float(d["radius"])
+    out: dict = {"robots": {}}
+    maps = []
+    for i in d["ids"]:
+        grid = LogOddsGrid()
+        tracker = new_tracker(grid, rmax, radius, **overrides)
+        est = []
+        for o, r in zip(d[f"r{i}_odom"], d[f"r{i}_ranges"]):
+            p = tracker.update(tuple(o), r)
+            grid.clear_disc(p[0], p[1], radius)  # as the robot does after every update
+            est.append(p)
+        truth, odom = d[f"r{i}_truth"], d[f"r{i}_odom"]
+        start = tuple(d[f"r{i}_start"])
+        own = (grid.to_grid(), grid.meta, start)
+        maps.append(own)
+        q = evaluate.map_quality(*merge_known([own]), sc.grid, sc.meta)
+        rmse, mx = _ate(est, truth)
+        o_rmse, o_max = _ate(odom, truth)
+        # With the default tracker the replay must give the run's estimates exactly (same inputs, and
+        # nothing in the tracker depends on wall-clock time).
+        same = (float(np.abs(np.asarray(est) - d[f"r{i}_est"]).max())
+                if f"r{i}_est" in d and len(d[f"r{i}_est"]) == len(est) else None)
+        out["robots"][int(i)] = {"scans": len(est), "rmse_m": rmse, "max_m": mx, "odom_rmse_m": o_rmse,
+                                 "max_diff_from_run": same,
+                                 "odom_max_m": o_max, "occupied_precision": q["occupied_precision"],
+                                 "free_precision": q["free_precision"],
+                                 "match_median_ms": float(np.median(tracker.times["match_ms"]))}
+    out["merged"] = evaluate.map_quality(*merge_known(maps), sc.grid, sc.meta)
+    return out
+
+
+def _parse_variant(text: str) -> dict:
+    """``key=value,key=value`` of PoseTracker arguments (``match.NAME`` for MatchParams fields); values
+    are Python literals."""
+    import ast
+
+    kw = {}
+    for part in filter(None, text.split(",")):
+        if "=" not in part:
+            raise SystemExit(f"--variant: '{part}' is not key=value")
+        k, v = part.split("=", 1)
+        try:
+            kw[k.strip()] = ast.literal_eval(v.strip())
+        except (ValueError, SyntaxError):
+            raise SystemExit(f"--variant: value of '{k.strip()}' is not a Python literal: {v!r}") from None
+    return kw
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="office")
+    ap.add_argument("--robots", type=int, default=3)
+    ap.add_argument("--range", type=float, default=4.0, dest="range_m")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--until", type=float, default=None, help="sim seconds to record (default: the whole run)")
+    ap.add_argument("--out", default=None, help="recording to write (default /tmp/team_SCENARIO_seedN.npz)")
+    ap.add_argument("--replay", default=None, help="replay this recording, record nothing")
+    ap.add_argument("--variant", action="append", default=[],
+                    help="PoseTracker arguments key=value[,key=value] (match.NAME=value for MatchParams);"
+                         " replayed after the default")
+    ap.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    args = ap.parse_args(argv)
+    variants = [("default", {})] + [(v, _parse_variant(v)) for v in args.variant]
+    if args.replay:
+        path = Path(args.replay)
+    else:
+        path = Path(args.out or f"/tmp/team_{args.scenario}_seed{args.seed}.npz")
+        t0 = time.perf_counter()
+        record(path, args.scenario, args.robots, args.range_m, args.seed, args.until)
+        print(f"recorded {path} in {time.perf_counter() - t0:.0f} s")
+    results = {}
+    for name, kw in variants:
+        t0 = time.perf_counter()
+        res = replay(path, kw)
+        res["wall_s"] = time.perf_counter() - t0
+        results[name] = res
+        if args.json:
+            continue
+        print(f"variant {name}: merged map occupied / free precision "
+              f"{res['merged']['occupied_precision']} / {res['merged']['free_precision']} ({res['wall_s']:.0f} s)")
+        for i, r in res["robots"].items():
+            ratio = r["odom_rmse_m"] / max(r["rmse_m"], 1e-9)
+            print(f"  robot {i}: {r['scans']} scans, ATE {r['rmse_m']:.3f} / {r['max_m']:.3f} m"
+                  f" (odometry {r['odom_rmse_m']:.2f} / {r['odom_max_m']:.2f} m, {ratio:.0f}x),"
+                  f" own map {r['occupied_precision']} / {r['free_precision']},"
+                  f" matcher median {r['match_median_ms']:.2f} ms")
+    if args.json:
+        print(json.dumps(results, default=float))
+    elif len(variants) > 1:
+        base = results["default"]["merged"]["occupied_precision"] or 0.0
+        for name, res in results.items():
+            q = res["merged"]["occupied_precision"] or 0.0
+            print(f"{name}: merged occupied precision {q:.4f} ({q / base if base else math.nan:.3f}x default)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

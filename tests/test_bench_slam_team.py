@@ -1,0 +1,26 @@
+"""bench/bench_slam_team.py: a recorded multi-robot run replays to the run's own estimates."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))
+
+import bench_slam_team as team  # noqa: E402
+
+
+def test_replay_reproduces_the_run_and_scores_it(tmp_path):
+    path = team.record(tmp_path / "house.npz", "house", 2, 4.0, 1, until_s=25.0)
+    res = team.replay(path, {})
+    assert set(res["robots"]) == {1, 2}
+    for r in res["robots"].values():
+        assert r["scans"] > 80
+        assert r["max_diff_from_run"] == 0.0  # same inputs, same estimates: no wall-clock dependence
+        assert r["rmse_m"] < 0.05 and r["rmse_m"] <= r["odom_rmse_m"] + 0.005
+        assert 0.0 < r["occupied_precision"] <= 1.0
+    assert res["merged"]["free_precision"] > 0.95
+    # A variant really changes the tracker: with matching off in effect (a zero search window and no
+    # refinement) the estimate is no longer the run's.
+    other = team.replay(path, {"search_xy": 0.02, "match.refine_iters": 0, "match.gn_iters": 0})
+    assert any(r["max_diff_from_run"] > 0.0 for r in other["robots"].values())
