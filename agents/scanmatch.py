@@ -64,7 +64,7 @@ class MatchParams:
     range_sigma: float = 0.02  # m, per-point residual std for the reported covariance
     refine_iters: int = 8  # point-to-line iterations on the sub-cell model (only with ``surfels``)
     refine_lines_only: bool = False  # sub-cell finish on line elements only (no corner/end points)
-    degenerate_full_heading: bool = True  # degenerate: heading of the full solve, not re-solved in the subspace
+    degenerate_full_heading: bool = False  # degenerate: heading of the full solve, not re-solved in the subspace
 
 
 @dataclass
@@ -686,8 +686,8 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
             start = tuple(np.array(prior) + P @ d)
             if p.degenerate_full_heading:
                 # The full solve's heading: re-solving inside the subspace, with the weak translation
-                # pinned at the odometry's value, lets the two trade off and drags the heading towards
-                # the odometry's (which drifts 0.9 deg per metre with the default noise).
+                # pinned at the odometry's value, lets the two trade off and can drag the heading towards
+                # the odometry's. Measured mixed (docs/slam.md, "Team bench"), so off by default.
                 res.constrained_pose = (start[0], start[1], pose[2])
                 return res
             cpose, _ = _gauss_newton(levels[0], meta, pts, layer, start, 4, basis=Bn)

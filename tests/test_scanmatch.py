@@ -188,7 +188,7 @@ def test_degenerate_corridor_keeps_the_heading_free():
     assert abs(cy - truth[1]) < 0.005 and abs(math.degrees(cth - truth[2])) < 0.2
 
 
-def test_degenerate_match_takes_the_full_solves_heading():
+def test_degenerate_match_can_take_the_full_solves_heading():
     # A corridor with a recess on one side: the along-corridor position stays at the prior, the heading
     # is the one the full solve found (re-solving it with the along position pinned at a wrong prior
     # would let the two trade off), the cross-corridor position is corrected.
@@ -201,14 +201,15 @@ def test_degenerate_match_takes_the_full_solves_heading():
     levels, meta, surf = _tracker_field(grid, truth, [lidar.scan(truth, rng=rng) for _ in range(3)])
     pts, _ = sm.scan_points(lidar.scan(truth, rng=rng))
     for prior in [(0.25, 0.05, 0.2 + math.radians(1.0)), (-0.25, 0.15, 0.2 - math.radians(1.0))]:
-        res = sm.match(levels, meta, pts, prior, surfels=surf)
+        res = sm.match(levels, meta, pts, prior, params=sm.MatchParams(degenerate_full_heading=True), surfels=surf)
         assert res.reason == "degenerate"
         cx, cy, cth = res.constrained_pose
         assert cth == res.pose[2]
         assert abs(cx - prior[0]) < 0.01
         assert abs(cy - truth[1]) < 0.005 and abs(math.degrees(cth - truth[2])) < 0.1
-        old = sm.match(levels, meta, pts, prior, params=sm.MatchParams(degenerate_full_heading=False), surfels=surf)
-        assert abs(old.constrained_pose[0] - prior[0]) < 0.01  # both keep the along-corridor prior
+        default = sm.match(levels, meta, pts, prior, surfels=surf)  # heading re-solved in the subspace
+        assert abs(default.constrained_pose[0] - prior[0]) < 0.01  # both keep the along-corridor prior
+        assert abs(math.degrees(default.constrained_pose[2] - truth[2])) < 0.1
 
 
 def _corridor_surfels(walls, truth, seed=0):
