@@ -64,6 +64,7 @@ class MatchParams:
     range_sigma: float = 0.02  # m, per-point residual std for the reported covariance
     refine_iters: int = 8  # point-to-line iterations on the sub-cell model (only with ``surfels``)
     refine_lines_only: bool = False  # sub-cell finish on line elements only (no corner/end points)
+    refine_point_max_m: float | None = None  # sub-cell finish: pair points with corner elements only this close
     degenerate_full_heading: bool = False  # degenerate: heading of the full solve, not re-solved in the subspace
 
 
@@ -246,7 +247,7 @@ def surfel_model(masks: np.ndarray, off_x: np.ndarray, off_y: np.ndarray, meta: 
 
 
 def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | None = None, huber: float = 0.02,
-           max_dist: float = 0.1, lines_only: bool = False):
+           max_dist: float = 0.1, lines_only: bool = False, point_max_dist: float | None = None):
     """Point-to-line Gauss-Newton (ICP) of robot-frame ``pts`` against the sub-cell elements of ``s``.
 
     Each point is paired with the element nearest to the cell it falls in (layer ``layer[i]``); the
@@ -254,6 +255,8 @@ def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | Non
     a ``max_dist`` cut make it robust to unmapped objects. ``basis`` (3 x k) restricts the update to
     its column span. ``lines_only`` drops the point elements: the end of a mapped wall whose continuation
     is not mapped yet is a point element that drags the points of the continuation back along the wall.
+    ``point_max_dist`` keeps the point elements but pairs a point with one only that close (a corner the
+    point really hit), instead of ``max_dist``.
     Returns (pose, number of points used, information): the information is the
     Huber-weighted normal matrix J^T W J (k x k, in the basis' coordinates) of the last iteration, in
     "points fully constraining" (zero when nothing was paired).
@@ -290,6 +293,10 @@ def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | Non
         ln = np.isfinite(nx)
         # Line elements: one residual along the normal. Point elements: x and y residuals.
         pn = np.zeros_like(ln) if lines_only else ~ln
+        if point_max_dist is not None and not lines_only:
+            pn &= vx * vx + vy * vy <= point_max_dist * point_max_dist
+            keep = ln | pn
+            vx, vy, nx, ny, ln, pn, ax, ay = (a[keep] for a in (vx, vy, nx, ny, ln, pn, ax, ay))
         J = np.concatenate([
             np.column_stack([nx[ln], ny[ln], -nx[ln] * ay[ln] + ny[ln] * ax[ln]]),
             np.column_stack([np.ones(pn.sum()), np.zeros(pn.sum()), -ay[pn]]),
@@ -631,7 +638,8 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
     pose, val = _gauss_newton(levels[0], meta, pts, layer, start, p.gn_iters)
     if surfels is not None:
         # Sub-cell finish: the bilinear field snaps toward cell centres and grid-aligned headings.
-        pose, _, _ = refine(surfels, pts, layer, pose, p.refine_iters, lines_only=p.refine_lines_only)
+        pose, _, _ = refine(surfels, pts, layer, pose, p.refine_iters, lines_only=p.refine_lines_only,
+                            point_max_dist=p.refine_point_max_m)
         _, val = _gauss_newton(levels[0], meta, pts, layer, pose, 0)
     pose = (pose[0], pose[1], _wrap(pose[2]))
     score = float(val.mean())
@@ -693,7 +701,7 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
             cpose, _ = _gauss_newton(levels[0], meta, pts, layer, start, 4, basis=Bn)
             if surfels is not None:
                 cpose, _, _ = refine(surfels, pts, layer, cpose, p.refine_iters, basis=Bn,
-                                     lines_only=p.refine_lines_only)
+                                     lines_only=p.refine_lines_only, point_max_dist=p.refine_point_max_m)
             res.constrained_pose = (cpose[0], cpose[1], _wrap(cpose[2]))
         else:
             res.constrained_pose = prior
