@@ -64,7 +64,7 @@ class MatchParams:
     range_sigma: float = 0.02  # m, per-point residual std for the reported covariance
     refine_iters: int = 8  # point-to-line iterations on the sub-cell model (only with ``surfels``)
     refine_lines_only: bool = False  # sub-cell finish on line elements only (no corner/end points)
-    refine_point_max_m: float | None = None  # sub-cell finish: pair points with corner elements only this close
+    refine_point_max_m: float | None = 0.05  # sub-cell finish: pair points with corner elements only this close
     degenerate_full_heading: bool = False  # degenerate: heading of the full solve, not re-solved in the subspace
 
 

@@ -8,6 +8,7 @@ import pytest
 
 from agents import scanmatch as sm
 from agents.mapping import LogOddsGrid
+from protocol.grid import GridMeta
 from world.lidar import Lidar
 
 
@@ -142,6 +143,16 @@ def _tracker_field(grid, pose, scans):
     return levels, meta, tr._field[4]
 
 
+def _corridor_field(walls, truth, seed=0):
+    """The tracker's field and sub-cell model from 3 scans at ``truth``, and a fresh scan's points."""
+    lidar = Lidar(walls)
+    rng = np.random.default_rng(seed)
+    grid = LogOddsGrid(size_m=24.0)
+    levels, meta, surf = _tracker_field(grid, truth, [lidar.scan(truth, rng=rng) for _ in range(3)])
+    pts, _ = sm.scan_points(lidar.scan(truth, rng=rng))
+    return levels, meta, surf, pts
+
+
 def test_subcell_refinement_removes_the_grid_alignment_bias():
     # A room 2.4 deg off the grid axes maps as a staircase; the bilinear field alone pulls the heading
     # and position toward the grid. The sub-cell point-to-line finish recovers the true pose.
@@ -175,11 +186,7 @@ def test_degenerate_corridor_keeps_the_heading_free():
     # sub-cell model too, and leaves the along-corridor position at the prior.
     walls = [(-10.0, -0.6, 10.0, -0.6), (10.0, 0.6, -10.0, 0.6)]
     truth = (0.0, 0.1, 0.2)
-    lidar = Lidar(walls)
-    rng = np.random.default_rng(0)
-    grid = LogOddsGrid(size_m=24.0)
-    levels, meta, surf = _tracker_field(grid, truth, [lidar.scan(truth, rng=rng) for _ in range(3)])
-    pts, _ = sm.scan_points(lidar.scan(truth, rng=rng))
+    levels, meta, surf, pts = _corridor_field(walls, truth)
     prior = (0.2, 0.05, 0.25)
     res = sm.match(levels, meta, pts, prior, surfels=surf)
     assert res.reason == "degenerate"
@@ -195,11 +202,7 @@ def test_degenerate_match_can_take_the_full_solves_heading():
     walls = [(-10.0, -0.6, 10.0, -0.6), (10.0, 0.6, 2.8, 0.6), (2.8, 0.6, 2.8, 0.9), (2.8, 0.9, 2.2, 0.9),
              (2.2, 0.9, 2.2, 0.6), (2.2, 0.6, -10.0, 0.6)]
     truth = (0.0, 0.1, 0.2)
-    lidar = Lidar(walls)
-    rng = np.random.default_rng(0)
-    grid = LogOddsGrid(size_m=24.0)
-    levels, meta, surf = _tracker_field(grid, truth, [lidar.scan(truth, rng=rng) for _ in range(3)])
-    pts, _ = sm.scan_points(lidar.scan(truth, rng=rng))
+    levels, meta, surf, pts = _corridor_field(walls, truth)
     for prior in [(0.25, 0.05, 0.2 + math.radians(1.0)), (-0.25, 0.15, 0.2 - math.radians(1.0))]:
         res = sm.match(levels, meta, pts, prior, params=sm.MatchParams(degenerate_full_heading=True), surfels=surf)
         assert res.reason == "degenerate"
@@ -213,11 +216,7 @@ def test_degenerate_match_can_take_the_full_solves_heading():
 
 
 def _corridor_surfels(walls, truth, seed=0):
-    lidar = Lidar(walls)
-    rng = np.random.default_rng(seed)
-    grid = LogOddsGrid(size_m=24.0)
-    _, _, surf = _tracker_field(grid, truth, [lidar.scan(truth, rng=rng) for _ in range(3)])
-    pts, _ = sm.scan_points(lidar.scan(truth, rng=rng))
+    _, _, surf, pts = _corridor_field(walls, truth, seed)
     return surf, pts
 
 
@@ -252,3 +251,20 @@ def test_fuse_weak_leaves_a_featureless_corridor_and_refuses_outliers():
     far = (0.08, 0.1, 0.2)  # 8 cm off while odometry claims 5 mm: taken for an aliased pairing
     fused, out = sm.fuse_weak(surf, pts, far, (1.0, 0.0), prior_var=0.005 ** 2)
     assert fused == far and out.outlier and not out.used
+
+
+def test_refine_pairs_points_with_a_corner_element_only_when_close():
+    # One point element (a corner) at the origin, on a 1 m window. Points 8 cm from it are most likely
+    # the unmapped continuation of a wall, not the corner: with point_max_dist they do not pull.
+    meta = GridMeta(0.05, -0.5, -0.5)
+    surf = sm.Surfels(np.zeros((1, 20, 20), np.int32), np.array([0.0]), np.array([0.0]),
+                      np.array([np.nan]), np.array([np.nan]), meta)
+    layer = np.zeros(20, np.int64)
+    far = np.column_stack([np.full(20, 0.08), np.linspace(-0.004, 0.004, 20)])
+    pose, _, _ = sm.refine(surf, far, layer, (0.0, 0.0, 0.0))
+    assert pose[0] < -0.07  # the default pairing pulls them onto the corner
+    pose, _, _ = sm.refine(surf, far, layer, (0.0, 0.0, 0.0), point_max_dist=0.05)
+    assert abs(pose[0]) < 1e-6 and abs(pose[1]) < 1e-6
+    near = far - np.array([0.06, 0.0])  # 2 cm away: a corner the points really hit
+    pose, _, _ = sm.refine(surf, near, layer, (0.0, 0.0, 0.0), point_max_dist=0.05)
+    assert abs(pose[0] + 0.02) < 0.002
