@@ -65,6 +65,8 @@ class MatchParams:
     refine_iters: int = 8  # point-to-line iterations on the sub-cell model (only with ``surfels``)
     refine_lines_only: bool = False  # sub-cell finish on line elements only (no corner/end points)
     refine_point_max_m: float | None = 0.05  # sub-cell finish: pair points with corner elements only this close
+    refine_max_m: float = 0.07  # sub-cell finish: points farther than this from every element are unmapped objects
+    refine_huber_m: float = 0.02  # sub-cell finish: Huber width of the point-to-line residuals
     degenerate_full_heading: bool = False  # degenerate: heading of the full solve, not re-solved in the subspace
 
 
@@ -638,8 +640,8 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
     pose, val = _gauss_newton(levels[0], meta, pts, layer, start, p.gn_iters)
     if surfels is not None:
         # Sub-cell finish: the bilinear field snaps toward cell centres and grid-aligned headings.
-        pose, _, _ = refine(surfels, pts, layer, pose, p.refine_iters, lines_only=p.refine_lines_only,
-                            point_max_dist=p.refine_point_max_m)
+        pose, _, _ = refine(surfels, pts, layer, pose, p.refine_iters, huber=p.refine_huber_m, max_dist=p.refine_max_m,
+                            lines_only=p.refine_lines_only, point_max_dist=p.refine_point_max_m)
         _, val = _gauss_newton(levels[0], meta, pts, layer, pose, 0)
     pose = (pose[0], pose[1], _wrap(pose[2]))
     score = float(val.mean())
@@ -700,7 +702,8 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
                 return res
             cpose, _ = _gauss_newton(levels[0], meta, pts, layer, start, 4, basis=Bn)
             if surfels is not None:
-                cpose, _, _ = refine(surfels, pts, layer, cpose, p.refine_iters, basis=Bn,
+                cpose, _, _ = refine(surfels, pts, layer, cpose, p.refine_iters, basis=Bn, huber=p.refine_huber_m,
+                                     max_dist=p.refine_max_m,
                                      lines_only=p.refine_lines_only, point_max_dist=p.refine_point_max_m)
             res.constrained_pose = (cpose[0], cpose[1], _wrap(cpose[2]))
         else:
