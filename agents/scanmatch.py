@@ -607,6 +607,14 @@ def _normal_matrix(pts, normals, pose, inlier_mask):
     return J.T @ J, J, int(ok.sum())
 
 
+def _subcell_finish(surfels: Surfels, pts, layer, pose, p: MatchParams, basis=None):
+    """``refine`` with the MatchParams' sub-cell settings; returns the pose."""
+    out, _, _ = refine(surfels, pts, layer, pose, p.refine_iters, basis=basis, huber=p.refine_huber_m,
+                       max_dist=p.refine_max_m, lines_only=p.refine_lines_only,
+                       point_max_dist=p.refine_point_max_m)
+    return out
+
+
 def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, search_xy: float = 0.35,
           search_th: float = math.radians(12.0), params: MatchParams | None = None,
           normals: np.ndarray | None = None, surfels: Surfels | None = None) -> MatchResult:
@@ -640,8 +648,7 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
     pose, val = _gauss_newton(levels[0], meta, pts, layer, start, p.gn_iters)
     if surfels is not None:
         # Sub-cell finish: the bilinear field snaps toward cell centres and grid-aligned headings.
-        pose, _, _ = refine(surfels, pts, layer, pose, p.refine_iters, huber=p.refine_huber_m, max_dist=p.refine_max_m,
-                            lines_only=p.refine_lines_only, point_max_dist=p.refine_point_max_m)
+        pose = _subcell_finish(surfels, pts, layer, pose, p)
         _, val = _gauss_newton(levels[0], meta, pts, layer, pose, 0)
     pose = (pose[0], pose[1], _wrap(pose[2]))
     score = float(val.mean())
@@ -698,13 +705,11 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
                 # The full solve's heading: re-solving inside the subspace, with the weak translation
                 # pinned at the odometry's value, lets the two trade off and can drag the heading towards
                 # the odometry's. Measured mixed (docs/slam.md, "Team bench"), so off by default.
-                res.constrained_pose = (start[0], start[1], pose[2])
-                return res
-            cpose, _ = _gauss_newton(levels[0], meta, pts, layer, start, 4, basis=Bn)
-            if surfels is not None:
-                cpose, _, _ = refine(surfels, pts, layer, cpose, p.refine_iters, basis=Bn, huber=p.refine_huber_m,
-                                     max_dist=p.refine_max_m,
-                                     lines_only=p.refine_lines_only, point_max_dist=p.refine_point_max_m)
+                cpose = (start[0], start[1], pose[2])
+            else:
+                cpose, _ = _gauss_newton(levels[0], meta, pts, layer, start, 4, basis=Bn)
+                if surfels is not None:
+                    cpose = _subcell_finish(surfels, pts, layer, cpose, p, basis=Bn)
             res.constrained_pose = (cpose[0], cpose[1], _wrap(cpose[2]))
         else:
             res.constrained_pose = prior
