@@ -35,6 +35,7 @@ for p in (ROOT, ROOT / "tests"):
         sys.path.insert(0, str(p))
 
 from agents.mapping import LogOddsGrid  # noqa: E402
+from bench_slam import ate  # noqa: E402
 from agents.robot import new_tracker  # noqa: E402
 from agents.scanmatch import MatchParams  # noqa: E402
 from central.merge import merge_known  # noqa: E402
@@ -78,11 +79,6 @@ def record(path: Path, scenario: str, robots: int, range_m: float, seed: int, un
     return path
 
 
-def _ate(est, truth) -> tuple[float, float]:
-    d = np.hypot(*(np.asarray(est)[:, :2] - np.asarray(truth)[:, :2]).T)
-    return float(np.sqrt(np.mean(d * d))), float(d.max())
-
-
 def replay(path: Path, overrides: dict) -> dict:
     """Every robot's stream through a fresh tracker with ``overrides``; ATE and map quality.
 
@@ -109,8 +105,8 @@ def replay(path: Path, overrides: dict) -> dict:
         own = (grid.to_grid(), grid.meta, start)
         maps.append(own)
         q = evaluate.map_quality(*merge_known([own]), sc.grid, sc.meta)
-        rmse, mx = _ate(est, truth)
-        o_rmse, o_max = _ate(odom, truth)
+        a, a_odo = ate(est, truth), ate(odom, truth)
+        rmse, mx, o_rmse, o_max = a["rmse_m"], a["max_m"], a_odo["rmse_m"], a_odo["max_m"]
         # With the default tracker the replay must give the run's estimates exactly (same inputs, and
         # nothing in the tracker depends on wall-clock time).
         same = (float(np.abs(np.asarray(est) - d[f"r{i}_est"]).max())
