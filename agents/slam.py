@@ -64,6 +64,7 @@ class PoseTracker:
         hold_min_score: float = 0.75,
         loop_closure: bool = False,
         loop: loopclosure.LoopParams | None = None,
+        face_reach: int = 1,
     ) -> None:
         self.grid = grid
         self.range_max = float(range_max)
@@ -77,6 +78,10 @@ class PoseTracker:
         self.min_map_cells = int(min_map_cells)
         self.use_partial = bool(use_partial)
         self.side_aware = bool(side_aware)
+        # A cell is a wall face for a beam direction when free space lies within face_reach cells of it on
+        # that side. 1 (the cell right at the free space) since session 3: 2 also made the cell behind it
+        # a face, and the team bench's office maps were 0.006 / 0.044 worse for it (docs/slam.md).
+        self.face_reach = int(face_reach)
         self.max_skipped_inserts = int(max_skipped_inserts)
         self.params = params or scanmatch.MatchParams()
         self.max_step_m = float(max_step_m)
@@ -325,7 +330,8 @@ class PoseTracker:
     def _tracker_for_submap(self, grid):
         return PoseTracker(grid, range_max=self.range_max, range_min=self.range_min,
                            angle_increment=self.angle_increment, sigma_m=self.sigma_m,
-                           side_aware=self.side_aware, params=self.params, subcell=self.subcell,
+                           side_aware=self.side_aware, face_reach=self.face_reach, params=self.params,
+                           subcell=self.subcell,
                            loop_closure=False)
 
     def _try_loop(self, c: int) -> None:
@@ -410,7 +416,7 @@ class PoseTracker:
         lo = g.logodds[r0:r1, c0:c1]
         occ = int(np.count_nonzero(lo >= g.occ_threshold))
         if self.side_aware:
-            masks = scanmatch.face_masks(lo, g.occ_threshold, g.free_threshold)
+            masks = scanmatch.face_masks(lo, g.occ_threshold, g.free_threshold, reach=self.face_reach)
             field0 = scanmatch.directional_fields(lo, res, self.sigma_m, faces=masks)
         else:
             masks = (lo >= g.occ_threshold)[None]

@@ -268,3 +268,19 @@ def test_refine_pairs_points_with_a_corner_element_only_when_close():
     near = far - np.array([0.06, 0.0])  # 2 cm away: a corner the points really hit
     pose, _, _ = sm.refine(surf, near, layer, (0.0, 0.0, 0.0), point_max_dist=0.05)
     assert abs(pose[0] + 0.02) < 0.002
+
+
+def test_face_masks_reach_says_how_far_the_free_space_may_be():
+    # A wall 3 cells thick, free space on its +x side only: with reach 1 only the cells touching the free
+    # space face +x; with reach 2 the cells behind them count too.
+    g = np.full((5, 7), -1, np.int8)
+    g[:, 1:4] = 100
+    g[:, 4:] = 0
+
+    def px_faces(m):  # +x faces are what beams of quadrants (-, +) and (-, -) see (layers 1 and 2)
+        return m[1] & m[2]
+
+    one = sm.face_masks(g, reach=1)
+    two = sm.face_masks(g, reach=2)
+    assert np.array_equal(np.flatnonzero(px_faces(one)[2]), [3])
+    assert np.array_equal(np.flatnonzero(px_faces(two)[2]), [2, 3])
