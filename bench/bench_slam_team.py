@@ -21,6 +21,9 @@ poses (world.evaluate.map_quality), and the matcher's median time per scan.
 from __future__ import annotations
 
 import argparse
+import ast
+import dataclasses
+import inspect
 import json
 import math
 import sys
@@ -38,6 +41,7 @@ from agents.mapping import LogOddsGrid  # noqa: E402
 from bench_slam import ate  # noqa: E402
 from agents.robot import new_tracker  # noqa: E402
 from agents.scanmatch import MatchParams  # noqa: E402
+from agents.slam import PoseTracker  # noqa: E402
 from central.merge import merge_known  # noqa: E402
 from protocol.poses import relative  # noqa: E402
 from world import evaluate  # noqa: E402
@@ -123,8 +127,6 @@ def replay(path: Path, overrides: dict) -> dict:
 def _parse_variant(text: str) -> dict:
     """``key=value,key=value`` of PoseTracker arguments (``match.NAME`` for MatchParams fields); values
     are Python literals."""
-    import ast
-
     kw = {}
     for part in filter(None, text.split(",")):
         if "=" not in part:
@@ -134,6 +136,12 @@ def _parse_variant(text: str) -> dict:
             kw[k.strip()] = ast.literal_eval(v.strip())
         except (ValueError, SyntaxError):
             raise SystemExit(f"--variant: value of '{k.strip()}' is not a Python literal: {v!r}") from None
+    tracker_args = set(inspect.signature(PoseTracker).parameters) - {"grid"}
+    match_fields = {f.name for f in dataclasses.fields(MatchParams)}
+    for k in kw:
+        known = k[len("match."):] in match_fields if k.startswith("match.") else k in tracker_args
+        if not known:
+            raise SystemExit(f"--variant: '{k}' is neither a PoseTracker argument nor match.<MatchParams field>")
     return kw
 
 
