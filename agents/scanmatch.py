@@ -55,7 +55,9 @@ class MatchParams:
     n_levels: int = 3  # pyramid levels used by the search: blocks of 1, 2, 4 cells
     beam: int = 24  # candidates kept per level of the coarse-to-fine search
     coarse_points: int = 120  # points used by the correlative search (GN uses all)
-    gn_iters: int = 10
+    gn_iters: int = 10  # Gauss-Newton on the bilinear field (before the sub-cell finish only if gn_before_refine)
+    gn_before_refine: bool = True  # with a sub-cell model: False starts its finish from the search's cell
+    gn_degenerate: bool = True  # the same for the re-solve in a degenerate match's constrained subspace
     min_points: int = 40  # gate: fewer valid points than this -> "few_points"
     min_score: float = 0.35  # gate: mean field value at the refined pose below this -> "low_score"
     inlier_field: float = 0.3  # a point is an inlier when the field at it is at least this
@@ -67,6 +69,7 @@ class MatchParams:
     refine_point_max_m: float | None = 0.05  # sub-cell finish: pair points with corner elements only this close
     refine_max_m: float = 0.07  # sub-cell finish: points farther than this from every element are unmapped objects
     refine_huber_m: float = 0.02  # sub-cell finish: Huber width of the point-to-line residuals
+    refine_anchor: float = 0.0  # sub-cell finish: weight tying it to its start ("points"; refine())
     degenerate_full_heading: bool = False  # degenerate: heading of the full solve, not re-solved in the subspace
 
 
@@ -249,7 +252,8 @@ def surfel_model(masks: np.ndarray, off_x: np.ndarray, off_y: np.ndarray, meta: 
 
 
 def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | None = None, huber: float = 0.02,
-           max_dist: float = 0.1, lines_only: bool = False, point_max_dist: float | None = None):
+           max_dist: float = 0.1, lines_only: bool = False, point_max_dist: float | None = None,
+           anchor: float = 0.0):
     """Point-to-line Gauss-Newton (ICP) of robot-frame ``pts`` against the sub-cell elements of ``s``.
 
     Each point is paired with the element nearest to the cell it falls in (layer ``layer[i]``); the
@@ -259,6 +263,10 @@ def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | Non
     is not mapped yet is a point element that drags the points of the continuation back along the wall.
     ``point_max_dist`` keeps the point elements but pairs a point with one only that close (a corner the
     point really hit), instead of ``max_dist``.
+    ``anchor`` (in "points fully constraining") ties the solution to the start pose, as the translation
+    and rotation weights of Cartographer's Ceres scan matcher tie it to the correlative estimate: a
+    direction the scan constrains well barely notices it, a weak one stays where the search put it
+    instead of sliding along the wall (the rotation is weighted by the points' rms range squared).
     Returns (pose, number of points used, information): the information is the
     Huber-weighted normal matrix J^T W J (k x k, in the basis' coordinates) of the last iteration, in
     "points fully constraining" (zero when nothing was paired).
@@ -272,6 +280,12 @@ def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | Non
     used = 0
     k_dim = 3 if basis is None else basis.shape[1]
     info = np.zeros((k_dim, k_dim))
+    start = np.array([x, y, th])
+    if anchor > 0.0:
+        L2 = max(float(np.mean(px * px + py * py)), 0.01)
+        Wa = anchor * np.diag([1.0, 1.0, L2])
+        if basis is not None:
+            Wa_b = basis.T @ Wa @ basis
     for _ in range(iters):
         c, sn = math.cos(th), math.sin(th)
         rx = c * px - sn * py
@@ -312,7 +326,14 @@ def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | Non
         Jw = J * wt[:, None]
         H = Jw.T @ J
         info = H.copy()
-        sx, sy, st, n = _clipped_step(H, -(Jw.T @ r), basis, 1e-4, meta.resolution, 0.03)
+        g = -(Jw.T @ r)
+        if anchor > 0.0:
+            d = Wa @ (np.array([x, y, th]) - start)
+            if basis is None:
+                H, g = H + Wa, g - d
+            else:
+                H, g = H + Wa_b, g - basis.T @ d
+        sx, sy, st, n = _clipped_step(H, g, basis, 1e-4, meta.resolution, 0.03)
         x, y, th = x + sx, y + sy, th + st
         used = int(near.sum())
         if n < 2e-4 and abs(st) < 2e-4:
@@ -611,7 +632,7 @@ def _subcell_finish(surfels: Surfels, pts, layer, pose, p: MatchParams, basis=No
     """``refine`` with the MatchParams' sub-cell settings; returns the pose."""
     out, _, _ = refine(surfels, pts, layer, pose, p.refine_iters, basis=basis, huber=p.refine_huber_m,
                        max_dist=p.refine_max_m, lines_only=p.refine_lines_only,
-                       point_max_dist=p.refine_point_max_m)
+                       point_max_dist=p.refine_point_max_m, anchor=p.refine_anchor)
     return out
 
 
@@ -645,9 +666,12 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
     layer = point_layers(pts, prior[2], len(levels[0]))
     sel = np.arange(n) if n <= p.coarse_points else np.linspace(0, n - 1, p.coarse_points).astype(np.int64)
     start, _ = _correlative(levels, meta, pts[sel], layer[sel], prior, search_xy, search_th, p)
-    pose, val = _gauss_newton(levels[0], meta, pts, layer, start, p.gn_iters)
+    field_gn = surfels is None or p.gn_before_refine
+    pose, val = _gauss_newton(levels[0], meta, pts, layer, start, p.gn_iters if field_gn else 0)
     if surfels is not None:
-        # Sub-cell finish: the bilinear field snaps toward cell centres and grid-aligned headings.
+        # Sub-cell finish: the bilinear field snaps toward cell centres and grid-aligned headings. Where
+        # the scan constrains a direction weakly, the field's gradient can also slide the pose along it,
+        # away from the search's cell and into another basin of the finish (docs/slam.md, session 4).
         pose = _subcell_finish(surfels, pts, layer, pose, p)
         _, val = _gauss_newton(levels[0], meta, pts, layer, pose, 0)
     pose = (pose[0], pose[1], _wrap(pose[2]))
@@ -707,7 +731,8 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
                 # the odometry's. Measured mixed (docs/slam.md, "Team bench"), so off by default.
                 cpose = (start[0], start[1], pose[2])
             else:
-                cpose, _ = _gauss_newton(levels[0], meta, pts, layer, start, 4, basis=Bn)
+                gn = 4 if surfels is None or p.gn_degenerate else 0
+                cpose, _ = _gauss_newton(levels[0], meta, pts, layer, start, gn, basis=Bn)
                 if surfels is not None:
                     cpose = _subcell_finish(surfels, pts, layer, cpose, p, basis=Bn)
             res.constrained_pose = (cpose[0], cpose[1], _wrap(cpose[2]))

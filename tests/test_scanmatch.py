@@ -284,3 +284,30 @@ def test_face_masks_reach_says_how_far_the_free_space_may_be():
     two = sm.face_masks(g, reach=2)
     assert np.array_equal(np.flatnonzero(px_faces(one)[2]), [3])
     assert np.array_equal(np.flatnonzero(px_faces(two)[2]), [2, 3])
+
+
+def test_refine_anchor_holds_a_weakly_constrained_direction_at_its_start():
+    # Two walls along x (y = -0.5 and y = +0.5, one line element per cell) and one corner element: the
+    # walls fix y and the heading, only the corner says anything about x. A single point 4 cm from the
+    # corner pulls the whole pose 4 cm along x without the anchor; with it, x stays near where the search
+    # put it, while the 2 cm y offset the forty wall points agree on is still recovered.
+    meta = GridMeta(0.05, -1.0, -1.0)
+    cx = -1.0 + 0.05 * (np.arange(40) + 0.5)
+    mx = np.concatenate([cx, cx, [0.3]])
+    my = np.concatenate([np.full(40, -0.5), np.full(40, 0.5), [0.0]])
+    nx = np.concatenate([np.zeros(80), [np.nan]])
+    ny = np.concatenate([np.ones(80), [np.nan]])
+    nearest = np.full((1, 40, 40), -1, np.int32)
+    nearest[0, 7:13, :] = np.arange(40)        # rows around y = -0.5: that column's lower element
+    nearest[0, 27:33, :] = 40 + np.arange(40)  # around y = +0.5: the upper one
+    nearest[0, 18:22, 24:30] = 80              # around (0.3, 0.0): the corner
+    surf = sm.Surfels(nearest, mx, my, nx, ny, meta)
+    xs = np.linspace(-0.8, 0.8, 20)
+    pts = np.vstack([np.column_stack([xs, np.full(20, -0.52)]), np.column_stack([xs, np.full(20, 0.48)]),
+                     [[0.34, -0.02]]])  # seen from a pose 2 cm off in y, and the corner 4 cm off in x
+    layer = np.zeros(len(pts), np.int64)
+    free, _, _ = sm.refine(surf, pts, layer, (0.0, 0.0, 0.0), iters=20)
+    assert free[0] < -0.03 and abs(free[1] - 0.02) < 0.002
+    held, _, _ = sm.refine(surf, pts, layer, (0.0, 0.0, 0.0), iters=20, anchor=5.0)
+    assert abs(held[0]) < 0.01
+    assert abs(held[1] - 0.02) < 0.003 and abs(held[2]) < 1e-3
