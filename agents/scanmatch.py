@@ -70,6 +70,7 @@ class MatchParams:
     refine_max_m: float = 0.07  # sub-cell finish: points farther than this from every element are unmapped objects
     refine_huber_m: float = 0.02  # sub-cell finish: Huber width of the point-to-line residuals
     refine_anchor: float = 0.0  # sub-cell finish: weight tying it to its start ("points"; refine())
+    refine_point_weight: float = 1.0  # sub-cell finish: weight of the corner (point element) residuals
     degenerate_full_heading: bool = False  # degenerate: heading of the full solve, not re-solved in the subspace
 
 
@@ -253,7 +254,7 @@ def surfel_model(masks: np.ndarray, off_x: np.ndarray, off_y: np.ndarray, meta: 
 
 def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | None = None, huber: float = 0.02,
            max_dist: float = 0.1, lines_only: bool = False, point_max_dist: float | None = None,
-           anchor: float = 0.0):
+           anchor: float = 0.0, point_weight: float = 1.0):
     """Point-to-line Gauss-Newton (ICP) of robot-frame ``pts`` against the sub-cell elements of ``s``.
 
     Each point is paired with the element nearest to the cell it falls in (layer ``layer[i]``); the
@@ -321,6 +322,8 @@ def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | Non
         r = np.concatenate([nx[ln] * vx[ln] + ny[ln] * vy[ln], vx[pn], vy[pn]])
         a = np.abs(r)
         wt = np.where(a <= huber, 1.0, huber / np.maximum(a, 1e-12))
+        if point_weight != 1.0:
+            wt[ln.sum():] *= point_weight
         if basis is not None:
             J = J @ basis
         Jw = J * wt[:, None]
@@ -632,7 +635,8 @@ def _subcell_finish(surfels: Surfels, pts, layer, pose, p: MatchParams, basis=No
     """``refine`` with the MatchParams' sub-cell settings; returns the pose."""
     out, _, _ = refine(surfels, pts, layer, pose, p.refine_iters, basis=basis, huber=p.refine_huber_m,
                        max_dist=p.refine_max_m, lines_only=p.refine_lines_only,
-                       point_max_dist=p.refine_point_max_m, anchor=p.refine_anchor)
+                       point_max_dist=p.refine_point_max_m, anchor=p.refine_anchor,
+                       point_weight=p.refine_point_weight)
     return out
 
 

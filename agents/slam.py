@@ -126,9 +126,13 @@ class PoseTracker:
         self.loop = loop or loopclosure.LoopParams()
         self.graph = PoseGraph()
         self._scans: list[np.ndarray] = []
-        self._edge_du = 0.0            # travel without a full match since the last node
+        self._edge_du = 0.0            # travel not fully matched (degenerate or unmatched) since the last node
         self._weak_dir = None          # world-frame weak direction of the latest degenerate match
-        self._pre_snap = None          # prediction before a full match that ended an unconstrained stretch
+        self._edge_weak = None         # weak direction over the loose steps since the last node (None: any)
+        self._dead = (0.0, 0.0, 0.0)   # the predictions chained (odometry after the slip check)
+        self._dead_at_node = None
+        self._snapped = False          # a match moved the estimate more than loop.snap_m since the last node
+        self._snap_m = 0.0             # the largest such move since the last node
         self.map_changes = 0           # insertions plus re-renders: the map the robot sends changed
         self.clear_radius = 0.0        # the robot's footprint, cleared at every node on a re-render
 
@@ -189,7 +193,7 @@ class PoseTracker:
         if self.fuse:
             self._cov += ((self.odom_sigma_frac * dist) ** 2 + 1e-8) * np.eye(2)
         self._unconstrained_m += dist
-        self._edge_du += dist
+        self._dead = compose(self._dead, step)
         prior = compose(self._pose, step)
         pose = prior
         low_score = False
@@ -198,6 +202,7 @@ class PoseTracker:
         levels, meta, occ = self._field_for(prior)
         if occ < self.min_map_cells:
             self._count("no_map")
+            self._loose_step(dist, None)
         else:
             t0, c0 = time.perf_counter(), time.process_time()
             res = scanmatch.match(levels, meta, pts, prior, self.search_xy, self.search_th, self.params,
@@ -210,10 +215,6 @@ class PoseTracker:
             if res.accepted:
                 pose = res.pose
                 self._count("accepted")
-                if self._unconstrained_m > self.hold_after_m:
-                    # Out of a stretch the map did not constrain: the jump to the match is a loop
-                    # closure in disguise, so the chain edge takes the prediction instead (below).
-                    self._pre_snap = prior
                 self._unconstrained_m = 0.0
                 if self.fuse:
                     self._cov = self._matched_cov(res)
@@ -223,6 +224,7 @@ class PoseTracker:
                 # The one weak translation (unit, world frame), or None when both are weak.
                 dirs = [v for v in np.asarray(res.free_dirs[:2].T, dtype=np.float64) if np.linalg.norm(v) > 0.5]
                 self._weak_dir = dirs[0] / np.linalg.norm(dirs[0]) if len(dirs) == 1 else None
+                self._loose_step(dist, self._weak_dir)
                 if self.fuse:
                     pose = self._fuse(res, pts, pose)
                 hold = (self.hold_after_m > 0.0 and res.score >= self.hold_min_score
@@ -230,6 +232,12 @@ class PoseTracker:
             else:
                 self._count(res.reason)
                 low_score = res.reason == "low_score"
+                self._loose_step(dist, None)
+            if math.hypot(pose[0] - prior[0], pose[1] - prior[1]) > self.loop.snap_m:
+                # The match moved the estimate much farther than one scan's odometry error: it snapped
+                # onto a part of the map that disagrees with where the drift had put the robot.
+                self._snapped = True
+                self._snap_m = max(self._snap_m, math.hypot(pose[0] - prior[0], pose[1] - prior[1]))
         self._pose = (pose[0], pose[1], wrap_angle(pose[2]))
         if self._moved_enough():
             # A low score may mean the prediction is off (a slip beyond the window): inserting then would
@@ -308,24 +316,46 @@ class PoseTracker:
         g = self.graph
         c = g.add_node(self._pose)
         self._scans.append(np.asarray(ranges, dtype=np.float32).copy())
-        snap = self._pre_snap is not None
+        snap = self._snapped
+        lp = self.loop
         if c > 0:
             prev = g.poses[c - 1]
-            z = relative(prev, self._pre_snap if snap else self._pose)
             du = self._edge_du
-            if du > 1e-3 and (self._weak_dir is not None or snap):
-                d = self._weak_dir if self._weak_dir is not None else np.array([math.cos(prev[2]), math.sin(prev[2])])
-                cp, sp = math.cos(prev[2]), math.sin(prev[2])
-                local = (cp * d[0] + sp * d[1], -sp * d[0] + cp * d[1])
-                info = edge_information(0.01 + 0.05 * du, 0.01, math.radians(0.5), local)
+            if snap:
+                # The snap is not a motion: the chain takes the predictions since the last node, as loose
+                # as odometry over that travel, and the loop edge (below) carries the correction.
+                z = relative(self._dead_at_node, self._dead)
+                sig = lp.chain_sigma_m + lp.odom_sigma_m * math.sqrt(max(du, 0.0))
+                info = edge_information(sig, sig, math.radians(lp.chain_sigma_deg + 1.0))
             else:
-                info = edge_information(self.loop.chain_sigma_m, self.loop.chain_sigma_m,
-                                        math.radians(self.loop.chain_sigma_deg))
+                z = relative(prev, self._pose)
+                sig = lp.chain_sigma_m + lp.odom_sigma_m * math.sqrt(max(du, 0.0))
+                d = self._edge_weak
+                if du <= 1e-3:
+                    info = edge_information(lp.chain_sigma_m, lp.chain_sigma_m, math.radians(lp.chain_sigma_deg))
+                elif d is None:
+                    info = edge_information(sig, sig, math.radians(lp.chain_sigma_deg))
+                else:
+                    # Loose only along the weak direction of the degenerate matches (a corridor).
+                    cp, sp = math.cos(prev[2]), math.sin(prev[2])
+                    local = (cp * d[0] + sp * d[1], -sp * d[0] + cp * d[1])
+                    info = edge_information(sig, lp.chain_sigma_m, math.radians(lp.chain_sigma_deg), local)
             g.add_edge(c - 1, c, z, info)
         self._edge_du = 0.0
-        self._pre_snap = None
-        if snap or c % self.loop.every == 0:
-            self._try_loop(c)
+        self._edge_weak = None
+        self._dead_at_node = self._dead
+        snap_m, self._snapped, self._snap_m = self._snap_m, False, 0.0
+        if snap or (lp.every > 0 and c % lp.every == 0):
+            self._try_loop(c, check=snap, snap_m=snap_m)
+
+    def _loose_step(self, dist: float, weak_dir) -> None:
+        """A step the match did not fully constrain: the chain edge to the next node loosens."""
+        if self._edge_du > 0.0 and (weak_dir is None or self._edge_weak is None
+                                    or abs(float(np.dot(weak_dir, self._edge_weak))) < 0.9):
+            self._edge_weak = None
+        elif self._edge_du == 0.0:
+            self._edge_weak = weak_dir
+        self._edge_du += dist
 
     def _tracker_for_submap(self, grid):
         return PoseTracker(grid, range_max=self.range_max, range_min=self.range_min,
@@ -334,7 +364,12 @@ class PoseTracker:
                            subcell=self.subcell,
                            loop_closure=False)
 
-    def _try_loop(self, c: int) -> None:
+    def _try_loop(self, c: int, check: bool = False, snap_m: float = 0.0) -> None:
+        """Match node ``c`` against a submap of old nodes; a match is a loop edge. After a snap
+        (``check``) it must agree with the snapped estimate, which the online matcher found against
+        the whole map: two matchers on different maps agreeing is the consistency test. An
+        optimisation that then moves some node much farther than the snap itself, or turns it by more
+        than ``loop.max_turn_deg``, bent the chain around a wrong edge: it is undone."""
         g = self.graph
         nodes = loopclosure.submap_nodes(g.poses, c, self.loop)
         if not nodes:
@@ -343,14 +378,27 @@ class PoseTracker:
         if found is None:
             return
         measured, _ = found
+        if check:
+            d = relative(self._pose, measured)
+            if math.hypot(d[0], d[1]) > self.loop.agree_m or abs(d[2]) > math.radians(self.loop.agree_deg):
+                self._count("loop_disagreed")
+                return
         a = nodes[0]
         g.add_edge(a, c, relative(g.poses[a], measured),
                    edge_information(self.loop.loop_sigma_m, self.loop.loop_sigma_m,
                                     math.radians(self.loop.loop_sigma_deg)), loop=True)
-        self._count("loop_edges")
         before = np.array(g.poses)
         g.optimize()
-        moved = float(np.hypot(*(np.array(g.poses)[:, :2] - before[:, :2]).T).max())
+        after = np.array(g.poses)
+        moved = float(np.hypot(*(after[:, :2] - before[:, :2]).T).max())
+        turned = float(np.abs(np.arctan2(np.sin(after[:, 2] - before[:, 2]), np.cos(after[:, 2] - before[:, 2]))).max())
+        if check and (moved > max(self.loop.max_move_per_snap * snap_m, self.loop.agree_m)
+                      or turned > math.radians(self.loop.max_turn_deg)):
+            g.poses = [tuple(p) for p in before]
+            g.edges.pop()
+            self._count("loop_inconsistent")
+            return
+        self._count("loop_edges")
         if moved > self.loop.rerender_m:
             self._rerender()
 

@@ -40,6 +40,7 @@ for p in (ROOT, ROOT / "tests"):
 from agents.mapping import LogOddsGrid  # noqa: E402
 from bench_slam import ate  # noqa: E402
 from agents.robot import new_tracker  # noqa: E402
+from agents.loopclosure import LoopParams  # noqa: E402
 from agents.scanmatch import MatchParams  # noqa: E402
 from agents.slam import PoseTracker  # noqa: E402
 from central.merge import merge_known  # noqa: E402
@@ -86,11 +87,15 @@ def record(path: Path, scenario: str, robots: int, range_m: float, seed: int, un
 def replay(path: Path, overrides: dict) -> dict:
     """Every robot's stream through a fresh tracker with ``overrides``; ATE and map quality.
 
-    Keys ``match.NAME`` set MatchParams fields, the others PoseTracker arguments."""
+    Keys ``match.NAME`` set MatchParams fields, ``loop.NAME`` LoopParams fields, the others PoseTracker
+    arguments."""
     match = {k[len("match."):]: v for k, v in overrides.items() if k.startswith("match.")}
-    overrides = {k: v for k, v in overrides.items() if not k.startswith("match.")}
+    loop = {k[len("loop."):]: v for k, v in overrides.items() if k.startswith("loop.")}
+    overrides = {k: v for k, v in overrides.items() if not k.startswith(("match.", "loop."))}
     if match:
         overrides["params"] = MatchParams(**match)
+    if loop:
+        overrides["loop"] = LoopParams(**loop)
     d = np.load(path)
     sc = load_scenario(str(d["scenario"]))
     rmax, radius = float(d["range_max"]), float(d["radius"])
@@ -125,8 +130,8 @@ def replay(path: Path, overrides: dict) -> dict:
 
 
 def _parse_variant(text: str) -> dict:
-    """``key=value,key=value`` of PoseTracker arguments (``match.NAME`` for MatchParams fields); values
-    are Python literals."""
+    """``key=value,key=value`` of PoseTracker arguments (``match.NAME`` for MatchParams fields,
+    ``loop.NAME`` for LoopParams fields); values are Python literals."""
     kw = {}
     for part in filter(None, text.split(",")):
         if "=" not in part:
@@ -137,11 +142,14 @@ def _parse_variant(text: str) -> dict:
         except (ValueError, SyntaxError):
             raise SystemExit(f"--variant: value of '{k.strip()}' is not a Python literal: {v!r}") from None
     tracker_args = set(inspect.signature(PoseTracker).parameters) - {"grid"}
-    match_fields = {f.name for f in dataclasses.fields(MatchParams)}
+    fields = {"match.": {f.name for f in dataclasses.fields(MatchParams)},
+              "loop.": {f.name for f in dataclasses.fields(LoopParams)}}
     for k in kw:
-        known = k[len("match."):] in match_fields if k.startswith("match.") else k in tracker_args
+        prefix = next((p for p in fields if k.startswith(p)), None)
+        known = k[len(prefix):] in fields[prefix] if prefix else k in tracker_args
         if not known:
-            raise SystemExit(f"--variant: '{k}' is neither a PoseTracker argument nor match.<MatchParams field>")
+            raise SystemExit(f"--variant: '{k}' is neither a PoseTracker argument nor match.<MatchParams field>"
+                             " nor loop.<LoopParams field>")
     return kw
 
 
@@ -155,7 +163,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, help="recording to write (default /tmp/team_SCENARIO_seedN.npz)")
     ap.add_argument("--replay", default=None, help="replay this recording, record nothing")
     ap.add_argument("--variant", action="append", default=[],
-                    help="PoseTracker arguments key=value[,key=value] (match.NAME=value for MatchParams);"
+                    help="PoseTracker arguments key=value[,key=value] (match.NAME=value for MatchParams,"
+                         " loop.NAME=value for LoopParams);"
                          " replayed after the default")
     ap.add_argument("--json", action="store_true", help="print the results as one JSON object")
     args = ap.parse_args(argv)

@@ -24,3 +24,13 @@ def test_replay_reproduces_the_run_and_scores_it(tmp_path):
     # refinement) the estimate is no longer the run's.
     other = team.replay(path, {"search_xy": 0.02, "match.refine_iters": 0, "match.gn_iters": 0})
     assert any(r["max_diff_from_run"] > 0.0 for r in other["robots"].values())
+
+
+def test_variant_keys_name_tracker_match_and_loop_fields():
+    import pytest
+
+    kw = team._parse_variant("insert_dist=0.2,match.refine_anchor=3.0,loop.agree_m=0.02")
+    assert kw == {"insert_dist": 0.2, "match.refine_anchor": 3.0, "loop.agree_m": 0.02}
+    for bad in ("loop.nope=1", "match.nope=1", "nope=1"):
+        with pytest.raises(SystemExit, match="nope"):
+            team._parse_variant(bad)
