@@ -72,6 +72,7 @@ class MatchParams:
     refine_anchor: float = 0.0  # sub-cell finish: weight tying it to its start ("points"; refine())
     refine_point_weight: float = 1.0  # sub-cell finish: weight of the corner (point element) residuals
     degenerate_full_heading: bool = False  # degenerate: heading of the full solve, not re-solved in the subspace
+    corner_lines: bool = False  # sub-cell model: corners as the two faces' lines (surfel_model)
 
 
 @dataclass
@@ -184,13 +185,25 @@ class Surfels:
     nx: np.ndarray
     ny: np.ndarray
     meta: GridMeta
+    # Corner elements as two lines (``surfel_model(corner_lines=True)``): the second face's normal and a
+    # point on it; NaN where the element has one line or none.
+    nx2: np.ndarray | None = None
+    ny2: np.ndarray | None = None
+    mx2: np.ndarray | None = None
+    my2: np.ndarray | None = None
 
 
 def surfel_model(masks: np.ndarray, off_x: np.ndarray, off_y: np.ndarray, meta: GridMeta, half: int = 2,
-                 line_ratio: float = 0.15, reach_cells: float = 4.0) -> Surfels:
+                 line_ratio: float = 0.15, reach_cells: float = 4.0, corner_lines: bool = False) -> Surfels:
     """``Surfels`` of a window: ``masks`` (L, H, W) bool occupied cells per layer (``face_masks`` or the
     occupied cells as one layer), ``off_x, off_y`` (H, W) the mean end-point offset from each cell centre
-    (m). Normals come from the element means in the (2 half + 1)^2 neighbourhood of the same layer."""
+    (m). Normals come from the element means in the (2 half + 1)^2 neighbourhood of the same layer.
+
+    ``corner_lines``: an element without a line through its neighbourhood is modelled by the faces near
+    it (``_corner_lines``): a corner by the two faces' lines (a point is measured against the nearer),
+    a wall's end by its wall's line, a lone cell not at all. The mean of the end points in such a cell
+    moves with the directions it was seen from, and drags a robot moving past it back; the faces'
+    lines do not (docs/slam.md, session 4)."""
     masks = np.asarray(masks, dtype=bool)
     if masks.ndim == 2:
         masks = masks[None]
@@ -198,6 +211,7 @@ def surfel_model(masks: np.ndarray, off_x: np.ndarray, off_y: np.ndarray, meta: 
     res = meta.resolution
     nearest = np.full((nl, h, w), -1, dtype=np.int32)
     mxs, mys, nxs, nys = [], [], [], []
+    sec = ([], [], [], [])  # nx2, ny2, mx2, my2 with corner_lines
     base = 0
     offs = [(dr, dc) for dr in range(-half, half + 1) for dc in range(-half, half + 1)]
     for q in range(nl):
@@ -239,8 +253,14 @@ def surfel_model(masks: np.ndarray, off_x: np.ndarray, off_y: np.ndarray, meta: 
         line = (s0 >= 3) & (lmax > 0) & (lmin <= line_ratio * lmax)
         nx = np.where(line, -np.sin(phi), np.nan)
         ny = np.where(line, np.cos(phi), np.nan)
-        mxs.append(meta.origin_x + (c + 0.5) * res + ox)
-        mys.append(meta.origin_y + (r + 0.5) * res + oy)
+        ex_ = meta.origin_x + (c + 0.5) * res + ox
+        ey_ = meta.origin_y + (r + 0.5) * res + oy
+        if corner_lines:
+            nx, ny, l2 = _corner_lines(r, c, m, h, w, ex_, ey_, nx, ny, 2 * half)
+            for lst, v in zip(sec, l2):
+                lst.append(v)
+        mxs.append(ex_)
+        mys.append(ey_)
         nxs.append(nx)
         nys.append(ny)
         # Nearest element of every cell: labels of the distance transform (raster order of the zeros).
@@ -249,7 +269,66 @@ def surfel_model(masks: np.ndarray, off_x: np.ndarray, off_y: np.ndarray, meta: 
         nearest[q] = np.where(d <= reach_cells, lab - 1 + base, -1)
         base += k
     cat = (lambda a: np.concatenate(a) if a else np.zeros(0))
-    return Surfels(nearest, cat(mxs), cat(mys), cat(nxs), cat(nys), meta)
+    extra = tuple(cat(a) for a in sec) if corner_lines else (None, None, None, None)
+    return Surfels(nearest, cat(mxs), cat(mys), cat(nxs), cat(nys), meta, *extra)
+
+
+def _corner_lines(r, c, m, h, w, ex, ey, nx, ny, half):
+    """For each element without a line, from its neighbouring line elements (normals more than 30
+    degrees apart make two faces): a corner becomes its two faces' lines, as (normal, point) of the
+    first (which replaces the element's NaN normal and mean) and of the second; the end of a wall
+    becomes its wall's line; an element with no face near is dropped (mean NaN: never paired)."""
+    k = r.size
+    idx = np.full((h, w), -1, dtype=np.int64)
+    idx[r, c] = np.arange(k)
+    out_nx, out_ny = nx.copy(), ny.copy()
+    n2x, n2y, p2x, p2y = (np.full(k, np.nan) for _ in range(4))
+    for e in np.flatnonzero(~np.isfinite(nx)):
+        r0, r1 = max(0, r[e] - half), min(h, r[e] + half + 1)
+        c0, c1 = max(0, c[e] - half), min(w, c[e] + half + 1)
+        nb = idx[r0:r1, c0:c1].ravel()
+        nb = nb[(nb >= 0) & np.isfinite(nx[np.maximum(nb, 0)])]
+        if nb.size < 1:
+            # No face near: a lone cell (clutter, a far grazing hit). Its mean is wherever this beam
+            # happened to land, and a point paired with it would be pulled along the wall.
+            ex[e] = np.nan
+            continue
+        N = np.column_stack([nx[nb], ny[nb]])
+        P = np.column_stack([ex[nb], ey[nb]])
+        # The two faces: the pair of neighbours whose normals differ most (those farthest from the bend
+        # a corner puts into its neighbours' fits), each with the neighbours within 15 degrees of it.
+        cosines = np.abs(N @ N.T)
+        i, j = np.unravel_index(int(np.argmin(cosines)), cosines.shape)
+        a = N[i]
+        if cosines[i, j] >= math.cos(math.radians(30.0)):
+            # One face: the end of a wall. Where the hits stop moves with the viewpoint, so the end
+            # constrains only across its wall.
+            g = N * np.sign(N @ a)[:, None]
+            n = g.mean(axis=0)
+            n /= max(np.linalg.norm(n), 1e-12)
+            out_nx[e], out_ny[e] = n
+            ex[e], ey[e] = P.mean(axis=0)
+            continue
+        # Each neighbour goes to the face whose extreme normal it is nearer; each face's line is then
+        # fitted to its elements' positions (their normals are bent by the corner itself).
+        same = np.abs(N @ a) >= np.abs(N @ N[j])
+        lines = []
+        for grp in (same, ~same):
+            q = P[grp]
+            n = N[grp][0]
+            if len(q) >= 2:
+                d = q - q.mean(axis=0)
+                _, _, vt = np.linalg.svd(d, full_matrices=False)
+                n = np.array([-vt[0, 1], vt[0, 0]])
+            lines.append((n, q.mean(axis=0)))
+        (na, pa), (nb2, pb) = lines
+        out_nx[e], out_ny[e] = na
+        n2x[e], n2y[e] = nb2
+        p2x[e], p2y[e] = pb
+        # The first line through its own neighbours' mean: the element's mean is the viewpoint-dependent
+        # part, so the line's offset comes from the faces.
+        ex[e], ey[e] = pa
+    return out_nx, out_ny, (n2x, n2y, p2x, p2y)
 
 
 def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | None = None, huber: float = 0.02,
@@ -307,6 +386,16 @@ def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | Non
         k, vx, vy = k[near], vx[near], vy[near]
         ax, ay = rx[ok][near], ry[ok][near]
         nx, ny = s.nx[k], s.ny[k]
+        if s.nx2 is not None:
+            two = np.isfinite(s.nx2[k])
+            if two.any():
+                qxn, qyn = vx + s.mx[k], vy + s.my[k]
+                vx2, vy2 = qxn - s.mx2[k], qyn - s.my2[k]
+                r1 = nx * vx + ny * vy
+                r2 = s.nx2[k] * vx2 + s.ny2[k] * vy2
+                use2 = two & (np.abs(r2) < np.abs(r1))
+                nx, ny = np.where(use2, s.nx2[k], nx), np.where(use2, s.ny2[k], ny)
+                vx, vy = np.where(use2, vx2, vx), np.where(use2, vy2, vy)
         ln = np.isfinite(nx)
         # Line elements: one residual along the normal. Point elements: x and y residuals.
         pn = np.zeros_like(ln) if lines_only else ~ln

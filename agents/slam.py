@@ -475,7 +475,7 @@ class PoseTracker:
         if self.subcell and self._hits is not None:
             hx, hy, hn = self._hits[:, r0:r1, c0:c1]
             cnt = np.maximum(hn, 1.0)
-            surfels = scanmatch.surfel_model(masks, hx / cnt, hy / cnt, meta)
+            surfels = scanmatch.surfel_model(masks, hx / cnt, hy / cnt, meta, corner_lines=self.params.corner_lines)
         self._field = (levels, meta, (prior[0], prior[1]), occ, surfels)
         self._times["field_ms"].append((time.perf_counter() - t0) * 1e3)
         return levels, meta, occ

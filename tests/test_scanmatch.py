@@ -311,3 +311,37 @@ def test_refine_anchor_holds_a_weakly_constrained_direction_at_its_start():
     held, _, _ = sm.refine(surf, pts, layer, (0.0, 0.0, 0.0), iters=20, anchor=5.0)
     assert abs(held[0]) < 0.01
     assert abs(held[1] - 0.02) < 0.003 and abs(held[2]) < 1e-3
+
+
+def test_corner_lines_model_corners_ends_and_lone_cells_by_faces():
+    # One layer, 5 cm cells: a wall along x (row 10, columns 5..15) meeting a wall along y (column 15,
+    # rows 10..20) in a corner at cell (10, 15), plus a lone cell far from both. End points at the cell
+    # centres. With corner_lines the corner becomes the two walls' lines, the free end of the x wall
+    # (column 5) the x wall's line, and the lone cell is never paired.
+    meta = GridMeta(0.05, 0.0, 0.0)
+    m = np.zeros((1, 30, 30), bool)
+    m[0, 10, 5:16] = True
+    m[0, 10:21, 15] = True
+    m[0, 25, 3] = True
+    z = np.zeros((30, 30))
+    plain = sm.surfel_model(m, z, z, meta)
+    model = sm.surfel_model(m, z, z, meta, corner_lines=True)
+    r, c = np.nonzero(m[0])
+    at = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(r, c))}
+    corner, end, lone = at[(10, 15)], at[(10, 5)], at[(25, 3)]
+    assert not np.isfinite(plain.nx[corner]) and not np.isfinite(plain.nx[lone])
+    # The corner: one line per wall, normals along y and along x.
+    n1 = np.array([model.nx[corner], model.ny[corner]])
+    n2 = np.array([model.nx2[corner], model.ny2[corner]])
+    assert sorted([abs(n1[0]), abs(n2[0])]) == pytest.approx([0.0, 1.0], abs=0.05)
+    # The end of the x wall: its wall's line (normal along y), no second line.
+    assert abs(model.ny[end]) == pytest.approx(1.0, abs=0.05) and not np.isfinite(model.nx2[end])
+    assert np.isnan(model.mx[lone])
+    # A point on the y wall 3 cm from the corner is measured against the y wall's line, so a pose
+    # offset along that wall is not pulled back toward the corner's cell.
+    layer = np.zeros(12, np.int64)
+    on_y = np.column_stack([np.full(6, 0.775), 0.525 + 0.03 + 0.01 * np.arange(6)])
+    on_x = np.column_stack([0.55 + 0.03 * np.arange(6), np.full(6, 0.525)])
+    pts = np.vstack([on_y, on_x])
+    pose, _, _ = sm.refine(model, pts, layer, (0.0, 0.0, 0.0))
+    assert np.hypot(pose[0], pose[1]) < 1e-3
