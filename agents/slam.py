@@ -233,11 +233,12 @@ class PoseTracker:
                 self._count(res.reason)
                 low_score = res.reason == "low_score"
                 self._loose_step(dist, None)
-            if math.hypot(pose[0] - prior[0], pose[1] - prior[1]) > self.loop.snap_m:
+            moved = math.hypot(pose[0] - prior[0], pose[1] - prior[1])
+            if self.loop_closure and moved > self.loop.snap_m:
                 # The match moved the estimate much farther than one scan's odometry error: it snapped
                 # onto a part of the map that disagrees with where the drift had put the robot.
                 self._snapped = True
-                self._snap_m = max(self._snap_m, math.hypot(pose[0] - prior[0], pose[1] - prior[1]))
+                self._snap_m = max(self._snap_m, moved)
         self._pose = (pose[0], pose[1], wrap_angle(pose[2]))
         if self._moved_enough():
             # A low score may mean the prediction is off (a slip beyond the window): inserting then would
@@ -321,15 +322,14 @@ class PoseTracker:
         if c > 0:
             prev = g.poses[c - 1]
             du = self._edge_du
+            sig = lp.chain_sigma_m + lp.odom_sigma_m * math.sqrt(max(du, 0.0))
             if snap:
                 # The snap is not a motion: the chain takes the predictions since the last node, as loose
                 # as odometry over that travel, and the loop edge (below) carries the correction.
                 z = relative(self._dead_at_node, self._dead)
-                sig = lp.chain_sigma_m + lp.odom_sigma_m * math.sqrt(max(du, 0.0))
                 info = edge_information(sig, sig, math.radians(lp.chain_sigma_deg + 1.0))
             else:
                 z = relative(prev, self._pose)
-                sig = lp.chain_sigma_m + lp.odom_sigma_m * math.sqrt(max(du, 0.0))
                 d = self._edge_weak
                 if du <= 1e-3:
                     info = edge_information(lp.chain_sigma_m, lp.chain_sigma_m, math.radians(lp.chain_sigma_deg))
