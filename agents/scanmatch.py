@@ -256,7 +256,7 @@ def surfel_model(masks: np.ndarray, off_x: np.ndarray, off_y: np.ndarray, meta: 
         ex_ = meta.origin_x + (c + 0.5) * res + ox
         ey_ = meta.origin_y + (r + 0.5) * res + oy
         if corner_lines:
-            nx, ny, l2 = _corner_lines(r, c, m, h, w, ex_, ey_, nx, ny, 2 * half)
+            nx, ny, l2 = _corner_lines(r, c, h, w, ex_, ey_, nx, ny, 2 * half)
             for lst, v in zip(sec, l2):
                 lst.append(v)
         mxs.append(ex_)
@@ -273,7 +273,7 @@ def surfel_model(masks: np.ndarray, off_x: np.ndarray, off_y: np.ndarray, meta: 
     return Surfels(nearest, cat(mxs), cat(mys), cat(nxs), cat(nys), meta, *extra)
 
 
-def _corner_lines(r, c, m, h, w, ex, ey, nx, ny, half):
+def _corner_lines(r, c, h, w, ex, ey, nx, ny, half):
     """For each element without a line, from its neighbouring line elements (normals more than 30
     degrees apart make two faces): a corner becomes its two faces' lines, as (normal, point) of the
     first (which replaces the element's NaN normal and mean) and of the second; the end of a wall
@@ -296,7 +296,7 @@ def _corner_lines(r, c, m, h, w, ex, ey, nx, ny, half):
         N = np.column_stack([nx[nb], ny[nb]])
         P = np.column_stack([ex[nb], ey[nb]])
         # The two faces: the pair of neighbours whose normals differ most (those farthest from the bend
-        # a corner puts into its neighbours' fits), each with the neighbours within 15 degrees of it.
+        # a corner puts into its neighbours' fits).
         cosines = np.abs(N @ N.T)
         i, j = np.unravel_index(int(np.argmin(cosines)), cosines.shape)
         a = N[i]
