@@ -84,18 +84,23 @@ def record(path: Path, scenario: str, robots: int, range_m: float, seed: int, un
     return path
 
 
-def replay(path: Path, overrides: dict) -> dict:
-    """Every robot's stream through a fresh tracker with ``overrides``; ATE and map quality.
-
-    Keys ``match.NAME`` set MatchParams fields, ``loop.NAME`` LoopParams fields, the others PoseTracker
-    arguments."""
+def tracker_arguments(overrides: dict) -> dict:
+    """PoseTracker keyword arguments from variant keys: ``match.NAME`` set MatchParams fields,
+    ``loop.NAME`` LoopParams fields, the others PoseTracker arguments."""
     match = {k[len("match."):]: v for k, v in overrides.items() if k.startswith("match.")}
     loop = {k[len("loop."):]: v for k, v in overrides.items() if k.startswith("loop.")}
-    overrides = {k: v for k, v in overrides.items() if not k.startswith(("match.", "loop."))}
+    out = {k: v for k, v in overrides.items() if not k.startswith(("match.", "loop."))}
     if match:
-        overrides["params"] = MatchParams(**match)
+        out["params"] = MatchParams(**match)
     if loop:
-        overrides["loop"] = LoopParams(**loop)
+        out["loop"] = LoopParams(**loop)
+    return out
+
+
+def replay(path: Path, overrides: dict) -> dict:
+    """Every robot's stream through a fresh tracker with ``overrides`` (variant keys, see
+    ``tracker_arguments``); ATE and map quality."""
+    overrides = tracker_arguments(overrides)
     d = np.load(path)
     sc = load_scenario(str(d["scenario"]))
     rmax, radius = float(d["range_max"]), float(d["radius"])

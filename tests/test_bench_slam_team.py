@@ -34,3 +34,18 @@ def test_variant_keys_name_tracker_match_and_loop_fields():
     for bad in ("loop.nope=1", "match.nope=1", "nope=1"):
         with pytest.raises(SystemExit, match="nope"):
             team._parse_variant(bad)
+
+
+def test_seed_bench_runs_each_variant_in_closed_loop_and_restores_the_tracker():
+    import agents.robot
+    import bench_slam_seeds as seeds
+
+    original = agents.robot.new_tracker
+    base = seeds.run_one("house", 2, 4.0, 1, {}, until_s=20.0)
+    blind = seeds.run_one("house", 2, 4.0, 1, {"search_xy": 0.02, "match.refine_iters": 0, "match.gn_iters": 0},
+                          until_s=20.0)
+    assert agents.robot.new_tracker is original
+    assert base["worst_ate_rmse_m"] < 0.05 and 0.0 < base["occupied_precision"] <= 1.0
+    assert blind["worst_ate_rmse_m"] != base["worst_ate_rmse_m"]  # the variant drove the robots
+    again = seeds.run_one("house", 2, 4.0, 1, {}, until_s=20.0)
+    assert again == {**base, "wall_s": again["wall_s"]}  # same seed, same run: nothing depends on wall time
