@@ -70,7 +70,6 @@ class MatchParams:
     refine_max_m: float = 0.07  # sub-cell finish: points farther than this from every element are unmapped objects
     refine_huber_m: float = 0.02  # sub-cell finish: Huber width of the point-to-line residuals
     refine_anchor: float = 0.0  # sub-cell finish: weight tying it to its start ("points"; refine())
-    refine_point_weight: float = 1.0  # sub-cell finish: weight of the corner (point element) residuals
     degenerate_full_heading: bool = False  # degenerate: heading of the full solve, not re-solved in the subspace
     corner_lines: bool = False  # sub-cell model: corners as the two faces' lines (surfel_model)
 
@@ -333,7 +332,7 @@ def _corner_lines(r, c, h, w, ex, ey, nx, ny, half):
 
 def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | None = None, huber: float = 0.02,
            max_dist: float = 0.1, lines_only: bool = False, point_max_dist: float | None = None,
-           anchor: float = 0.0, point_weight: float = 1.0):
+           anchor: float = 0.0):
     """Point-to-line Gauss-Newton (ICP) of robot-frame ``pts`` against the sub-cell elements of ``s``.
 
     Each point is paired with the element nearest to the cell it falls in (layer ``layer[i]``); the
@@ -411,8 +410,6 @@ def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | Non
         r = np.concatenate([nx[ln] * vx[ln] + ny[ln] * vy[ln], vx[pn], vy[pn]])
         a = np.abs(r)
         wt = np.where(a <= huber, 1.0, huber / np.maximum(a, 1e-12))
-        if point_weight != 1.0:
-            wt[ln.sum():] *= point_weight
         if basis is not None:
             J = J @ basis
         Jw = J * wt[:, None]
@@ -724,8 +721,7 @@ def _subcell_finish(surfels: Surfels, pts, layer, pose, p: MatchParams, basis=No
     """``refine`` with the MatchParams' sub-cell settings; returns the pose."""
     out, _, _ = refine(surfels, pts, layer, pose, p.refine_iters, basis=basis, huber=p.refine_huber_m,
                        max_dist=p.refine_max_m, lines_only=p.refine_lines_only,
-                       point_max_dist=p.refine_point_max_m, anchor=p.refine_anchor,
-                       point_weight=p.refine_point_weight)
+                       point_max_dist=p.refine_point_max_m, anchor=p.refine_anchor)
     return out
 
 

@@ -193,16 +193,15 @@ class PoseTracker:
         if self.fuse:
             self._cov += ((self.odom_sigma_frac * dist) ** 2 + 1e-8) * np.eye(2)
         self._unconstrained_m += dist
-        self._dead = compose(self._dead, step)
         prior = compose(self._pose, step)
         pose = prior
         low_score = False
         hold = False
+        matched, weak = False, None  # for the pose graph: a full match, or the weak direction of a partial
         pts, _ = scanmatch.scan_points(ranges, self._inc(ranges), self.range_min, self.range_max)
         levels, meta, occ = self._field_for(prior)
         if occ < self.min_map_cells:
             self._count("no_map")
-            self._loose_step(dist, None)
         else:
             t0, c0 = time.perf_counter(), time.process_time()
             res = scanmatch.match(levels, meta, pts, prior, self.search_xy, self.search_th, self.params,
@@ -215,6 +214,7 @@ class PoseTracker:
             if res.accepted:
                 pose = res.pose
                 self._count("accepted")
+                matched = True
                 self._unconstrained_m = 0.0
                 if self.fuse:
                     self._cov = self._matched_cov(res)
@@ -223,8 +223,7 @@ class PoseTracker:
                 self._count("partial")
                 # The one weak translation (unit, world frame), or None when both are weak.
                 dirs = [v for v in np.asarray(res.free_dirs[:2].T, dtype=np.float64) if np.linalg.norm(v) > 0.5]
-                self._weak_dir = dirs[0] / np.linalg.norm(dirs[0]) if len(dirs) == 1 else None
-                self._loose_step(dist, self._weak_dir)
+                self._weak_dir = weak = dirs[0] / np.linalg.norm(dirs[0]) if len(dirs) == 1 else None
                 if self.fuse:
                     pose = self._fuse(res, pts, pose)
                 hold = (self.hold_after_m > 0.0 and res.score >= self.hold_min_score
@@ -232,13 +231,8 @@ class PoseTracker:
             else:
                 self._count(res.reason)
                 low_score = res.reason == "low_score"
-                self._loose_step(dist, None)
-            moved = math.hypot(pose[0] - prior[0], pose[1] - prior[1])
-            if self.loop_closure and moved > self.loop.snap_m:
-                # The match moved the estimate much farther than one scan's odometry error: it snapped
-                # onto a part of the map that disagrees with where the drift had put the robot.
-                self._snapped = True
-                self._snap_m = max(self._snap_m, moved)
+        if self.loop_closure:
+            self._chain_step(step, dist, matched, weak, prior, pose)
         self._pose = (pose[0], pose[1], wrap_angle(pose[2]))
         if self._moved_enough():
             # A low score may mean the prediction is off (a slip beyond the window): inserting then would
@@ -347,6 +341,19 @@ class PoseTracker:
         snap_m, self._snapped, self._snap_m = self._snap_m, False, 0.0
         if snap or (lp.every > 0 and c % lp.every == 0):
             self._try_loop(c, check=snap, snap_m=snap_m)
+
+    def _chain_step(self, step, dist: float, matched: bool, weak_dir, prior, pose) -> None:
+        """Pose-graph bookkeeping of one scan: the dead-reckoned predictions, how loose the chain edge
+        to the next node is, and snaps."""
+        self._dead = compose(self._dead, step)
+        if not matched:
+            self._loose_step(dist, weak_dir)
+        moved = math.hypot(pose[0] - prior[0], pose[1] - prior[1])
+        if moved > self.loop.snap_m:
+            # The match moved the estimate much farther than one scan's odometry error: it snapped onto
+            # a part of the map that disagrees with where the drift had put the robot.
+            self._snapped = True
+            self._snap_m = max(self._snap_m, moved)
 
     def _loose_step(self, dist: float, weak_dir) -> None:
         """A step the match did not fully constrain: the chain edge to the next node loosens."""
