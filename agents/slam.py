@@ -65,6 +65,10 @@ class PoseTracker:
         loop_closure: bool = False,
         loop: loopclosure.LoopParams | None = None,
         face_reach: int = 1,
+        known_skip: float = 0.0,
+        hits_cap: int = 0,
+        map_freeze: float = 0.0,
+        map_freeze_occ: float | None = None,
     ) -> None:
         self.grid = grid
         self.range_max = float(range_max)
@@ -133,6 +137,14 @@ class PoseTracker:
         self._dead_at_node = None
         self._snapped = False          # a match moved the estimate more than loop.snap_m since the last node
         self._snap_m = 0.0             # the largest such move since the last node
+        # Write protection (docs/slam.md, session 5; both off at 0): a scan whose matched points the map
+        # already explains (inlier share >= known_skip) is not inserted, and a cell's sub-cell mean stops
+        # taking end points after hits_cap of them, as the grid's l_freeze stops its log-odds.
+        self.known_skip = float(known_skip)
+        self.hits_cap = int(hits_cap)
+        if map_freeze > 0.0:
+            grid.l_freeze = float(map_freeze)
+            grid.l_freeze_occ = float(map_freeze if map_freeze_occ is None else map_freeze_occ)
         self.map_changes = 0           # insertions plus re-renders: the map the robot sends changed
         self.clear_radius = 0.0        # the robot's footprint, cleared at every node on a re-render
 
@@ -233,6 +245,9 @@ class PoseTracker:
                 low_score = res.reason == "low_score"
         if self.loop_closure:
             self._chain_step(step, dist, matched, weak, prior, pose)
+        res = self.last_result
+        known = (self.known_skip > 0.0 and (matched or weak is not None or hold)
+                 and res.inliers >= self.known_skip * max(res.n_points, 1))
         self._pose = (pose[0], pose[1], wrap_angle(pose[2]))
         if self._moved_enough():
             # A low score may mean the prediction is off (a slip beyond the window): inserting then would
@@ -242,6 +257,8 @@ class PoseTracker:
                 self._skipped += 1
             elif hold:
                 self._count("held")
+            elif known:
+                self._count("known_skipped")
             else:
                 self._insert(ranges)
         self._times["update_ms"].append((time.perf_counter() - t_start) * 1e3)
@@ -451,6 +468,9 @@ class PoseTracker:
         rr = np.floor(ey / res).astype(np.int64)
         inside = (c >= 0) & (c < n) & (rr >= 0) & (rr < n)
         c, rr, ex, ey = c[inside], rr[inside], ex[inside], ey[inside]
+        if self.hits_cap > 0:
+            keep = self._hits[2][rr, c] < self.hits_cap
+            c, rr, ex, ey = c[keep], rr[keep], ex[keep], ey[keep]
         np.add.at(self._hits[0], (rr, c), ex - (c + 0.5) * res)
         np.add.at(self._hits[1], (rr, c), ey - (rr + 0.5) * res)
         np.add.at(self._hits[2], (rr, c), 1.0)

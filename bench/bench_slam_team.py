@@ -13,10 +13,14 @@ it with the default tracker), so variants are compared on the same data in one p
 
     python bench/bench_slam_team.py --scenario office --robots 3 --range 4 --seed 1 --out /tmp/office1.npz
     python bench/bench_slam_team.py --replay /tmp/office1.npz --variant hold_after_m=0 --variant insert_dist=0.2
+    python bench/bench_slam_team.py --replay /tmp/office1.npz /tmp/office2.npz /tmp/house1.npz --variant map_freeze=2.0
 
 For each robot and variant it prints the ATE (RMSE / max), odometry alone (the baseline, as a ratio),
 the occupied / free precision of the robot's own map and of the merge of all of them at the true start
-poses (world.evaluate.map_quality), and the matcher's median time per scan.
+poses (world.evaluate.map_quality), and the matcher's median time per scan. With several recordings
+it also prints, per variant, the paired difference to the default over all of them: a closed-loop run
+drives its own path and single runs swing by several hundredths, so paired replays over many recorded
+paths are the sharper test of a variant (docs/slam.md, session 5).
 """
 from __future__ import annotations
 
@@ -25,7 +29,6 @@ import ast
 import dataclasses
 import inspect
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -158,6 +161,22 @@ def _parse_variant(text: str) -> dict:
     return kw
 
 
+def paired_summary(results: dict, paths: list) -> list[str]:
+    """Per variant, its merged occupied precision minus the default's on the same recordings (paired: the
+    same paths, so the path-to-path spread of single runs cancels): mean, minimum and wins."""
+    lines = []
+    for name, by_path in results.items():
+        d = [by_path[p]["merged"]["occupied_precision"] - results["default"][p]["merged"]["occupied_precision"]
+             for p in paths]
+        worst = max(max(r["rmse_m"] for r in by_path[p]["robots"].values()) for p in paths)
+        wins = sum(x > 0.002 for x in d)
+        losses = sum(x < -0.002 for x in d)
+        lines.append(f"{name}: merged occupied precision {np.mean(d):+.4f} on average against the default"
+                     f" (min {min(d):+.4f}; better on {wins}, worse on {losses} of {len(d)} recordings);"
+                     f" worst robot ATE RMSE {worst:.3f} m")
+    return lines
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="office")
@@ -166,7 +185,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--until", type=float, default=None, help="sim seconds to record (default: the whole run)")
     ap.add_argument("--out", default=None, help="recording to write (default /tmp/team_SCENARIO_seedN.npz)")
-    ap.add_argument("--replay", default=None, help="replay this recording, record nothing")
+    ap.add_argument("--replay", nargs="+", default=None,
+                    help="replay these recordings (several: each variant against the default on every one,"
+                         " paired), record nothing")
     ap.add_argument("--variant", action="append", default=[],
                     help="PoseTracker arguments key=value[,key=value] (match.NAME=value for MatchParams,"
                          " loop.NAME=value for LoopParams);"
@@ -175,35 +196,35 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     variants = [("default", {})] + [(v, _parse_variant(v)) for v in args.variant]
     if args.replay:
-        path = Path(args.replay)
+        paths = [Path(p) for p in args.replay]
     else:
         path = Path(args.out or f"/tmp/team_{args.scenario}_seed{args.seed}.npz")
         t0 = time.perf_counter()
         record(path, args.scenario, args.robots, args.range_m, args.seed, args.until)
         print(f"recorded {path} in {time.perf_counter() - t0:.0f} s")
-    results = {}
-    for name, kw in variants:
-        t0 = time.perf_counter()
-        res = replay(path, kw)
-        res["wall_s"] = time.perf_counter() - t0
-        results[name] = res
-        if args.json:
-            continue
-        print(f"variant {name}: merged map occupied / free precision "
-              f"{res['merged']['occupied_precision']} / {res['merged']['free_precision']} ({res['wall_s']:.0f} s)")
-        for i, r in res["robots"].items():
-            ratio = r["odom_rmse_m"] / max(r["rmse_m"], 1e-9)
-            print(f"  robot {i}: {r['scans']} scans, ATE {r['rmse_m']:.3f} / {r['max_m']:.3f} m"
-                  f" (odometry {r['odom_rmse_m']:.2f} / {r['odom_max_m']:.2f} m, {ratio:.0f}x),"
-                  f" own map {r['occupied_precision']} / {r['free_precision']},"
-                  f" matcher median {r['match_median_ms']:.2f} ms")
+        paths = [path]
+    results: dict = {name: {} for name, _ in variants}
+    for path in paths:
+        for name, kw in variants:
+            t0 = time.perf_counter()
+            res = replay(path, kw)
+            res["wall_s"] = time.perf_counter() - t0
+            results[name][path] = res
+            if args.json:
+                continue
+            print(f"{path.name} variant {name}: merged map occupied / free precision "
+                  f"{res['merged']['occupied_precision']} / {res['merged']['free_precision']} ({res['wall_s']:.0f} s)")
+            for i, r in res["robots"].items():
+                ratio = r["odom_rmse_m"] / max(r["rmse_m"], 1e-9)
+                print(f"  robot {i}: {r['scans']} scans, ATE {r['rmse_m']:.3f} / {r['max_m']:.3f} m"
+                      f" (odometry {r['odom_rmse_m']:.2f} / {r['odom_max_m']:.2f} m, {ratio:.0f}x),"
+                      f" own map {r['occupied_precision']} / {r['free_precision']},"
+                      f" matcher median {r['match_median_ms']:.2f} ms")
     if args.json:
-        print(json.dumps(results, default=float))
+        print(json.dumps({name: {str(p): r for p, r in by.items()} for name, by in results.items()}, default=float))
     elif len(variants) > 1:
-        base = results["default"]["merged"]["occupied_precision"] or 0.0
-        for name, res in results.items():
-            q = res["merged"]["occupied_precision"] or 0.0
-            print(f"{name}: merged occupied precision {q:.4f} ({q / base if base else math.nan:.3f}x default)")
+        for line in paired_summary(results, paths):
+            print(line)
     return 0
 
 

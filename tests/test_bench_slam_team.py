@@ -49,3 +49,17 @@ def test_seed_bench_runs_each_variant_in_closed_loop_and_restores_the_tracker():
     assert blind["worst_ate_rmse_m"] != base["worst_ate_rmse_m"]  # the variant drove the robots
     again = seeds.run_one("house", 2, 4.0, 1, {}, until_s=20.0)
     assert again == {**base, "wall_s": again["wall_s"]}  # same seed, same run: nothing depends on wall time
+
+
+def test_paired_summary_compares_each_variant_with_the_default_on_the_same_recordings():
+    def res(occ, rmse):
+        return {"merged": {"occupied_precision": occ}, "robots": {1: {"rmse_m": rmse}, 2: {"rmse_m": rmse / 2}}}
+
+    paths = ["a", "b", "c"]
+    results = {"default": {"a": res(0.90, 0.05), "b": res(0.95, 0.04), "c": res(0.80, 0.10)},
+               "v": {"a": res(0.93, 0.03), "b": res(0.94, 0.04), "c": res(0.80, 0.06)}}
+    lines = team.paired_summary(results, paths)
+    assert lines[0].startswith("default: merged occupied precision +0.0000")
+    # (+0.03 - 0.01 + 0) / 3 on average, worst -0.01, one better, one worse, one tied; worst ATE 0.06 m
+    assert lines[1] == ("v: merged occupied precision +0.0067 on average against the default (min -0.0100;"
+                        " better on 1, worse on 1 of 3 recordings); worst robot ATE RMSE 0.060 m")

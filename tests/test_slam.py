@@ -112,3 +112,30 @@ def test_map_is_held_along_an_unconstrained_corridor():
     assert held.stats.get("partial", 0) > 50
     assert held.stats.get("held", 0) > 10 and "held" not in plain.stats
     assert held.inserts < plain.inserts
+
+
+def _room_ranges(pose, half=2.02, n=360):
+    x, y, th = pose
+    a = th + np.arange(n) * (2 * math.pi / n)
+    c, s = np.cos(a), np.sin(a)
+    with np.errstate(divide="ignore"):
+        tx = np.where(c > 0, (half - x) / c, np.where(c < 0, (-half - x) / c, np.inf))
+        ty = np.where(s > 0, (half - y) / s, np.where(s < 0, (-half - y) / s, np.inf))
+    return np.minimum(tx, ty)
+
+
+def test_write_protection_skips_explained_scans_and_freezes_the_grid():
+    """known_skip: on the way back through a room it has mapped, the tracker does not insert the scans
+    the map already explains; map_freeze sets the grid's write protection (docs/slam.md, session 5)."""
+    path = [(-1.0 + 0.05 * k, 0.3, 0.0) for k in range(41)]
+    path += path[::-1]
+    counts = {}
+    for skip in (0.0, 0.9):
+        grid = LogOddsGrid()
+        tracker = PoseTracker(grid, known_skip=skip, map_freeze=2.0 if skip else 0.0)
+        for p in path:
+            est = tracker.update(relative(path[0], p), _room_ranges(p))
+            assert math.hypot(est[0] - (p[0] - path[0][0]), est[1]) < 0.02
+        counts[skip] = (tracker.inserts, tracker.stats.get("known_skipped", 0), grid.l_freeze)
+    assert counts[0.0][1] == 0 and counts[0.0][2] is None
+    assert counts[0.9][1] > 0 and counts[0.9][0] < counts[0.0][0] and counts[0.9][2] == 2.0
