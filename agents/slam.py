@@ -69,6 +69,7 @@ class PoseTracker:
         hits_cap: int = 0,
         map_freeze: float = 0.0,
         map_freeze_occ: float | None = None,
+        match_freeze: float = 0.0,
     ) -> None:
         self.grid = grid
         self.range_max = float(range_max)
@@ -145,6 +146,15 @@ class PoseTracker:
         if map_freeze > 0.0:
             grid.l_freeze = float(map_freeze)
             grid.l_freeze_occ = float(map_freeze if map_freeze_occ is None else map_freeze_occ)
+        # The map the matcher reads. With match_freeze it is a second, write-protected grid that takes the
+        # same insertions, so later scans drawn at a displaced pose cannot make a displaced copy for the
+        # matcher to lock onto, while the robot's own map (the one it sends) keeps the usual evidence.
+        self.match_grid = grid
+        if match_freeze > 0.0:
+            self.match_grid = LogOddsGrid(size_m=grid.size * grid.resolution, resolution=grid.resolution,
+                                          l_occ=grid.l_occ, l_free=grid.l_free, l_max=grid.l_max,
+                                          occ_threshold=grid.occ_threshold, free_threshold=grid.free_threshold,
+                                          l_freeze=match_freeze)
         self.map_changes = 0           # insertions plus re-renders: the map the robot sends changed
         self.clear_radius = 0.0        # the robot's footprint, cleared at every node on a re-render
 
@@ -311,6 +321,9 @@ class PoseTracker:
     def _insert(self, ranges) -> None:
         t0 = time.perf_counter()
         self.grid.update(self._pose, ranges, self._inc(ranges), range_max=self.range_max, range_min=self.range_min)
+        if self.match_grid is not self.grid:
+            self.match_grid.update(self._pose, ranges, self._inc(ranges), range_max=self.range_max,
+                                   range_min=self.range_min)
         if self.subcell:
             self._add_hits(ranges)
         self._times["insert_ms"].append((time.perf_counter() - t0) * 1e3)
@@ -431,11 +444,15 @@ class PoseTracker:
         t0 = time.perf_counter()
         grid = self.grid
         grid.logodds[...] = 0.0
+        self.match_grid.logodds[...] = 0.0
         if self._hits is not None:
             self._hits[...] = 0.0
         for pose, ranges in zip(self.graph.poses, self._scans):
             self._pose = pose
             grid.update(pose, ranges, self._inc(ranges), range_max=self.range_max, range_min=self.range_min)
+            if self.match_grid is not grid:
+                self.match_grid.update(pose, ranges, self._inc(ranges), range_max=self.range_max,
+                                       range_min=self.range_min)
             if self.subcell:
                 self._add_hits(ranges)
             if self.clear_radius > 0.0:
@@ -449,7 +466,7 @@ class PoseTracker:
 
     def _add_hits(self, ranges) -> None:
         """Accumulate the end points of the scan's hits (the cells ``grid.update`` marks) per cell."""
-        g = self.grid
+        g = self.match_grid
         n = g.size
         if self._hits is None:
             self._hits = np.zeros((3, n, n), dtype=np.float32)
@@ -481,7 +498,7 @@ class PoseTracker:
         if f is not None and math.hypot(prior[0] - f[2][0], prior[1] - f[2][1]) <= self._recentre_m:
             return f[0], f[1], f[3]
         t0 = time.perf_counter()
-        g = self.grid
+        g = self.match_grid
         res = g.resolution
         n = g.size
         half = int(math.ceil(self._half_m / res))

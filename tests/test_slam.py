@@ -126,7 +126,8 @@ def _room_ranges(pose, half=2.02, n=360):
 
 def test_write_protection_skips_explained_scans_and_freezes_the_grid():
     """known_skip: on the way back through a room it has mapped, the tracker does not insert the scans
-    the map already explains; map_freeze sets the grid's write protection (docs/slam.md, session 5)."""
+    the map already explains; map_freeze sets the grid's write protection, match_freeze gives the matcher
+    a write-protected grid of its own with the same insertions (docs/slam.md, session 5)."""
     path = [(-1.0 + 0.05 * k, 0.3, 0.0) for k in range(41)]
     path += path[::-1]
     counts = {}
@@ -139,3 +140,13 @@ def test_write_protection_skips_explained_scans_and_freezes_the_grid():
         counts[skip] = (tracker.inserts, tracker.stats.get("known_skipped", 0), grid.l_freeze)
     assert counts[0.0][1] == 0 and counts[0.0][2] is None
     assert counts[0.9][1] > 0 and counts[0.9][0] < counts[0.0][0] and counts[0.9][2] == 2.0
+    grid = LogOddsGrid()
+    tracker = PoseTracker(grid, match_freeze=2.0)
+    for p in path:
+        tracker.update(relative(path[0], p), _room_ranges(p))
+    assert tracker.match_grid is not grid and tracker.match_grid.l_freeze == 2.0 and grid.l_freeze is None
+    # Same insertions, different evidence: the robot's walls saturate at l_max, the matcher's mostly stop
+    # once past 2 (a cell that several beams of one scan hit can still jump past it).
+    assert np.array_equal(grid.to_grid() == OCCUPIED, tracker.match_grid.to_grid() == OCCUPIED)
+    walls = grid.to_grid() == OCCUPIED
+    assert np.mean(grid.logodds[walls] >= 3.99) > 2 * np.mean(tracker.match_grid.logodds[walls] >= 3.99)
