@@ -17,6 +17,8 @@ from world.odometry import wrap_angle
 from world.scenario import OdometrySpec, load_scenario
 from world.sim import World
 
+from test_mapping import room_scan  # the square room's exact ranges
+
 NOISY = OdometrySpec(alpha_trans=0.1, alpha_rot=0.1, drift_rad_per_m=0.03, slip_prob_per_m=0.3,
                      slip_max_m=0.3, slip_max_deg=10.0)
 # World waypoints in the house living area, from the start near the source (-3.0, 0.375).
@@ -114,16 +116,6 @@ def test_map_is_held_along_an_unconstrained_corridor():
     assert held.inserts < plain.inserts
 
 
-def _room_ranges(pose, half=2.02, n=360):
-    x, y, th = pose
-    a = th + np.arange(n) * (2 * math.pi / n)
-    c, s = np.cos(a), np.sin(a)
-    with np.errstate(divide="ignore"):
-        tx = np.where(c > 0, (half - x) / c, np.where(c < 0, (-half - x) / c, np.inf))
-        ty = np.where(s > 0, (half - y) / s, np.where(s < 0, (-half - y) / s, np.inf))
-    return np.minimum(tx, ty)
-
-
 def test_write_protection_skips_explained_scans_and_freezes_the_grid():
     """known_skip: on the way back through a room it has mapped, the tracker does not insert the scans
     the map already explains; map_freeze sets the grid's write protection, match_freeze gives the matcher
@@ -135,7 +127,7 @@ def test_write_protection_skips_explained_scans_and_freezes_the_grid():
         grid = LogOddsGrid()
         tracker = PoseTracker(grid, known_skip=skip, map_freeze=2.0 if skip else 0.0)
         for p in path:
-            est = tracker.update(relative(path[0], p), _room_ranges(p))
+            est = tracker.update(relative(path[0], p), room_scan(p))
             assert math.hypot(est[0] - (p[0] - path[0][0]), est[1]) < 0.02
         counts[skip] = (tracker.inserts, tracker.stats.get("known_skipped", 0), grid.l_freeze)
     assert counts[0.0][1] == 0 and counts[0.0][2] is None
@@ -143,7 +135,7 @@ def test_write_protection_skips_explained_scans_and_freezes_the_grid():
     grid = LogOddsGrid()
     tracker = PoseTracker(grid, match_freeze=2.0)
     for p in path:
-        tracker.update(relative(path[0], p), _room_ranges(p))
+        tracker.update(relative(path[0], p), room_scan(p))
     assert tracker.match_grid is not grid and tracker.match_grid.l_freeze == 2.0 and grid.l_freeze is None
     # Same insertions, different evidence: the robot's walls saturate at l_max, the matcher's mostly stop
     # once past 2 (a cell that several beams of one scan hit can still jump past it).
