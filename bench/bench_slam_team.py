@@ -19,8 +19,8 @@ For each robot and variant it prints the ATE (RMSE / max), odometry alone (the b
 the occupied / free precision of the robot's own map and of the merge of all of them at the true start
 poses (world.evaluate.map_quality), and the matcher's median time per scan. With several recordings
 it also prints, per variant, the paired difference to the default over all of them: a closed-loop run
-drives its own path and single runs swing by several hundredths, so paired replays over many recorded
-paths are the sharper test of a variant (docs/slam.md, session 5).
+drives its own path and single runs swing by several hundredths; paired replays over many recorded
+paths remove that spread, though not the variant's effect on the path (docs/slam.md, session 5).
 """
 from __future__ import annotations
 
