@@ -320,12 +320,7 @@ class PoseTracker:
 
     def _insert(self, ranges) -> None:
         t0 = time.perf_counter()
-        self.grid.update(self._pose, ranges, self._inc(ranges), range_max=self.range_max, range_min=self.range_min)
-        if self.match_grid is not self.grid:
-            self.match_grid.update(self._pose, ranges, self._inc(ranges), range_max=self.range_max,
-                                   range_min=self.range_min)
-        if self.subcell:
-            self._add_hits(ranges)
+        self._draw(self._pose, ranges)
         self._times["insert_ms"].append((time.perf_counter() - t0) * 1e3)
         self._last_insert = self._pose
         self._skipped = 0
@@ -444,17 +439,12 @@ class PoseTracker:
         t0 = time.perf_counter()
         grid = self.grid
         grid.logodds[...] = 0.0
-        self.match_grid.logodds[...] = 0.0
+        self.match_grid.logodds[...] = 0.0  # the same array without match_freeze
         if self._hits is not None:
             self._hits[...] = 0.0
         for pose, ranges in zip(self.graph.poses, self._scans):
             self._pose = pose
-            grid.update(pose, ranges, self._inc(ranges), range_max=self.range_max, range_min=self.range_min)
-            if self.match_grid is not grid:
-                self.match_grid.update(pose, ranges, self._inc(ranges), range_max=self.range_max,
-                                       range_min=self.range_min)
-            if self.subcell:
-                self._add_hits(ranges)
+            self._draw(pose, ranges)
             if self.clear_radius > 0.0:
                 grid.clear_disc(pose[0], pose[1], self.clear_radius)
         self._pose = self.graph.poses[-1]
@@ -463,6 +453,14 @@ class PoseTracker:
         self.map_changes += 1
         self._count("rerenders")
         self._times.setdefault("rerender_ms", []).append((time.perf_counter() - t0) * 1e3)
+
+    def _draw(self, pose, ranges) -> None:
+        """One scan into the robot's map, the matcher's own grid (``match_freeze``) and the sub-cell means
+        (``_add_hits`` reads ``self._pose``, which callers set to ``pose``)."""
+        for g in (self.grid,) if self.match_grid is self.grid else (self.grid, self.match_grid):
+            g.update(pose, ranges, self._inc(ranges), range_max=self.range_max, range_min=self.range_min)
+        if self.subcell:
+            self._add_hits(ranges)
 
     def _add_hits(self, ranges) -> None:
         """Accumulate the end points of the scan's hits (the cells ``grid.update`` marks) per cell."""
