@@ -37,6 +37,8 @@ __all__ = [
     "Surfels",
     "surfel_model",
     "refine",
+    "robust_cost",
+    "jump_support",
     "WeakFusion",
     "fuse_weak",
     "beam_quadrant",
@@ -72,6 +74,11 @@ class MatchParams:
     refine_anchor: float = 0.0  # sub-cell finish: weight tying it to its start ("points"; refine())
     degenerate_full_heading: bool = False  # degenerate: heading of the full solve, not re-solved in the subspace
     corner_lines: bool = False  # sub-cell model: corners as the two faces' lines (surfel_model)
+    # Jump support (``jump_support``): a translation correction of at least jump_min_m must lower the robust
+    # point-to-line cost by jump_min_support ("points at the Huber width") against the best pose that keeps
+    # the prior along the correction; otherwise the prior's position along it is kept. 0 turns it off.
+    jump_min_m: float = 0.015
+    jump_min_support: float = 0.0
 
 
 @dataclass
@@ -98,6 +105,8 @@ class MatchResult:
     inliers: int = 0
     eig_ratio: float = 0.0
     free_dirs: np.ndarray = field(default_factory=lambda: np.zeros((3, 0)))
+    support: float = math.inf  # jump support of the correction (``jump_support``); inf when not tested
+    jump_refused: bool = False  # the correction lacked support: pose / constrained_pose keep the prior along it
 
 
 # ------------------------------------------------------------------ fields
@@ -428,6 +437,77 @@ def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | Non
         if n < 2e-4 and abs(st) < 2e-4:
             break
     return (x, y, th), used, info
+
+
+def robust_cost(s: Surfels, pts, layer, pose, huber: float = 0.02, max_dist: float = 0.07,
+                point_max_dist: float | None = 0.05, lines_only: bool = False) -> float:
+    """The robust point-to-line cost that ``refine`` descends, as a number comparable between poses.
+
+    Each point pairs as in ``refine`` (the element nearest to its cell in its layer; a line element within
+    ``max_dist``, a point element within ``point_max_dist``, none with ``lines_only``) and costs the Huber loss of its residual; a
+    point that pairs with nothing costs the loss at ``max_dist``, so that leaving the map is not a gain.
+    Returns the sum over points divided by ``huber``^2: "points at the Huber width" (a point at residual
+    ``huber`` costs 0.5).
+    """
+    meta = s.meta
+    inv = 1.0 / meta.resolution
+    _, h, w = s.nearest.shape
+    x, y, th = (float(v) for v in pose)
+    c, sn = math.cos(th), math.sin(th)
+    px, py = pts[:, 0], pts[:, 1]
+    qx, qy = x + c * px - sn * py, y + sn * px + c * py
+    col = np.floor((qx - meta.origin_x) * inv).astype(np.int64)
+    row = np.floor((qy - meta.origin_y) * inv).astype(np.int64)
+    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+    k = np.where(inside, s.nearest.ravel()[np.where(inside, layer * (h * w) + row * w + col, 0)], -1)
+    r = np.full(len(pts), float(max_dist))
+    ok = k >= 0
+    kk = k[ok]
+    vx, vy = qx[ok] - s.mx[kk], qy[ok] - s.my[kk]
+    dist = np.hypot(vx, vy)
+    line = np.isfinite(s.nx[kk])
+    d = np.where(line, np.abs(s.nx[kk] * vx + s.ny[kk] * vy), dist)
+    if s.nx2 is not None:
+        two = np.isfinite(s.nx2[kk])
+        d2 = np.abs(s.nx2[kk] * (qx[ok] - s.mx2[kk]) + s.ny2[kk] * (qy[ok] - s.my2[kk]))
+        d = np.where(two, np.minimum(d, np.where(np.isfinite(d2), d2, np.inf)), d)
+    reach = np.where(line, max_dist, -1.0 if lines_only else (max_dist if point_max_dist is None else point_max_dist))
+    r[ok] = np.where(dist <= reach, d, max_dist)
+    rho = np.where(r <= huber, 0.5 * r * r, huber * (r - 0.5 * huber))
+    return float(rho.sum()) / (huber * huber)
+
+
+def jump_support(s: Surfels, pts, layer, pose, prior, p: "MatchParams | None" = None):
+    """Does the map support moving the estimate from ``prior`` to ``pose``? (docs/slam.md, session 6)
+
+    Along a weakly constrained direction the point-to-line finish can jump several centimetres on
+    millimetre map errors, and such a jump is not a better fit than staying put: on the office runs most
+    wrong jumps of 1.5 cm or more lower the robust cost by less than 10 "points" (or raise it) against
+    the best pose that keeps the prior's position along the jump, while the snaps that bring a drifted
+    robot back lower it by 12 to 170. This is a likelihood-ratio test of the correction's direction u:
+    ``refine`` re-solves the pose with the translation along u pinned at the prior's (the perpendicular
+    translation and the heading free), and the support is ``robust_cost`` there minus at ``pose``.
+
+    Returns ``(pose_to_use, support)``: ``pose`` itself when the translation correction is shorter than
+    ``p.jump_min_m`` (support inf) or well supported, else the pinned pose.
+    """
+    p = p or MatchParams()
+    d = np.array(pose[:2], dtype=np.float64) - np.array(prior[:2], dtype=np.float64)
+    n = float(np.hypot(d[0], d[1]))
+    if p.jump_min_support <= 0.0 or n < p.jump_min_m:
+        return tuple(pose), math.inf
+    u = d / n
+    basis = np.array([[-u[1], 0.0], [u[0], 0.0], [0.0, 1.0]])
+    start = (pose[0] - n * u[0], pose[1] - n * u[1], pose[2])
+    pinned, _, _ = refine(s, pts, layer, start, p.refine_iters, basis=basis, huber=p.refine_huber_m,
+                          max_dist=p.refine_max_m, lines_only=p.refine_lines_only,
+                          point_max_dist=p.refine_point_max_m)
+    kw = dict(huber=p.refine_huber_m, max_dist=p.refine_max_m, point_max_dist=p.refine_point_max_m,
+              lines_only=p.refine_lines_only)
+    support = robust_cost(s, pts, layer, pinned, **kw) - robust_cost(s, pts, layer, pose, **kw)
+    if support >= p.jump_min_support:
+        return tuple(pose), support
+    return (pinned[0], pinned[1], _wrap(pinned[2])), support
 
 
 @dataclass
@@ -827,4 +907,11 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
             res.constrained_pose = (cpose[0], cpose[1], _wrap(cpose[2]))
         else:
             res.constrained_pose = prior
+    if surfels is not None and res.reason in ("ok", "degenerate"):
+        used, res.support = jump_support(surfels, pts, layer, res.constrained_pose, prior, p)
+        if used != tuple(res.constrained_pose):
+            res.jump_refused = True
+            res.constrained_pose = used
+            if res.accepted:
+                res.pose = used
     return res

@@ -220,6 +220,9 @@ class PoseTracker:
         low_score = False
         hold = False
         matched, weak = False, None  # for the pose graph: a full match, or the weak direction of a partial
+        # A correction the map does not support (scanmatch.jump_support): the estimate keeps the prior
+        # along it, and the scan waits, as after a low score, so that a wrong jump is not drawn into the map.
+        refused = False
         pts, _ = scanmatch.scan_points(ranges, self._inc(ranges), self.range_min, self.range_max)
         levels, meta, occ = self._field_for(prior)
         if occ < self.min_map_cells:
@@ -233,6 +236,7 @@ class PoseTracker:
             self._times["match_cpu_ms"].append((time.process_time() - c0) * 1e3)
             self.last_result = res
             self.last_fusion = []
+            refused = res.jump_refused and (res.accepted or (res.reason == "degenerate" and self.use_partial))
             if res.accepted:
                 pose = res.pose
                 self._count("accepted")
@@ -253,6 +257,8 @@ class PoseTracker:
             else:
                 self._count(res.reason)
                 low_score = res.reason == "low_score"
+        if refused:
+            self._count("jump_refused")
         if self.loop_closure:
             self._chain_step(step, dist, matched, weak, prior, pose)
         res = self.last_result
@@ -263,7 +269,7 @@ class PoseTracker:
             # A low score may mean the prediction is off (a slip beyond the window): inserting then would
             # draw a displaced copy of the walls. After a few such scans the robot is most likely in new
             # space the map does not cover yet, so it maps anyway rather than stay blind.
-            if low_score and self._skipped < self.max_skipped_inserts:
+            if (low_score or refused) and self._skipped < self.max_skipped_inserts:
                 self._skipped += 1
             elif hold:
                 self._count("held")

@@ -345,3 +345,50 @@ def test_corner_lines_model_corners_ends_and_lone_cells_by_faces():
     pts = np.vstack([on_y, on_x])
     pose, _, _ = sm.refine(model, pts, layer, (0.0, 0.0, 0.0))
     assert np.hypot(pose[0], pose[1]) < 1e-3
+
+
+def _layers(surf, pts, heading):
+    return sm.point_layers(pts, heading, surf.nearest.shape[0])
+
+
+def test_robust_cost_is_lowest_at_the_true_pose_and_charges_points_off_the_map():
+    surf, pts = _corridor_surfels(ROOM, TRUE)
+    layer = _layers(surf, pts, TRUE[2])
+    at_truth = sm.robust_cost(surf, pts, layer, TRUE)
+    for dx, dy, dth in ((0.03, 0, 0), (0, -0.03, 0), (0, 0, math.radians(1.0))):
+        off = (TRUE[0] + dx, TRUE[1] + dy, TRUE[2] + dth)
+        assert sm.robust_cost(surf, pts, layer, off) > at_truth + 20
+    # Far off the map every point costs the loss at the cut, none is free.
+    far = sm.robust_cost(surf, pts, layer, (TRUE[0] + 30.0, TRUE[1], TRUE[2]))
+    cut = (0.02 * (0.07 - 0.01)) / 0.02 ** 2
+    assert far == pytest.approx(cut * len(pts))
+
+
+def test_jump_support_refuses_a_slide_along_a_featureless_corridor():
+    # Along a corridor nothing says where the robot is: a match that moved 5 cm along it is no better a
+    # fit than the prior (worse, even: the mapped stretch ends 3.5 m away on both sides), so the prior's
+    # position along the corridor is kept.
+    truth = (0.0, 0.1, 0.2)
+    surf, pts = _corridor_surfels(CORRIDOR, truth)
+    layer = _layers(surf, pts, truth[2])
+    slid = (truth[0] + 0.05, truth[1], truth[2])
+    p = sm.MatchParams(jump_min_support=10.0)
+    used, support = sm.jump_support(surf, pts, layer, slid, truth, p)
+    assert support < 0.0
+    assert abs(used[0] - truth[0]) < 0.002 and abs(used[1] - truth[1]) < 0.005
+    assert abs(used[2] - truth[2]) < math.radians(0.2)
+
+
+def test_jump_support_keeps_a_snap_the_walls_confirm_and_ignores_small_corrections():
+    # Back in a mapped room 5 cm off: the walls clearly prefer the corrected pose.
+    surf, pts = _corridor_surfels(ROOM, TRUE)
+    layer = _layers(surf, pts, TRUE[2])
+    prior = (TRUE[0] + 0.04, TRUE[1] - 0.03, TRUE[2])
+    p = sm.MatchParams(jump_min_support=10.0)
+    used, support = sm.jump_support(surf, pts, layer, TRUE, prior, p)
+    assert used == TRUE and support > 50.0
+    # A correction shorter than jump_min_m is not tested.
+    near = (TRUE[0] + 0.01, TRUE[1], TRUE[2])
+    assert sm.jump_support(surf, pts, layer, TRUE, near, p) == (TRUE, math.inf)
+    # With the test off (jump_min_support 0, the default) nothing is tested either.
+    assert sm.jump_support(surf, pts, layer, TRUE, prior, sm.MatchParams())[1] == math.inf

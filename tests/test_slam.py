@@ -142,3 +142,32 @@ def test_write_protection_skips_explained_scans_and_freezes_the_grid():
     assert np.array_equal(grid.to_grid() == OCCUPIED, tracker.match_grid.to_grid() == OCCUPIED)
     walls = grid.to_grid() == OCCUPIED
     assert np.mean(grid.logodds[walls] >= 3.99) > 2 * np.mean(tracker.match_grid.logodds[walls] >= 3.99)
+
+
+def test_a_refused_jump_is_counted_and_waits_before_it_is_mapped(monkeypatch):
+    """A correction the map does not support (scanmatch.jump_support) keeps the prior along it, and the
+    scan is not inserted, for up to max_skipped_inserts scans in a row, as after a low score."""
+    import agents.slam as slam
+    real = slam.scanmatch.match
+
+    def refusing(*args, **kwargs):
+        res = real(*args, **kwargs)
+        res.jump_refused = True
+        return res
+
+    path = [(-1.0 + 0.05 * k, 0.3, 0.0) for k in range(41)]
+
+    def run():
+        tracker = PoseTracker(LogOddsGrid(), max_skipped_inserts=3)
+        for p in path:
+            tracker.update(relative(path[0], p), room_scan(p))
+        return tracker
+
+    plain = run()
+    monkeypatch.setattr(slam.scanmatch, "match", refusing)
+    refused = run()
+    assert refused.stats["jump_refused"] == 40 and "jump_refused" not in plain.stats
+    # Every scan 5 cm on: the plain tracker inserts every second or third one; the refusing one waits
+    # three scans before each insertion, but still maps (it does not stay blind in new space).
+    assert plain.inserts >= 12
+    assert 2 <= refused.inserts - 1 <= 0.6 * (plain.inserts - 1)
