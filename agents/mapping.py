@@ -66,8 +66,12 @@ class LogOddsGrid:
         angle_increment: float | None = None,
         range_max: float = 3.5,
         range_min: float = 0.0,
+        weight: float = 1.0,
     ) -> None:
         """Integrate one lidar scan taken at ``pose`` = (x, y, theta) in this grid's frame.
+
+        ``weight`` scales the evidence; -1 takes back a scan integrated earlier at the same pose (exact
+        unless the clamp at +-l_max cut the earlier update; the write protection is not applied then).
 
         Beam i points at ``theta + i * angle_increment`` (beam 0 straight ahead, counter-clockwise).
         A finite reading <= range_max is a hit: the cells the beam crosses get ``l_free`` once each and
@@ -139,9 +143,11 @@ class LogOddsGrid:
         delta += np.bincount((hr - r0) * w + (hc - c0), minlength=h * w).astype(np.float32) * self.l_occ
         win = self.logodds[r0 : r1 + 1, c0 : c1 + 1]
         delta = delta.reshape(h, w)
-        if self.l_freeze is not None:
+        if weight != 1.0:
+            delta *= np.float32(weight)
+        if self.l_freeze is not None and weight > 0.0:
             delta[win <= -self.l_freeze] = 0.0
-        if self.l_freeze_occ is not None:
+        if self.l_freeze_occ is not None and weight > 0.0:
             delta[win >= self.l_freeze_occ] = 0.0
         win += delta
         np.clip(win, -self.l_max, self.l_max, out=win)

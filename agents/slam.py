@@ -70,6 +70,11 @@ class PoseTracker:
         map_freeze: float = 0.0,
         map_freeze_occ: float | None = None,
         match_freeze: float = 0.0,
+        backprop: bool = False,
+        backprop_min_m: float = 0.03,
+        backprop_ok_rate: float = 0.1,
+        backprop_min_drift_m: float = 1.0,
+        backprop_max: int = 1500,
     ) -> None:
         self.grid = grid
         self.range_max = float(range_max)
@@ -155,6 +160,23 @@ class PoseTracker:
                                           l_occ=grid.l_occ, l_free=grid.l_free, l_max=grid.l_max,
                                           occ_threshold=grid.occ_threshold, free_threshold=grid.free_threshold,
                                           l_freeze=match_freeze)
+        # Snap back-propagation (docs/slam.md, session 6; off by default). Drift-prone travel: every step
+        # that a full match did not constrain, and backprop_ok_rate of each fully matched one; the
+        # odometry's random walk grows with it. Every insertion keeps the drift-prone travel at which it
+        # was made, every cell the least of its hits'. A correction of at least backprop_min_m onto cells
+        # drawn at least backprop_min_drift_m of drift-prone travel ago (the median over the matched
+        # points: the reference) says how far the estimate drifted since; each insertion made after the
+        # reference is taken back and redrawn moved by its share of that drift (a random walk pinned at
+        # both ends: its mean grows linearly with the drift-prone travel). The redrawn insertions and
+        # the robot are then as well placed as the reference.
+        self.backprop = bool(backprop)
+        self.backprop_min_m = float(backprop_min_m)
+        self.backprop_ok_rate = float(backprop_ok_rate)
+        self.backprop_min_drift_m = float(backprop_min_drift_m)
+        self.backprop_max = int(backprop_max)
+        self._excursion: list[list] = []  # [pose, ranges, drift-prone travel at insertion], oldest first
+        self._drift_m = 0.0                # drift-prone travel so far (rebased by each back-propagation)
+        self._cell_drift = None            # per cell: least drift-prone travel of the insertions hitting it
         self.map_changes = 0           # insertions plus re-renders: the map the robot sends changed
         self.clear_radius = 0.0        # the robot's footprint, cleared at every node on a re-render
 
@@ -223,6 +245,7 @@ class PoseTracker:
         # A correction the map does not support (scanmatch.jump_support): the estimate keeps the prior
         # along it, and the scan waits, as after a low score, so that a wrong jump is not drawn into the map.
         refused = False
+        applied = False  # the match set the estimate (accepted, or a degenerate match's constrained pose)
         pts, _ = scanmatch.scan_points(ranges, self._inc(ranges), self.range_min, self.range_max)
         levels, meta, occ = self._field_for(prior)
         if occ < self.min_map_cells:
@@ -240,12 +263,13 @@ class PoseTracker:
             if res.accepted:
                 pose = res.pose
                 self._count("accepted")
-                matched = True
+                matched = applied = True
                 self._unconstrained_m = 0.0
                 if self.fuse:
                     self._cov = self._matched_cov(res)
             elif res.reason == "degenerate" and self.use_partial:
                 pose = res.constrained_pose
+                applied = True
                 self._count("partial")
                 # The one weak translation (unit, world frame), or None when both are weak.
                 dirs = [v for v in np.asarray(res.free_dirs[:2].T, dtype=np.float64) if np.linalg.norm(v) > 0.5]
@@ -259,6 +283,10 @@ class PoseTracker:
                 low_score = res.reason == "low_score"
         if refused:
             self._count("jump_refused")
+        if self.backprop:
+            self._drift_m += dist * (self.backprop_ok_rate if matched else 1.0)
+            if applied and not refused:
+                self._maybe_backpropagate(prior, pose, pts)
         if self.loop_closure:
             self._chain_step(step, dist, matched, weak, prior, pose)
         res = self.last_result
@@ -333,6 +361,10 @@ class PoseTracker:
         self.inserts += 1
         self.map_changes += 1
         self._field = None
+        if self.backprop:
+            self._excursion.append([self._pose, ranges, self._drift_m])
+            if len(self._excursion) > self.backprop_max:
+                del self._excursion[0]
         if self.loop_closure:
             self._add_node(ranges)
 
@@ -460,26 +492,29 @@ class PoseTracker:
         self._count("rerenders")
         self._times.setdefault("rerender_ms", []).append((time.perf_counter() - t0) * 1e3)
 
-    def _draw(self, pose, ranges) -> None:
-        """One scan into the robot's map, the matcher's own grid (``match_freeze``) and the sub-cell means
-        (``_add_hits`` reads ``self._pose``, which callers set to ``pose``)."""
+    def _draw(self, pose, ranges, weight: float = 1.0, drift: float | None = None) -> None:
+        """One scan at ``pose`` into the robot's map, the matcher's own grid (``match_freeze``) and the
+        sub-cell means; ``weight`` -1 takes it back. ``drift``: the drift-prone travel to note on its cells
+        (``backprop``; default the current one)."""
         for g in (self.grid,) if self.match_grid is self.grid else (self.grid, self.match_grid):
-            g.update(pose, ranges, self._inc(ranges), range_max=self.range_max, range_min=self.range_min)
-        if self.subcell:
-            self._add_hits(ranges)
+            g.update(pose, ranges, self._inc(ranges), range_max=self.range_max, range_min=self.range_min,
+                     weight=weight)
+        if self.subcell or self.backprop:
+            self._add_hits(ranges, pose, weight, drift)
 
-    def _add_hits(self, ranges) -> None:
-        """Accumulate the end points of the scan's hits (the cells ``grid.update`` marks) per cell."""
+    def _add_hits(self, ranges, pose, weight: float = 1.0, drift: float | None = None) -> None:
+        """Accumulate the end points of the scan's hits (the cells ``grid.update`` marks) per cell, and
+        note on each the least drift-prone travel of the insertions that hit it (``backprop``)."""
         g = self.match_grid
         n = g.size
-        if self._hits is None:
+        if self._hits is None and self.subcell:
             self._hits = np.zeros((3, n, n), dtype=np.float32)
         with np.errstate(invalid="ignore"):
             ok = np.isfinite(ranges) & (ranges > self.range_min) & (ranges <= self.range_max)
         idx = np.flatnonzero(ok)
         if idx.size == 0:
             return
-        x, y, th = self._pose
+        x, y, th = pose
         a = th + idx * self._inc(ranges)
         r = ranges[idx]
         res = g.resolution
@@ -489,12 +524,67 @@ class PoseTracker:
         rr = np.floor(ey / res).astype(np.int64)
         inside = (c >= 0) & (c < n) & (rr >= 0) & (rr < n)
         c, rr, ex, ey = c[inside], rr[inside], ex[inside], ey[inside]
-        if self.hits_cap > 0:
+        if self.backprop and weight > 0.0:
+            if self._cell_drift is None:
+                self._cell_drift = np.full((n, n), np.inf, dtype=np.float32)
+            np.minimum.at(self._cell_drift, (rr, c), np.float32(self._drift_m if drift is None else drift))
+        if self._hits is None:
+            return
+        if self.hits_cap > 0 and weight > 0.0:
             keep = self._hits[2][rr, c] < self.hits_cap
             c, rr, ex, ey = c[keep], rr[keep], ex[keep], ey[keep]
-        np.add.at(self._hits[0], (rr, c), ex - (c + 0.5) * res)
-        np.add.at(self._hits[1], (rr, c), ey - (rr + 0.5) * res)
-        np.add.at(self._hits[2], (rr, c), 1.0)
+        np.add.at(self._hits[0], (rr, c), weight * (ex - (c + 0.5) * res))
+        np.add.at(self._hits[1], (rr, c), weight * (ey - (rr + 0.5) * res))
+        np.add.at(self._hits[2], (rr, c), weight)
+        if weight < 0.0:
+            # Taken back: a cell whose last end point went keeps no stale offset from rounding.
+            gone = self._hits[2][rr, c] <= 0.5
+            self._hits[:, rr[gone], c[gone]] = 0.0
+
+    # ------------------------------------------------------------------ snap back-propagation
+    def _reference_drift(self, pose, pts) -> float:
+        """Median drift-prone travel noted on the cells that the scan's points at ``pose`` fall on (inf
+        when none of them falls on a hit cell)."""
+        if self._cell_drift is None or len(pts) == 0:
+            return math.inf
+        g = self.match_grid
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        wx = pose[0] + c * pts[:, 0] - s * pts[:, 1]
+        wy = pose[1] + s * pts[:, 0] + c * pts[:, 1]
+        col = np.floor((wx - g.meta.origin_x) / g.resolution).astype(np.int64)
+        row = np.floor((wy - g.meta.origin_y) / g.resolution).astype(np.int64)
+        ok = (col >= 0) & (col < g.size) & (row >= 0) & (row < g.size)
+        v = self._cell_drift[row[ok], col[ok]]
+        v = v[np.isfinite(v)]
+        return float(np.median(v)) if v.size >= 10 else math.inf
+
+    def _maybe_backpropagate(self, prior, pose, pts) -> None:
+        """A correction onto content drawn long (in drift-prone travel) ago: redraw what came after it."""
+        d = (pose[0] - prior[0], pose[1] - prior[1], wrap_angle(pose[2] - prior[2]))
+        if math.hypot(d[0], d[1]) < self.backprop_min_m:
+            return
+        ref = self._reference_drift(pose, pts)
+        span = self._drift_m - ref
+        if not span >= self.backprop_min_drift_m:
+            return
+        t0 = time.perf_counter()
+        moved = 0
+        for item in self._excursion:
+            old, ranges, drift = item
+            if drift <= ref:
+                continue
+            w = min(1.0, (drift - ref) / span)
+            new = (old[0] + w * d[0], old[1] + w * d[1], wrap_angle(old[2] + w * d[2]))
+            self._draw(old, ranges, weight=-1.0)
+            self._draw(new, ranges, drift=ref)
+            item[0], item[2] = new, ref
+            moved += 1
+        self._drift_m = ref
+        if moved:
+            self._field = None
+            self.map_changes += 1
+            self._count("backprops")
+            self._times.setdefault("backprop_ms", []).append((time.perf_counter() - t0) * 1e3)
 
     def _field_for(self, prior):
         """Likelihood pyramid of the map window around ``prior`` (cached between insertions)."""

@@ -390,5 +390,5 @@ def test_jump_support_keeps_a_snap_the_walls_confirm_and_ignores_small_correctio
     # A correction shorter than jump_min_m is not tested.
     near = (TRUE[0] + 0.01, TRUE[1], TRUE[2])
     assert sm.jump_support(surf, pts, layer, TRUE, near, p) == (TRUE, math.inf)
-    # With the test off (jump_min_support 0, the default) nothing is tested either.
-    assert sm.jump_support(surf, pts, layer, TRUE, prior, sm.MatchParams())[1] == math.inf
+    # With the test off (jump_min_support 0) nothing is tested either.
+    assert sm.jump_support(surf, pts, layer, TRUE, prior, sm.MatchParams(jump_min_support=0.0))[1] == math.inf
