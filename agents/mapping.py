@@ -70,8 +70,9 @@ class LogOddsGrid:
     ) -> None:
         """Integrate one lidar scan taken at ``pose`` = (x, y, theta) in this grid's frame.
 
-        ``weight`` scales the evidence; -1 takes back a scan integrated earlier at the same pose (exact
-        unless the clamp at +-l_max cut the earlier update; the write protection is not applied then).
+        ``weight`` scales the evidence; -1 takes back a scan integrated earlier at the same pose: exact
+        unless the clamp at +-l_max cut the earlier update; a saturated cell is moved toward unknown but not
+        past it (the write protection is not applied then).
 
         Beam i points at ``theta + i * angle_increment`` (beam 0 straight ahead, counter-clockwise).
         A finite reading <= range_max is a hit: the cells the beam crosses get ``l_free`` once each and
@@ -149,7 +150,15 @@ class LogOddsGrid:
             delta[win <= -self.l_freeze] = 0.0
         if self.l_freeze_occ is not None and weight > 0.0:
             delta[win >= self.l_freeze_occ] = 0.0
-        win += delta
+        if weight < 0.0:
+            # A saturated cell may have had the earlier update cut by the clamp (the cells next to the
+            # robot that dozens of beams cross): taking the full delta back would turn free space into a
+            # wall, so such a cell goes toward unknown but not past it.
+            new = win + delta
+            new[(win * new < 0.0) & (np.abs(win) >= self.l_max)] = 0.0
+            win[...] = new
+        else:
+            win += delta
         np.clip(win, -self.l_max, self.l_max, out=win)
 
         if self._touched is None:

@@ -171,3 +171,42 @@ def test_a_refused_jump_is_counted_and_waits_before_it_is_mapped(monkeypatch):
     # three scans before each insertion, but still maps (it does not stay blind in new space).
     assert plain.inserts >= 12
     assert 2 <= refused.inserts - 1 <= 0.6 * (plain.inserts - 1)
+
+
+def test_back_propagation_redraws_what_came_after_the_reference():
+    """backprop: a correction onto cells drawn long ago (in drift-prone travel) takes back the scans
+    inserted since and redraws them moved by their share of the drift (docs/slam.md, session 6)."""
+    truth = [(-0.6 + 0.1 * k, 0.2, 0.0) for k in range(8)]
+    drifted = [(p[0] + 0.01 * k, p[1], p[2]) for k, p in enumerate(truth)]  # 1 cm more per scan
+
+    def fresh():
+        tr = PoseTracker(LogOddsGrid(size_m=12.0, l_max=1e6), backprop=True, backprop_min_drift_m=0.5,
+                         backprop_min_m=0.03)
+        tr._pose = truth[0]
+        tr._insert(room_scan(truth[0]))  # the reference, drawn at drift-prone travel 0
+        return tr
+
+    tr = fresh()
+    for k in range(1, 8):
+        tr._drift_m = 0.2 * k  # drift-prone travel when each was inserted
+        tr._pose = drifted[k]
+        tr._insert(room_scan(truth[k]))
+    # Back at the reference with the estimate 7 cm off: the match moves it onto the reference's walls.
+    pts = np.column_stack([np.cos(np.arange(360) * math.pi / 180), np.sin(np.arange(360) * math.pi / 180)])
+    pts = pts * room_scan(truth[0])[:, None]
+    tr._maybe_backpropagate(drifted[7], truth[7], pts[np.isfinite(pts[:, 0])])
+    assert tr.stats["backprops"] == 1 and tr._drift_m == 0.0
+    # Each scan had drifted by 1 cm per 0.2 m of drift-prone travel: the redraw puts every one at its
+    # true pose, and the map is the map of the true poses.
+    assert np.allclose([p[0] for p, _, _ in tr._excursion[1:]], [p[0] for p in truth[1:]], atol=1e-9)
+    ref = fresh()
+    for k in range(1, 8):
+        ref._pose = truth[k]
+        ref._insert(room_scan(truth[k]))
+    assert np.allclose(tr.grid.logodds, ref.grid.logodds, atol=1e-4)
+    assert np.allclose(tr._hits, ref._hits, atol=1e-4)
+    # A correction onto cells drawn moments ago is a local one: nothing is redrawn.
+    tr2 = fresh()
+    tr2._drift_m = 0.3
+    tr2._maybe_backpropagate(drifted[7], truth[7], pts[np.isfinite(pts[:, 0])])
+    assert "backprops" not in tr2.stats
