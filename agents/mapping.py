@@ -66,13 +66,8 @@ class LogOddsGrid:
         angle_increment: float | None = None,
         range_max: float = 3.5,
         range_min: float = 0.0,
-        weight: float = 1.0,
     ) -> None:
         """Integrate one lidar scan taken at ``pose`` = (x, y, theta) in this grid's frame.
-
-        ``weight`` scales the evidence; -1 takes back a scan integrated earlier at the same pose: exact
-        unless the clamp at +-l_max cut the earlier update; a saturated cell is moved toward unknown but not
-        past it (the write protection is not applied then).
 
         Beam i points at ``theta + i * angle_increment`` (beam 0 straight ahead, counter-clockwise).
         A finite reading <= range_max is a hit: the cells the beam crosses get ``l_free`` once each and
@@ -144,21 +139,11 @@ class LogOddsGrid:
         delta += np.bincount((hr - r0) * w + (hc - c0), minlength=h * w).astype(np.float32) * self.l_occ
         win = self.logodds[r0 : r1 + 1, c0 : c1 + 1]
         delta = delta.reshape(h, w)
-        if weight != 1.0:
-            delta *= np.float32(weight)
-        if self.l_freeze is not None and weight > 0.0:
+        if self.l_freeze is not None:
             delta[win <= -self.l_freeze] = 0.0
-        if self.l_freeze_occ is not None and weight > 0.0:
+        if self.l_freeze_occ is not None:
             delta[win >= self.l_freeze_occ] = 0.0
-        if weight < 0.0:
-            # A saturated cell may have had the earlier update cut by the clamp (the cells next to the
-            # robot that dozens of beams cross): taking the full delta back would turn free space into a
-            # wall, so such a cell goes toward unknown but not past it.
-            new = win + delta
-            new[(win * new < 0.0) & (np.abs(win) >= self.l_max)] = 0.0
-            win[...] = new
-        else:
-            win += delta
+        win += delta
         np.clip(win, -self.l_max, self.l_max, out=win)
 
         if self._touched is None:

@@ -74,7 +74,6 @@ class PoseTracker:
         backprop_min_m: float = 0.03,
         backprop_ok_rate: float = 0.1,
         backprop_min_drift_m: float = 1.0,
-        backprop_max: int = 1500,
     ) -> None:
         self.grid = grid
         self.range_max = float(range_max)
@@ -165,16 +164,15 @@ class PoseTracker:
         # odometry's random walk grows with it. Every insertion keeps the drift-prone travel at which it
         # was made, every cell the least of its hits'. A correction of at least backprop_min_m onto cells
         # drawn at least backprop_min_drift_m of drift-prone travel ago (the median over the matched
-        # points: the reference) says how far the estimate drifted since; each insertion made after the
-        # reference is taken back and redrawn moved by its share of that drift (a random walk pinned at
-        # both ends: its mean grows linearly with the drift-prone travel). The redrawn insertions and
-        # the robot are then as well placed as the reference.
+        # points: the reference) says how far the estimate drifted since: each insertion made after the
+        # reference moves by its share of that drift (a random walk pinned at both ends: its mean grows
+        # linearly with the drift-prone travel), and the map is redrawn from every insertion. The moved
+        # insertions and the robot are then as well placed as the reference.
         self.backprop = bool(backprop)
         self.backprop_min_m = float(backprop_min_m)
         self.backprop_ok_rate = float(backprop_ok_rate)
         self.backprop_min_drift_m = float(backprop_min_drift_m)
-        self.backprop_max = int(backprop_max)
-        self._excursion: list[list] = []  # [pose, ranges, drift-prone travel at insertion], oldest first
+        self._excursion: list[list] = []  # every insertion: [pose, ranges, drift-prone travel], oldest first
         self._drift_m = 0.0                # drift-prone travel so far (rebased by each back-propagation)
         self._cell_drift = None            # per cell: least drift-prone travel of the insertions hitting it
         self.map_changes = 0           # insertions plus re-renders: the map the robot sends changed
@@ -363,8 +361,6 @@ class PoseTracker:
         self._field = None
         if self.backprop:
             self._excursion.append([self._pose, ranges, self._drift_m])
-            if len(self._excursion) > self.backprop_max:
-                del self._excursion[0]
         if self.loop_closure:
             self._add_node(ranges)
 
@@ -475,34 +471,38 @@ class PoseTracker:
     def _rerender(self) -> None:
         """The map again from every node's scan at its optimised pose; the estimate follows the newest."""
         t0 = time.perf_counter()
-        grid = self.grid
-        grid.logodds[...] = 0.0
-        self.match_grid.logodds[...] = 0.0  # the same array without match_freeze
-        if self._hits is not None:
-            self._hits[...] = 0.0
-        for pose, ranges in zip(self.graph.poses, self._scans):
-            self._pose = pose
-            self._draw(pose, ranges)
-            if self.clear_radius > 0.0:
-                grid.clear_disc(pose[0], pose[1], self.clear_radius)
+        self._redraw((pose, ranges, None) for pose, ranges in zip(self.graph.poses, self._scans))
         self._pose = self.graph.poses[-1]
         self._last_insert = self._pose
-        self._field = None
-        self.map_changes += 1
         self._count("rerenders")
         self._times.setdefault("rerender_ms", []).append((time.perf_counter() - t0) * 1e3)
 
-    def _draw(self, pose, ranges, weight: float = 1.0, drift: float | None = None) -> None:
-        """One scan at ``pose`` into the robot's map, the matcher's own grid (``match_freeze``) and the
-        sub-cell means; ``weight`` -1 takes it back. ``drift``: the drift-prone travel to note on its cells
-        (``backprop``; default the current one)."""
-        for g in (self.grid,) if self.match_grid is self.grid else (self.grid, self.match_grid):
-            g.update(pose, ranges, self._inc(ranges), range_max=self.range_max, range_min=self.range_min,
-                     weight=weight)
-        if self.subcell or self.backprop:
-            self._add_hits(ranges, pose, weight, drift)
+    def _redraw(self, entries) -> None:
+        """The map from scratch: ``(pose, ranges, drift-prone travel or None)`` per insertion, in order,
+        each with the robot's footprint cleared."""
+        self.grid.logodds[...] = 0.0
+        self.match_grid.logodds[...] = 0.0  # the same array without match_freeze
+        if self._hits is not None:
+            self._hits[...] = 0.0
+        if self._cell_drift is not None:
+            self._cell_drift[...] = np.inf
+        for pose, ranges, drift in entries:
+            self._draw(pose, ranges, drift)
+            if self.clear_radius > 0.0:
+                self.grid.clear_disc(pose[0], pose[1], self.clear_radius)
+        self._field = None
+        self.map_changes += 1
 
-    def _add_hits(self, ranges, pose, weight: float = 1.0, drift: float | None = None) -> None:
+    def _draw(self, pose, ranges, drift: float | None = None) -> None:
+        """One scan at ``pose`` into the robot's map, the matcher's own grid (``match_freeze``) and the
+        sub-cell means. ``drift``: the drift-prone travel to note on its cells (``backprop``; default the
+        current one)."""
+        for g in (self.grid,) if self.match_grid is self.grid else (self.grid, self.match_grid):
+            g.update(pose, ranges, self._inc(ranges), range_max=self.range_max, range_min=self.range_min)
+        if self.subcell or self.backprop:
+            self._add_hits(ranges, pose, drift)
+
+    def _add_hits(self, ranges, pose, drift: float | None = None) -> None:
         """Accumulate the end points of the scan's hits (the cells ``grid.update`` marks) per cell, and
         note on each the least drift-prone travel of the insertions that hit it (``backprop``)."""
         g = self.match_grid
@@ -524,22 +524,18 @@ class PoseTracker:
         rr = np.floor(ey / res).astype(np.int64)
         inside = (c >= 0) & (c < n) & (rr >= 0) & (rr < n)
         c, rr, ex, ey = c[inside], rr[inside], ex[inside], ey[inside]
-        if self.backprop and weight > 0.0:
+        if self.backprop:
             if self._cell_drift is None:
                 self._cell_drift = np.full((n, n), np.inf, dtype=np.float32)
             np.minimum.at(self._cell_drift, (rr, c), np.float32(self._drift_m if drift is None else drift))
         if self._hits is None:
             return
-        if self.hits_cap > 0 and weight > 0.0:
+        if self.hits_cap > 0:
             keep = self._hits[2][rr, c] < self.hits_cap
             c, rr, ex, ey = c[keep], rr[keep], ex[keep], ey[keep]
-        np.add.at(self._hits[0], (rr, c), weight * (ex - (c + 0.5) * res))
-        np.add.at(self._hits[1], (rr, c), weight * (ey - (rr + 0.5) * res))
-        np.add.at(self._hits[2], (rr, c), weight)
-        if weight < 0.0:
-            # Taken back: a cell whose last end point went keeps no stale offset from rounding.
-            gone = self._hits[2][rr, c] <= 0.5
-            self._hits[:, rr[gone], c[gone]] = 0.0
+        np.add.at(self._hits[0], (rr, c), ex - (c + 0.5) * res)
+        np.add.at(self._hits[1], (rr, c), ey - (rr + 0.5) * res)
+        np.add.at(self._hits[2], (rr, c), 1.0)
 
     # ------------------------------------------------------------------ snap back-propagation
     def _reference_drift(self, pose, pts) -> float:
@@ -570,19 +566,18 @@ class PoseTracker:
         t0 = time.perf_counter()
         moved = 0
         for item in self._excursion:
-            old, ranges, drift = item
+            old, _, drift = item
             if drift <= ref:
                 continue
             w = min(1.0, (drift - ref) / span)
-            new = (old[0] + w * d[0], old[1] + w * d[1], wrap_angle(old[2] + w * d[2]))
-            self._draw(old, ranges, weight=-1.0)
-            self._draw(new, ranges, drift=ref)
-            item[0], item[2] = new, ref
+            item[0] = (old[0] + w * d[0], old[1] + w * d[1], wrap_angle(old[2] + w * d[2]))
+            item[2] = ref
             moved += 1
         self._drift_m = ref
         if moved:
-            self._field = None
-            self.map_changes += 1
+            # The whole map again: taking scans back from a clamped grid would leave the saturated walls
+            # where they were, and the moved scans would only add a second copy.
+            self._redraw(self._excursion)
             self._count("backprops")
             self._times.setdefault("backprop_ms", []).append((time.perf_counter() - t0) * 1e3)
 

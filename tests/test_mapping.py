@@ -128,20 +128,3 @@ def test_frozen_cells_keep_their_belief():
         frozen = freeze is not None
         assert bool(grid[wall] == OCCUPIED) == frozen
         assert bool(grid[gap] == FREE) == frozen
-
-
-def test_a_scan_taken_back_with_weight_minus_one_leaves_the_other_scans():
-    # Without the clamp at +-l_max (here out of reach) taking a scan back is exact.
-    both, only = LogOddsGrid(size_m=10.0, l_max=1e6), LogOddsGrid(size_m=10.0, l_max=1e6)
-    a, b = (0.3, -0.2, 0.4), (-0.5, 0.6, -1.0)
-    both.update(a, room_scan(a))
-    both.update(b, room_scan(b))
-    both.update(a, room_scan(a), weight=-1.0)
-    only.update(b, room_scan(b))
-    assert np.allclose(both.logodds, only.logodds, atol=1e-5)
-    # With the clamp (and the write protection) a take-back moves cells toward unknown but never past
-    # it: the cells next to the robot, crossed by dozens of beams, do not turn into walls.
-    clamped = LogOddsGrid(size_m=10.0, l_freeze=0.5)
-    clamped.update(a, room_scan(a))
-    clamped.update(a, room_scan(a), weight=-1.0)
-    assert np.abs(clamped.logodds).max() < 1e-5
