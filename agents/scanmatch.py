@@ -78,7 +78,7 @@ class MatchParams:
     # point-to-line cost by jump_min_support ("points at the Huber width") against the best pose that keeps
     # the prior along the correction; otherwise the prior's position along it is kept. 0 turns it off.
     jump_min_m: float = 0.015
-    jump_min_support: float = 10.0
+    jump_min_support: float = 30.0
 
 
 @dataclass
