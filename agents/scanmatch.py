@@ -15,6 +15,8 @@ Method (docs/slam.md):
    points, when the score is low, or when the geometry is degenerate (a corridor: the scan's surface
    normals leave one direction unconstrained). For the degenerate case ``constrained_pose`` holds the
    prior corrected only along the well-constrained directions.
+5. ``jump_support``: a correction of 1.5 cm or more that is no better a fit than the prior's position
+   along it (a likelihood-ratio test on ``robust_cost``) keeps that position (``jump_refused``).
 
 All functions are pure; grids follow docs/design.md (``field[row, col]``, row = y, cell (0, 0) lower-left).
 """
@@ -444,8 +446,9 @@ def robust_cost(s: Surfels, pts, layer, pose, huber: float = 0.02, max_dist: flo
     """The robust point-to-line cost that ``refine`` descends, as a number comparable between poses.
 
     Each point pairs as in ``refine`` (the element nearest to its cell in its layer; a line element within
-    ``max_dist``, a point element within ``point_max_dist``, none with ``lines_only``) and costs the Huber loss of its residual; a
-    point that pairs with nothing costs the loss at ``max_dist``, so that leaving the map is not a gain.
+    ``max_dist``, a point element within ``point_max_dist``, none with ``lines_only``) and costs the Huber
+    loss of its residual; a point that pairs with nothing costs the loss at ``max_dist``, so that leaving
+    the map is not a gain.
     Returns the sum over points divided by ``huber``^2: "points at the Huber width" (a point at residual
     ``huber`` costs 0.5).
     """
@@ -471,7 +474,8 @@ def robust_cost(s: Surfels, pts, layer, pose, huber: float = 0.02, max_dist: flo
         two = np.isfinite(s.nx2[kk])
         d2 = np.abs(s.nx2[kk] * (qx[ok] - s.mx2[kk]) + s.ny2[kk] * (qy[ok] - s.my2[kk]))
         d = np.where(two, np.minimum(d, np.where(np.isfinite(d2), d2, np.inf)), d)
-    reach = np.where(line, max_dist, -1.0 if lines_only else (max_dist if point_max_dist is None else point_max_dist))
+    point_reach = -1.0 if lines_only else (max_dist if point_max_dist is None else point_max_dist)
+    reach = np.where(line, max_dist, point_reach)
     r[ok] = np.where(dist <= reach, d, max_dist)
     rho = np.where(r <= huber, 0.5 * r * r, huber * (r - 0.5 * huber))
     return float(rho.sum()) / (huber * huber)
@@ -486,7 +490,8 @@ def jump_support(s: Surfels, pts, layer, pose, prior, p: "MatchParams | None" = 
     the best pose that keeps the prior's position along the jump, while the snaps that bring a drifted
     robot back lower it by 12 to 170. This is a likelihood-ratio test of the correction's direction u:
     ``refine`` re-solves the pose with the translation along u pinned at the prior's (the perpendicular
-    translation and the heading free), and the support is ``robust_cost`` there minus at ``pose``.
+    translation and the heading free), and the support is ``robust_cost`` there minus at ``pose``. The
+    default threshold (``MatchParams.jump_min_support``, 30) was chosen in closed loop over six runs.
 
     Returns ``(pose_to_use, support)``: ``pose`` itself when the translation correction is shorter than
     ``p.jump_min_m`` (support inf) or well supported, else the pinned pose.
