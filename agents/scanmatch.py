@@ -341,6 +341,25 @@ def _corner_lines(r, c, h, w, ex, ey, nx, ny, half):
     return out_nx, out_ny, (n2x, n2y, p2x, p2y)
 
 
+def _nearest_elements(s: Surfels, pts, layer, pose):
+    """Robot-frame ``pts`` at ``pose``: their rotated offsets (rx, ry), map positions (qx, qy), and the
+    element nearest to each point's cell in its layer (-1: none, or off the window)."""
+    meta = s.meta
+    inv = 1.0 / meta.resolution
+    _, h, w = s.nearest.shape
+    x, y, th = (float(v) for v in pose)
+    c, sn = math.cos(th), math.sin(th)
+    px, py = pts[:, 0], pts[:, 1]
+    rx = c * px - sn * py
+    ry = sn * px + c * py
+    qx, qy = x + rx, y + ry
+    col = np.floor((qx - meta.origin_x) * inv).astype(np.int64)
+    row = np.floor((qy - meta.origin_y) * inv).astype(np.int64)
+    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+    k = np.where(inside, s.nearest.ravel()[np.where(inside, layer * (h * w) + row * w + col, 0)], -1)
+    return rx, ry, qx, qy, k
+
+
 def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | None = None, huber: float = 0.02,
            max_dist: float = 0.1, lines_only: bool = False, point_max_dist: float | None = None,
            anchor: float = 0.0):
@@ -362,9 +381,6 @@ def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | Non
     "points fully constraining" (zero when nothing was paired).
     """
     meta = s.meta
-    inv = 1.0 / meta.resolution
-    nl, h, w = s.nearest.shape
-    flat = s.nearest.ravel()
     x, y, th = (float(v) for v in pose)
     px, py = pts[:, 0], pts[:, 1]
     used = 0
@@ -377,14 +393,7 @@ def refine(s: Surfels, pts, layer, pose, iters: int = 8, basis: np.ndarray | Non
         if basis is not None:
             Wa_b = basis.T @ Wa @ basis
     for _ in range(iters):
-        c, sn = math.cos(th), math.sin(th)
-        rx = c * px - sn * py
-        ry = sn * px + c * py
-        qx, qy = x + rx, y + ry
-        col = np.floor((qx - meta.origin_x) * inv).astype(np.int64)
-        row = np.floor((qy - meta.origin_y) * inv).astype(np.int64)
-        inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
-        k = np.where(inside, flat[np.where(inside, layer * (h * w) + row * w + col, 0)], -1)
+        rx, ry, qx, qy, k = _nearest_elements(s, pts, layer, (x, y, th))
         ok = k >= 0
         if not ok.any():
             break
@@ -452,17 +461,7 @@ def robust_cost(s: Surfels, pts, layer, pose, huber: float = 0.02, max_dist: flo
     Returns the sum over points divided by ``huber``^2: "points at the Huber width" (a point at residual
     ``huber`` costs 0.5).
     """
-    meta = s.meta
-    inv = 1.0 / meta.resolution
-    _, h, w = s.nearest.shape
-    x, y, th = (float(v) for v in pose)
-    c, sn = math.cos(th), math.sin(th)
-    px, py = pts[:, 0], pts[:, 1]
-    qx, qy = x + c * px - sn * py, y + sn * px + c * py
-    col = np.floor((qx - meta.origin_x) * inv).astype(np.int64)
-    row = np.floor((qy - meta.origin_y) * inv).astype(np.int64)
-    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
-    k = np.where(inside, s.nearest.ravel()[np.where(inside, layer * (h * w) + row * w + col, 0)], -1)
+    _, _, qx, qy, k = _nearest_elements(s, pts, layer, pose)
     r = np.full(len(pts), float(max_dist))
     ok = k >= 0
     kk = k[ok]
