@@ -21,6 +21,7 @@ import numpy as np
 
 from agents import loopclosure, scanmatch
 from agents.mapping import LogOddsGrid
+from agents.odomcal import HeadingDrift
 from agents.posegraph import PoseGraph, edge_information
 from protocol.grid import GridMeta
 
@@ -74,6 +75,7 @@ class PoseTracker:
         backprop_min_m: float = 0.03,
         backprop_ok_rate: float = 0.1,
         backprop_min_drift_m: float = 1.0,
+        odom_calibration: bool = False,
     ) -> None:
         self.grid = grid
         self.range_max = float(range_max)
@@ -175,6 +177,10 @@ class PoseTracker:
         self._excursion: list[list] = []  # every insertion: [pose, ranges, drift-prone travel], oldest first
         self._drift_m = 0.0                # drift-prone travel so far (rebased by each back-propagation)
         self._cell_drift = None            # per cell: least drift-prone travel of the insertions hitting it
+        # Odometry heading-drift calibration (agents/odomcal.py): the prediction leaves out the drift per
+        # metre that the fully matched steps measured.
+        self.heading_drift = HeadingDrift() if odom_calibration else None
+        self._matched_last = False     # the previous scan was fully matched (a calibration step's start)
         self.map_changes = 0           # insertions plus re-renders: the map the robot sends changed
         self.clear_radius = 0.0        # the robot's footprint, cleared at every node on a re-render
 
@@ -220,7 +226,11 @@ class PoseTracker:
             return self._pose
         step = relative(self._last_odom, odom)
         self._last_odom = odom
-        if self._implausible(step):
+        slip = self._implausible(step)
+        odom_turn = step[2]
+        if self.heading_drift is not None:
+            step = self.heading_drift.correct(step)
+        if slip:
             # A wheel slip: the wheels report motion the body did not make. The matcher corrects it where
             # the scene constrains the pose, but in a corridor nothing would, so predict the body's
             # translation from its previous increment instead and keep only the odometry rotation (the
@@ -281,6 +291,10 @@ class PoseTracker:
                 low_score = res.reason == "low_score"
         if refused:
             self._count("jump_refused")
+        if self.heading_drift is not None:
+            if matched and not refused and not slip and self._matched_last:
+                self.heading_drift.add(dist, odom_turn, pose[2] - self._pose[2])
+            self._matched_last = matched and not refused
         if self.backprop:
             self._drift_m += dist * (self.backprop_ok_rate if matched else 1.0)
             if applied and not refused:

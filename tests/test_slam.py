@@ -25,11 +25,11 @@ NOISY = OdometrySpec(alpha_trans=0.1, alpha_rot=0.1, drift_rad_per_m=0.03, slip_
 ROUTE = [(-3.0, 1.2), (-3.0, 3.4), (-4.2, 4.2), (-2.0, 4.4), (-1.2, 2.6), (-3.0, 1.2)]
 
 
-def drive(seed=4, noise=NOISY, mask=False):
+def drive(seed=4, noise=NOISY, mask=False, **tracker_kw):
     scn = dataclasses.replace(load_scenario("house", robots=1, seed=seed), odometry=noise)
     world = World(scn, seed=seed)
     start = world.robots[1].pose
-    tracker = PoseTracker(LogOddsGrid())
+    tracker = PoseTracker(LogOddsGrid(), **tracker_kw)
     k, errs, odo_errs = 0, [], []
     while world.t < 200.0 and k < len(ROUTE):
         odom, scan = world.sense(1)
@@ -63,6 +63,16 @@ def test_tracker_follows_a_noisy_drive():
     assert st["init"] == 1 and st["accepted"] > 0.8 * len(errs)
     # Inserted only after motion: far fewer insertions than scans.
     assert 10 < st["inserts"] < 0.7 * len(errs)
+
+
+def test_odometry_calibration_learns_the_heading_drift_from_matches():
+    # NOISY's wheels turn 0.03 rad per metre that the body does not; the tracker sees only odometry and
+    # scans, and its fully matched steps measure that drift.
+    tracker, errs, _, _ = drive(odom_calibration=True)
+    hd = tracker.heading_drift
+    assert hd.travel_m > 2.0 and hd.steps > 50
+    assert abs(hd.rate - NOISY.drift_rad_per_m) < 0.01, hd.rate
+    assert math.sqrt(np.mean(errs[:, 0] ** 2)) < 0.05
 
 
 def test_masked_beams_are_ignored():
