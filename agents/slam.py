@@ -76,8 +76,6 @@ class PoseTracker:
         backprop_ok_rate: float = 0.1,
         backprop_min_drift_m: float = 1.0,
         odom_calibration: bool = False,
-        heading_fusion: bool = False,
-        heading_floor_deg: float = 0.3,
     ) -> None:
         self.grid = grid
         self.range_max = float(range_max)
@@ -183,13 +181,6 @@ class PoseTracker:
         # metre that the fully matched steps measured.
         self.heading_drift = HeadingDrift() if odom_calibration else None
         self._matched_last = False     # the previous scan was fully matched (a calibration step's start)
-        # Heading fusion (with the calibration): in a degenerate match the heading is a Kalman blend of the
-        # calibrated odometry's (variance grown by the turn noise since the last full match) and the
-        # match's (its covariance, floored at heading_floor_deg), so that a kink in the robot's own walls
-        # does not turn it.
-        self.heading_fusion = bool(heading_fusion) and self.heading_drift is not None
-        self.heading_floor = math.radians(float(heading_floor_deg))
-        self._hvar = 0.0
         self.map_changes = 0           # insertions plus re-renders: the map the robot sends changed
         self.clear_radius = 0.0        # the robot's footprint, cleared at every node on a re-render
 
@@ -251,9 +242,6 @@ class PoseTracker:
                 self._cov += self.slip_sigma_m ** 2 * np.eye(2)
         self._last_step = step
         dist = math.hypot(step[0], step[1])
-        if self.heading_fusion:
-            hd = self.heading_drift
-            self._hvar += (hd.rot_frac * abs(odom_turn)) ** 2 + (0.005 * dist) ** 2 + (math.radians(10.0) ** 2 if slip else 0.0)
         if self.fuse:
             self._cov += ((self.odom_sigma_frac * dist) ** 2 + 1e-8) * np.eye(2)
         self._unconstrained_m += dist
@@ -285,18 +273,12 @@ class PoseTracker:
                 self._count("accepted")
                 matched = applied = True
                 self._unconstrained_m = 0.0
-                self._hvar = self.heading_floor ** 2
                 if self.fuse:
                     self._cov = self._matched_cov(res)
             elif res.reason == "degenerate" and self.use_partial:
                 pose = res.constrained_pose
                 applied = True
                 self._count("partial")
-                if self.heading_fusion:
-                    r = max(float(res.covariance[2, 2]) if np.isfinite(res.covariance[2, 2]) else 0.0, self.heading_floor ** 2)
-                    k = self._hvar / (self._hvar + r)
-                    pose = (pose[0], pose[1], prior[2] + k * wrap_angle(pose[2] - prior[2]))
-                    self._hvar = self._hvar * r / (self._hvar + r)
                 # The one weak translation (unit, world frame), or None when both are weak.
                 dirs = [v for v in np.asarray(res.free_dirs[:2].T, dtype=np.float64) if np.linalg.norm(v) > 0.5]
                 self._weak_dir = weak = dirs[0] / np.linalg.norm(dirs[0]) if len(dirs) == 1 else None
