@@ -80,7 +80,7 @@ class MatchParams:
     # point-to-line cost by jump_min_support ("points at the Huber width") against the best pose that keeps
     # the prior along the correction; otherwise the prior's position along it is kept. 0 turns it off.
     jump_min_m: float = 0.015
-    jump_min_support: float = 30.0
+    jump_min_support: float = 50.0
 
 
 @dataclass
@@ -490,7 +490,8 @@ def jump_support(s: Surfels, pts, layer, pose, prior, p: "MatchParams | None" = 
     robot back lower it by 12 to 170. This is a likelihood-ratio test of the correction's direction u:
     ``refine`` re-solves the pose with the translation along u pinned at the prior's (the perpendicular
     translation and the heading free), and the support is ``robust_cost`` there minus at ``pose``. The
-    default threshold (``MatchParams.jump_min_support``, 30) was chosen in closed loop over six runs.
+    default threshold (``MatchParams.jump_min_support``, 50) was chosen in closed loop: 30 over six runs
+    in session 6, 50 over twelve in session 7 (the same office mean over ten seeds, a better house).
 
     Returns ``(pose_to_use, support)``: ``pose`` itself when the translation correction is shorter than
     ``p.jump_min_m`` (support inf) or well supported, else the pinned pose.
