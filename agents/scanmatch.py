@@ -109,6 +109,7 @@ class MatchResult:
     free_dirs: np.ndarray = field(default_factory=lambda: np.zeros((3, 0)))
     support: float = math.inf  # jump support of the correction (``jump_support``); inf when not tested
     jump_refused: bool = False  # the correction lacked support: pose / constrained_pose keep the prior along it
+    proposed: tuple | None = None  # the correction the support test judged (before a refusal); None if untested
 
 
 # ------------------------------------------------------------------ fields
@@ -913,6 +914,7 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
         else:
             res.constrained_pose = prior
     if surfels is not None and res.reason in ("ok", "degenerate"):
+        res.proposed = tuple(res.constrained_pose)
         used, res.support = jump_support(surfels, pts, layer, res.constrained_pose, prior, p)
         if used != tuple(res.constrained_pose):
             res.jump_refused = True
