@@ -492,7 +492,7 @@ def jump_support(s: Surfels, pts, layer, pose, prior, p: "MatchParams | None" = 
     ``refine`` re-solves the pose with the translation along u pinned at the prior's (the perpendicular
     translation and the heading free), and the support is ``robust_cost`` there minus at ``pose``. The
     default threshold (``MatchParams.jump_min_support``, 50) was chosen in closed loop: 30 over six runs
-    in session 6, 50 over twelve in session 7 (the same office mean over ten seeds, a better house).
+    in session 6, 50 in session 7 (sixteen runs: the same map quality, better ATE tails).
 
     Returns ``(pose_to_use, support)``: ``pose`` itself when the translation correction is shorter than
     ``p.jump_min_m`` (support inf) or well supported, else the pinned pose.
