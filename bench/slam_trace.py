@@ -43,8 +43,8 @@ def replay_robot(d, robot: int, overrides: dict):
     """Yield one dict per scan of ``robot`` in recording ``d``: the tracker's result next to the truth,
     vectors in the world frame (the robot's frame turned by its true start heading)."""
     grid = LogOddsGrid()
-    tracker = new_tracker(grid, float(d["range_max"]), float(d["radius"]), **tracker_arguments(overrides))
     radius = float(d["radius"])
+    tracker = new_tracker(grid, float(d["range_max"]), radius, **tracker_arguments(overrides))
     start = d[f"r{robot}_start"]
     for k, (o, r, truth, t) in enumerate(zip(d[f"r{robot}_odom"], d[f"r{robot}_ranges"], d[f"r{robot}_truth"],
                                              d[f"r{robot}_t"])):
