@@ -202,10 +202,16 @@ class Surfels:
     ny2: np.ndarray | None = None
     mx2: np.ndarray | None = None
     my2: np.ndarray | None = None
+    # The side of free space next to each element (``surfel_model(free=...)``): the unit mean offset of
+    # the free cells around it, (0, 0) where they surround it. A point pairs only with an element whose
+    # free side its beam comes from (``_nearest_elements``); None: no such check.
+    fx: np.ndarray | None = None
+    fy: np.ndarray | None = None
 
 
 def surfel_model(masks: np.ndarray, off_x: np.ndarray, off_y: np.ndarray, meta: GridMeta, half: int = 2,
-                 line_ratio: float = 0.15, reach_cells: float = 4.0, corner_lines: bool = False) -> Surfels:
+                 line_ratio: float = 0.15, reach_cells: float = 4.0, corner_lines: bool = False,
+                 free: np.ndarray | None = None) -> Surfels:
     """``Surfels`` of a window: ``masks`` (L, H, W) bool occupied cells per layer (``face_masks`` or the
     occupied cells as one layer), ``off_x, off_y`` (H, W) the mean end-point offset from each cell centre
     (m). Normals come from the element means in the (2 half + 1)^2 neighbourhood of the same layer.
@@ -214,7 +220,13 @@ def surfel_model(masks: np.ndarray, off_x: np.ndarray, off_y: np.ndarray, meta: 
     it (``_corner_lines``): a corner by the two faces' lines (a point is measured against the nearer),
     a wall's end by its wall's line, a lone cell not at all. The mean of the end points in such a cell
     moves with the directions it was seen from, and drags a robot moving past it back; the faces'
-    lines do not (docs/slam.md, session 4)."""
+    lines do not (docs/slam.md, session 4).
+
+    ``free`` (H, W) bool, the free cells of the window: each element also gets the side of free space
+    next to it (``Surfels.fx, fy``), so that a point is paired only with a face its beam can reach. The
+    four beam-quadrant layers do that exactly for walls along the grid axes, but a wall at 45 degrees to
+    them has free neighbours on two sides, and a beam grazing its far face then pairs with the face seen
+    from the other side, a wall's thickness away (docs/slam.md, session 8)."""
     masks = np.asarray(masks, dtype=bool)
     if masks.ndim == 2:
         masks = masks[None]
@@ -223,6 +235,7 @@ def surfel_model(masks: np.ndarray, off_x: np.ndarray, off_y: np.ndarray, meta: 
     nearest = np.full((nl, h, w), -1, dtype=np.int32)
     mxs, mys, nxs, nys = [], [], [], []
     sec = ([], [], [], [])  # nx2, ny2, mx2, my2 with corner_lines
+    fxs, fys = [], []  # free side, with free
     base = 0
     offs = [(dr, dc) for dr in range(-half, half + 1) for dc in range(-half, half + 1)]
     for q in range(nl):
@@ -274,6 +287,20 @@ def surfel_model(masks: np.ndarray, off_x: np.ndarray, off_y: np.ndarray, meta: 
         mys.append(ey_)
         nxs.append(nx)
         nys.append(ny)
+        if free is not None:
+            fxs.append(np.zeros(k))
+            fys.append(np.zeros(k))
+            for dr in (-1, 0, 1):
+                for dc in (-1, 0, 1):
+                    rr, cc = r + dr, c + dc
+                    ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+                    ok &= free[np.where(ok, rr, 0), np.where(ok, cc, 0)]
+                    fxs[-1] += ok * dc
+                    fys[-1] += ok * dr
+            norm = np.hypot(fxs[-1], fys[-1])
+            side = norm >= 1.0  # free space on one side (a thin wall seen from both: no side)
+            fxs[-1] = np.where(side, fxs[-1] / np.maximum(norm, 1e-9), 0.0)
+            fys[-1] = np.where(side, fys[-1] / np.maximum(norm, 1e-9), 0.0)
         # Nearest element of every cell: labels of the distance transform (raster order of the zeros).
         d, lab = cv2.distanceTransformWithLabels((~m).astype(np.uint8), cv2.DIST_L2, 5,
                                                  labelType=cv2.DIST_LABEL_PIXEL)
@@ -281,7 +308,8 @@ def surfel_model(masks: np.ndarray, off_x: np.ndarray, off_y: np.ndarray, meta: 
         base += k
     cat = (lambda a: np.concatenate(a) if a else np.zeros(0))
     extra = tuple(cat(a) for a in sec) if corner_lines else (None, None, None, None)
-    return Surfels(nearest, cat(mxs), cat(mys), cat(nxs), cat(nys), meta, *extra)
+    sides = (cat(fxs), cat(fys)) if free is not None else (None, None)
+    return Surfels(nearest, cat(mxs), cat(mys), cat(nxs), cat(nys), meta, *extra, *sides)
 
 
 def _corner_lines(r, c, h, w, ex, ey, nx, ny, half):
@@ -358,6 +386,10 @@ def _nearest_elements(s: Surfels, pts, layer, pose):
     row = np.floor((qy - meta.origin_y) * inv).astype(np.int64)
     inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
     k = np.where(inside, s.nearest.ravel()[np.where(inside, layer * (h * w) + row * w + col, 0)], -1)
+    if s.fx is not None:
+        # The beam (rx, ry) must arrive from the element's free side.
+        kk = np.maximum(k, 0)
+        k = np.where(rx * s.fx[kk] + ry * s.fy[kk] > 0.0, -1, k)
     return rx, ry, qx, qy, k
 
 
@@ -481,7 +513,18 @@ def robust_cost(s: Surfels, pts, layer, pose, huber: float = 0.02, max_dist: flo
     return float(rho.sum()) / (huber * huber)
 
 
-def jump_support(s: Surfels, pts, layer, pose, prior, p: "MatchParams | None" = None):
+def _pinned(s: Surfels, pts, layer, pose, along: float, u, p: "MatchParams"):
+    """``refine`` from ``pose`` moved back by ``along`` on the unit direction ``u``, with the translation
+    along ``u`` held there (the perpendicular translation and the heading free)."""
+    basis = np.array([[-u[1], 0.0], [u[0], 0.0], [0.0, 1.0]])
+    start = (pose[0] - along * u[0], pose[1] - along * u[1], pose[2])
+    pinned, _, _ = refine(s, pts, layer, start, p.refine_iters, basis=basis, huber=p.refine_huber_m,
+                          max_dist=p.refine_max_m, lines_only=p.refine_lines_only,
+                          point_max_dist=p.refine_point_max_m)
+    return (pinned[0], pinned[1], _wrap(pinned[2]))
+
+
+def jump_support(s: Surfels, pts, layer, pose, prior, p: "MatchParams | None" = None, anchor=None):
     """Does the map support moving the estimate from ``prior`` to ``pose``? (docs/slam.md, session 6)
 
     Along a weakly constrained direction the point-to-line finish can jump several centimetres on
@@ -494,26 +537,39 @@ def jump_support(s: Surfels, pts, layer, pose, prior, p: "MatchParams | None" = 
     default threshold (``MatchParams.jump_min_support``, 50) was chosen in closed loop: 30 over six runs
     in session 6, 50 in session 7 (sixteen runs: the same map quality, better ATE tails).
 
+    ``anchor`` (session 8): when this scan's correction is shorter than ``p.jump_min_m``, the correction
+    from ``anchor`` (the pose dead-reckoned from a few scans back) is tested instead, so that a slide made
+    of small steps is judged as one jump. Refused, it keeps the prior along the slide: this scan adds
+    nothing to it, and what earlier scans added stays (undoing it would make the estimate jump back).
+
     Returns ``(pose_to_use, support)``: ``pose`` itself when the translation correction is shorter than
     ``p.jump_min_m`` (support inf) or well supported, else the pinned pose.
     """
     p = p or MatchParams()
+    if p.jump_min_support <= 0.0:
+        return tuple(pose), math.inf
     d = np.array(pose[:2], dtype=np.float64) - np.array(prior[:2], dtype=np.float64)
     n = float(np.hypot(d[0], d[1]))
-    if p.jump_min_support <= 0.0 or n < p.jump_min_m:
+    ref = prior
+    if n < p.jump_min_m and anchor is not None:
+        ref = anchor
+        d = np.array(pose[:2], dtype=np.float64) - np.array(anchor[:2], dtype=np.float64)
+        n = float(np.hypot(d[0], d[1]))
+    if n < p.jump_min_m:
         return tuple(pose), math.inf
     u = d / n
-    basis = np.array([[-u[1], 0.0], [u[0], 0.0], [0.0, 1.0]])
-    start = (pose[0] - n * u[0], pose[1] - n * u[1], pose[2])
-    pinned, _, _ = refine(s, pts, layer, start, p.refine_iters, basis=basis, huber=p.refine_huber_m,
-                          max_dist=p.refine_max_m, lines_only=p.refine_lines_only,
-                          point_max_dist=p.refine_point_max_m)
+    pinned = _pinned(s, pts, layer, pose, n, u, p)
     kw = dict(huber=p.refine_huber_m, max_dist=p.refine_max_m, point_max_dist=p.refine_point_max_m,
               lines_only=p.refine_lines_only)
     support = robust_cost(s, pts, layer, pinned, **kw) - robust_cost(s, pts, layer, pose, **kw)
     if support >= p.jump_min_support:
         return tuple(pose), support
-    return (pinned[0], pinned[1], _wrap(pinned[2])), support
+    if ref is prior:
+        return pinned, support
+    step = float(np.dot(np.array(pose[:2]) - np.array(prior[:2], dtype=np.float64), u))
+    if step <= 0.0:
+        return tuple(pose), support  # this scan moves back against the slide: nothing to refuse
+    return _pinned(s, pts, layer, pose, step, u, p), support
 
 
 @dataclass
@@ -813,7 +869,8 @@ def _subcell_finish(surfels: Surfels, pts, layer, pose, p: MatchParams, basis=No
 
 def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, search_xy: float = 0.35,
           search_th: float = math.radians(12.0), params: MatchParams | None = None,
-          normals: np.ndarray | None = None, surfels: Surfels | None = None) -> MatchResult:
+          normals: np.ndarray | None = None, surfels: Surfels | None = None,
+          anchor: tuple | None = None) -> MatchResult:
     """Match robot-frame scan points against the map's likelihood pyramid, starting from ``prior_pose``.
 
     Correlative coarse-to-fine search over +-search_xy (m) and +-search_th (rad) on the max-pooled
@@ -821,6 +878,8 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
     GridMeta of the pyramid arrays. ``normals`` are the points' robot-frame normals (``scan_normals``,
     computed here when omitted; they need the points in scan order). The gate is described in the
     module doc; a rejected match still reports its pose, but the caller should keep the prior.
+    ``anchor``: see ``jump_support``; the tracker's ``creep_window`` passes the pose dead-reckoned from a
+    few scans back, so that a correction made in steps each under ``jump_min_m`` is judged as a whole.
     """
     p = params or MatchParams()
     prior = tuple(float(v) for v in prior_pose)
@@ -915,7 +974,7 @@ def match(field_pyramid, meta: GridMeta, scan_points_robot_frame, prior_pose, se
             res.constrained_pose = prior
     if surfels is not None and res.reason in ("ok", "degenerate"):
         res.proposed = tuple(res.constrained_pose)
-        used, res.support = jump_support(surfels, pts, layer, res.constrained_pose, prior, p)
+        used, res.support = jump_support(surfels, pts, layer, res.constrained_pose, prior, p, anchor=anchor)
         if used != tuple(res.constrained_pose):
             res.jump_refused = True
             res.constrained_pose = used

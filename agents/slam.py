@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 
 import numpy as np
 
@@ -76,6 +77,8 @@ class PoseTracker:
         backprop_ok_rate: float = 0.1,
         backprop_min_drift_m: float = 1.0,
         odom_calibration: bool = False,
+        creep_window: int = 0,
+        facing: bool = False,
     ) -> None:
         self.grid = grid
         self.range_max = float(range_max)
@@ -181,6 +184,15 @@ class PoseTracker:
         # metre that the fully matched steps measured.
         self.heading_drift = HeadingDrift() if odom_calibration else None
         self._matched_last = False     # the previous scan was fully matched (a calibration step's start)
+        # Creep test (docs/slam.md, session 8; off at 0): the jump support test judges the correction
+        # against the pose dead-reckoned from the estimate creep_window scans back, not only against this
+        # scan's prediction. A robot entering a room can otherwise slide 3 cm off in steps of 1 to 1.2 cm,
+        # each below jump_min_m, right after the same correction in one step was refused.
+        self.creep_window = int(creep_window)
+        # Facing test (docs/slam.md, session 8; off): the sub-cell finish pairs a point only with a face on
+        # the side its beam comes from (scanmatch.surfel_model, free=...).
+        self.facing = bool(facing)
+        self._recent: deque = deque(maxlen=max(self.creep_window, 1))  # (estimate, step into it), oldest first
         self.map_changes = 0           # insertions plus re-renders: the map the robot sends changed
         self.clear_radius = 0.0        # the robot's footprint, cleared at every node on a re-render
 
@@ -254,6 +266,7 @@ class PoseTracker:
         # along it, and the scan waits, as after a low score, so that a wrong jump is not drawn into the map.
         refused = False
         applied = False  # the match set the estimate (accepted, or a degenerate match's constrained pose)
+        supported = False  # the jump support test passed a correction
         pts, _ = scanmatch.scan_points(ranges, self._inc(ranges), self.range_min, self.range_max)
         levels, meta, occ = self._field_for(prior)
         if occ < self.min_map_cells:
@@ -261,13 +274,14 @@ class PoseTracker:
         else:
             t0, c0 = time.perf_counter(), time.process_time()
             res = scanmatch.match(levels, meta, pts, prior, self.search_xy, self.search_th, self.params,
-                                  surfels=self._field[4])
+                                  surfels=self._field[4], anchor=self._creep_anchor(step))
             self._times["match_ms"].append((time.perf_counter() - t0) * 1e3)
             # CPU time as well: on a shared machine wall time also counts other processes' turns.
             self._times["match_cpu_ms"].append((time.process_time() - c0) * 1e3)
             self.last_result = res
             self.last_fusion = []
             refused = res.jump_refused and (res.accepted or (res.reason == "degenerate" and self.use_partial))
+            supported = math.isfinite(res.support) and not res.jump_refused
             if res.accepted:
                 pose = res.pose
                 self._count("accepted")
@@ -291,6 +305,9 @@ class PoseTracker:
                 low_score = res.reason == "low_score"
         if refused:
             self._count("jump_refused")
+        elif supported:
+            # A supported correction: later scans are judged from the estimate it gave.
+            self._recent.clear()
         if self.heading_drift is not None:
             if matched and not refused and not slip and self._matched_last:
                 self.heading_drift.add(dist, odom_turn, pose[2] - self._pose[2])
@@ -305,6 +322,8 @@ class PoseTracker:
         known = (self.known_skip > 0.0 and (matched or weak is not None or hold)
                  and res.inliers >= self.known_skip * max(res.n_points, 1))
         self._pose = (pose[0], pose[1], wrap_angle(pose[2]))
+        if self.creep_window:
+            self._recent.append((self._pose, step))
         if self._moved_enough():
             # A low score may mean the prediction is off (a slip beyond the window): inserting then would
             # draw a displaced copy of the walls. After a few such scans the robot is most likely in new
@@ -359,6 +378,16 @@ class PoseTracker:
         return (math.hypot(dx, dy) > self.max_step_m
                 or abs(dy) > self.max_lateral_m + 0.5 * abs(dx * dth)
                 or abs(dx - lx) > self.max_jump_m)
+
+    def _creep_anchor(self, step):
+        """The pose dead-reckoned to this scan from the estimate ``creep_window`` scans back (None when the
+        creep test is off or the window is not full): what the jump support test measures from."""
+        if not self.creep_window or len(self._recent) < self.creep_window:
+            return None
+        pose = self._recent[0][0]
+        for _, s in list(self._recent)[1:]:
+            pose = compose(pose, s)
+        return compose(pose, step)
 
     def _moved_enough(self) -> bool:
         d = relative(self._last_insert, self._pose)
@@ -622,7 +651,8 @@ class PoseTracker:
         if self.subcell and self._hits is not None:
             hx, hy, hn = self._hits[:, r0:r1, c0:c1]
             cnt = np.maximum(hn, 1.0)
-            surfels = scanmatch.surfel_model(masks, hx / cnt, hy / cnt, meta, corner_lines=self.params.corner_lines)
+            surfels = scanmatch.surfel_model(masks, hx / cnt, hy / cnt, meta, corner_lines=self.params.corner_lines,
+                                             free=(lo <= g.free_threshold) if self.facing else None)
         self._field = (levels, meta, (prior[0], prior[1]), occ, surfels)
         self._times["field_ms"].append((time.perf_counter() - t0) * 1e3)
         return levels, meta, occ

@@ -15,10 +15,13 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import math
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 for p in (ROOT, ROOT / "bench", ROOT / "tests"):
@@ -46,6 +49,17 @@ def run_one(scenario: str, robots: int, range_m: float, seed: int, variant: dict
             "free_precision": res["map_quality"]["free_precision"], "completion_pct": res["completion_pct"],
             "worst_ate_rmse_m": worst["rmse_m"], "worst_ate_max_m": worst["max_m"],
             "wall_s": res["wall_time_s"]}
+
+
+def seed_summary(base: list, runs: list) -> str:
+    """A variant's occupied precision against the default's, seed by seed: the mean difference with its
+    standard error, and on how many seeds it is better or worse by more than 0.002. One closed-loop run
+    swings by up to 0.05 with its path alone (docs/slam.md, sessions 4 to 8), so a mean difference within
+    two standard errors is not a change."""
+    d = np.array([(r["occupied_precision"] or 0.0) - (b["occupied_precision"] or 0.0) for b, r in zip(base, runs)])
+    se = float(d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else math.nan
+    return (f"{float(d.mean()):+.4f} +- {se:.4f} (standard error) against the default; better on"
+            f" {int(np.sum(d > 0.002))}, worse on {int(np.sum(d < -0.002))} of {len(d)} seeds")
 
 
 def main(argv=None) -> int:
@@ -82,6 +96,8 @@ def main(argv=None) -> int:
         mean, lo = sum(q) / len(q), min(q)
         print(f"{name}: occupied precision mean {mean:.4f} ({mean / (sum(base) / len(base)):.3f}x default),"
               f" min {lo:.4f} ({lo / min(base):.3f}x default)")
+        if name != "default":
+            print(f"  paired: {seed_summary(results['default'], runs)}")
     print(f"{len(variants) * len(args.seeds)} runs in {time.perf_counter() - t0:.0f} s")
     return 0
 

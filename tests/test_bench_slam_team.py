@@ -63,3 +63,14 @@ def test_paired_summary_compares_each_variant_with_the_default_on_the_same_recor
     # (+0.03 - 0.01 + 0) / 3 on average, worst -0.01, one better, one worse, one tied; worst ATE 0.06 m
     assert lines[1] == ("v: merged occupied precision +0.0067 on average against the default (min -0.0100;"
                         " better on 1, worse on 1 of 3 recordings); worst robot ATE RMSE 0.060 m")
+
+
+def test_seed_summary_pairs_the_runs_seed_by_seed():
+    import bench_slam_seeds as seeds
+
+    base = [{"occupied_precision": q} for q in (0.90, 0.95, 0.80, None)]
+    runs = [{"occupied_precision": q} for q in (0.93, 0.94, 0.80, 0.50)]
+    line = seeds.seed_summary(base, runs)
+    # differences +0.03, -0.01, 0, +0.5 (a run with no map counts as 0): mean +0.13, sd 0.247
+    assert line.startswith("+0.1300 +- 0.1236 ")
+    assert "better on 2, worse on 1 of 4 seeds" in line

@@ -132,10 +132,10 @@ def test_normals_of_a_straight_wall():
     assert np.allclose(np.abs(n[ok, 1]), 1.0, atol=1e-6)
 
 
-def _tracker_field(grid, pose, scans):
+def _tracker_field(grid, pose, scans, **tracker):
     """The tracker's own field and sub-cell model after inserting ``scans`` at ``pose``."""
     from agents.slam import PoseTracker
-    tr = PoseTracker(grid)
+    tr = PoseTracker(grid, **tracker)
     tr._pose = pose
     for s in scans:
         tr._insert(s)
@@ -392,3 +392,60 @@ def test_jump_support_keeps_a_snap_the_walls_confirm_and_ignores_small_correctio
     assert sm.jump_support(surf, pts, layer, TRUE, near, p) == (TRUE, math.inf)
     # With the test off (jump_min_support 0) nothing is tested either.
     assert sm.jump_support(surf, pts, layer, TRUE, prior, sm.MatchParams(jump_min_support=0.0))[1] == math.inf
+
+
+def test_jump_support_judges_a_slide_of_small_steps_from_the_anchor():
+    # A corridor mapped at the truth. The estimate has slid 3 cm along it in small steps, and this scan's
+    # match adds 1 cm more: too short to test against the prior, but from the anchor (the pose
+    # dead-reckoned from a few scans back, here the truth) it is a 4 cm slide that the map does not
+    # support. This step is refused (the prior's position along the corridor is kept); the earlier 3 cm
+    # stay, so the estimate does not jump back.
+    truth = (0.0, 0.1, 0.2)
+    surf, pts = _corridor_surfels(CORRIDOR, truth)
+    layer = _layers(surf, pts, truth[2])
+    prior = (truth[0] + 0.03, truth[1], truth[2])
+    slid = (truth[0] + 0.04, truth[1], truth[2])
+    p = sm.MatchParams(jump_min_support=10.0)
+    assert sm.jump_support(surf, pts, layer, slid, prior, p) == (slid, math.inf)
+    used, support = sm.jump_support(surf, pts, layer, slid, prior, p, anchor=truth)
+    assert support < 0.0
+    assert abs(used[0] - prior[0]) < 0.002 and abs(used[1] - truth[1]) < 0.005
+    # A step back toward the anchor is not refused: it adds nothing to the slide.
+    back = (truth[0] + 0.025, truth[1], truth[2])
+    assert sm.jump_support(surf, pts, layer, back, prior, p, anchor=truth)[0] == back
+
+
+def test_jump_support_keeps_a_slide_of_small_steps_the_walls_confirm():
+    # In a room the same small steps toward the truth are confirmed by the walls: the estimate keeps them.
+    surf, pts = _corridor_surfels(ROOM, TRUE)
+    layer = _layers(surf, pts, TRUE[2])
+    prior = (TRUE[0] + 0.01, TRUE[1], TRUE[2])
+    anchor = (TRUE[0] + 0.04, TRUE[1] - 0.02, TRUE[2])
+    used, support = sm.jump_support(surf, pts, layer, TRUE, prior, sm.MatchParams(), anchor=anchor)
+    assert used == TRUE and support > 50.0
+
+
+def test_facing_pairs_a_beam_only_with_the_face_it_can_reach():
+    # A 15 cm wall at 45 degrees to the grid, mapped from one side only. A scan from the other side, placed
+    # a wall's thickness too far toward the mapped side, lands on the mapped face. The beam-quadrant layers
+    # let it pair there (the face has free neighbours on two grid sides), so the jump support test sees a
+    # fit; with the facing test those beams come from the wall's inside and pair with nothing.
+    u = np.array([1.0, 1.0]) / math.sqrt(2.0)
+    n = np.array([-1.0, 1.0]) / math.sqrt(2.0)
+    corners = [3.0 * u + 0.075 * n, -3.0 * u + 0.075 * n, -3.0 * u - 0.075 * n, 3.0 * u - 0.075 * n]
+    wall = [(*corners[i], *corners[(i + 1) % 4]) for i in range(4)]
+    lidar = Lidar(wall)
+    rng = np.random.default_rng(0)
+    side_a = (*(0.8 * n), 0.3)
+    side_b = (*(-0.8 * n), 0.3)
+    scans = [lidar.scan(side_a, rng=rng) for _ in range(3)]
+    pts, _ = sm.scan_points(lidar.scan(side_b, rng=rng))
+    through = (side_b[0] + 0.15 * n[0], side_b[1] + 0.15 * n[1], side_b[2])
+    paired = {}
+    for facing in (False, True):
+        _, _, surf = _tracker_field(LogOddsGrid(size_m=24.0), side_a, scans, facing=facing)
+        layer = _layers(surf, pts, through[2])
+        k = sm._nearest_elements(surf, pts, layer, through)[4]
+        paired[facing] = float(np.mean(k >= 0))
+    assert paired[False] > 0.3
+    assert paired[True] < 0.05

@@ -75,6 +75,22 @@ def test_odometry_calibration_learns_the_heading_drift_from_matches():
     assert math.sqrt(np.mean(errs[:, 0] ** 2)) < 0.05
 
 
+def test_creep_test_and_facing_keep_the_noisy_drive_tracked():
+    # The two session-8 options (off by default) on the same noisy drive: the creep test judges slides of
+    # small steps from the pose dead-reckoned 5 scans back, the facing test pairs beams only with faces
+    # they can reach. Neither may lose a drive the default tracks.
+    tracker, errs, _, _ = drive(creep_window=5, facing=True)
+    assert math.sqrt(np.mean(errs[:, 0] ** 2)) < 0.05 and errs[:, 0].max() < 0.12
+    assert tracker.stats["accepted"] > 0.8 * len(errs)
+    # The anchor is the dead reckoning from the estimate five scans back: that estimate, then the four
+    # steps after it and this scan's (each 4 cm straight ahead along the heading, here +y).
+    tracker._recent.clear()
+    for i in range(5):
+        tracker._recent.append(((1.0, 2.0 + 0.04 * i, math.pi / 2), (0.04, 0.0, 0.0)))
+    anchor = tracker._creep_anchor((0.04, 0.0, 0.0))
+    assert np.allclose(anchor, (1.0, 2.2, math.pi / 2))
+
+
 def test_masked_beams_are_ignored():
     tracker, errs, _, _ = drive(mask=True)
     assert math.sqrt(np.mean(errs[:, 0] ** 2)) < 0.05
