@@ -14,6 +14,7 @@ import numpy as np
 
 from agents.choice import FrontierPoint, choose
 from agents.mapping import LogOddsGrid
+from agents.matefix import MateFixParams, fit_disc, fix_along
 from agents.local_explore import pick_local_goal
 from agents.navigator import Navigator
 from agents.slam import PoseTracker, compose, relative
@@ -81,6 +82,7 @@ class Robot:
     MAP_PERIOD_S = 2.0
     TEAMMATE_MASK_M = 0.45  # lidar hits this close to a teammate's beaconed position are the teammate
     TEAMMATE_FRESH_S = 1.5
+    MATE_FIX = MateFixParams()
     STRANDED_S = 45.0  # idle this long without a route to central (the relay chain never formed): drive back
     MAP_AFTER_S = 1.0  # teammates' beacons (to mask them from the map) are in by then
     YIELD_WAIT_S = 4.0  # after yielding, the way must stay clear this long before going back
@@ -93,6 +95,7 @@ class Robot:
         self.grid = LogOddsGrid()
         self.tracker = new_tracker(self.grid, cfg.lidar_range_max, cfg.radius)
         self.odom_at_estimate = None  # odometry reading at the tracker's last update
+        self.last_cmd = (0.0, 0.0)
         self.nav = Navigator(cfg)
         self.pose = (0.0, 0.0, 0.0)
         self.map_version = 0
@@ -135,13 +138,17 @@ class Robot:
             # with known start poses arrives well before; with feature merging it follows the map)
             if odom is not None and t >= self.MAP_AFTER_S:
                 changes = self.tracker.map_changes
+                seen = self._still_mates_seen(inp.scan, t) if self.tracker.mate_fix else []
                 self.pose = self.tracker.update(odom, self._mask_teammates(inp.scan, t))
+                if seen:
+                    self.pose = self._fix_from_mates(seen)
                 self.odom_at_estimate = odom
                 self.grid.clear_disc(self.pose[0], self.pose[1], self.cfg.radius)
                 self.map_dirty = self.map_dirty or self.tracker.map_changes != changes
             out.publish.append((keys.eval_estimate(self.id), encode(EvalEstimate(self.id, inp.tick, self.pose))))
         self._maybe_choose(t)
         out.cmd = self._drive(t)
+        self.last_cmd = out.cmd
         if self.map_dirty and t >= self.next_map_t:
             self._send_map(t)
         out.frames = self.router.poll(t)
@@ -165,7 +172,8 @@ class Robot:
             for x, y in upcoming(self.nav.path, self.pose):
                 path += list(from_frame(self.transform, x, y))
         x, y = from_frame(self.transform, self.pose[0], self.pose[1])
-        self.router.beacon_payload = encode(BeaconInfo(x, y, moving, path[:64]))
+        self.router.beacon_payload = encode(BeaconInfo(x, y, moving, path[:64], abs(self.last_cmd[0]),
+                                                       self.tracker.unconstrained_m))
 
     def teammates(self, t: float) -> list[Mate]:
         """Teammates in this robot's frame, from their beacons (no ground truth)."""
@@ -182,8 +190,45 @@ class Robot:
                 continue
             T = self.transform
             path = [to_frame(T, info.path[i], info.path[i + 1]) for i in range(0, len(info.path) - 1, 2)]
-            out.append(Mate(origin, *to_frame(T, info.x, info.y), info.moving, path))
+            out.append(Mate(origin, *to_frame(T, info.x, info.y), info.moving, path, info.speed, info.drift_m))
         return out
+
+    def _still_mates_seen(self, scan: np.ndarray, t: float):
+        """Still teammates whose disc this scan sees: (mate, disc centre in the body frame) for each one
+        whose hits fit a disc of our radius (agents/matefix.py)."""
+        out = []
+        hit = np.isfinite(scan)
+        if not hit.any():
+            return out
+        ang = np.arange(len(scan)) * (2 * math.pi / len(scan))
+        r = np.where(hit, scan, 0.0)
+        bx, by = r * np.cos(ang), r * np.sin(ang)  # body frame
+        x, y, th = self.pose
+        c, s = math.cos(th), math.sin(th)
+        ex, ey = x + c * bx - s * by, y + s * bx + c * by
+        p = self.MATE_FIX
+        for m in self.teammates(t):
+            if m.speed > p.still_speed:
+                continue
+            on = hit & (np.hypot(ex - m.x, ey - m.y) < self.TEAMMATE_MASK_M)
+            if int(on.sum()) < p.min_hits:
+                continue
+            fit = fit_disc(np.column_stack([bx[on], by[on]]), self.cfg.radius)
+            if fit is not None and fit[1] <= p.max_fit_rms_m:
+                out.append((m, fit[0]))
+        return out
+
+    def _fix_from_mates(self, seen):
+        """The tracker's estimate after fixes from the teammates seen, along its weak direction."""
+        tr = self.tracker
+        for m, centre in seen:
+            u = tr.weak_direction
+            if u is None:
+                break
+            fix = fix_along(tr.pose, u, tr.unconstrained_m, (m.x, m.y), centre, m.drift_m, self.MATE_FIX)
+            if fix is not None:
+                tr.fix_along_weak(*fix)
+        return tr.pose
 
     def _mask_teammates(self, scan: np.ndarray, t: float) -> np.ndarray:
         """Drop beams that end on a teammate, so robots do not map each other as walls."""

@@ -79,6 +79,7 @@ class PoseTracker:
         odom_calibration: bool = False,
         creep_window: int = 0,
         facing: bool = False,
+        mate_fix: bool = False,
     ) -> None:
         self.grid = grid
         self.range_max = float(range_max)
@@ -192,6 +193,10 @@ class PoseTracker:
         # Facing test (docs/slam.md, session 8; off): the sub-cell finish pairs a point only with a face on
         # the side its beam comes from (scanmatch.surfel_model, free=...).
         self.facing = bool(facing)
+        # Teammate fixes (agents/matefix.py, docs/slam.md session 8; off): the robot, which hears the
+        # beacons, corrects the estimate along a degenerate match's weak direction with a still teammate
+        # seen in the scan (``fix_along_weak``).
+        self.mate_fix = bool(mate_fix)
         self._recent: deque = deque(maxlen=max(self.creep_window, 1))  # (estimate, step into it), oldest first
         self.map_changes = 0           # insertions plus re-renders: the map the robot sends changed
         self.clear_radius = 0.0        # the robot's footprint, cleared at every node on a re-render
@@ -378,6 +383,26 @@ class PoseTracker:
         return (math.hypot(dx, dy) > self.max_step_m
                 or abs(dy) > self.max_lateral_m + 0.5 * abs(dx * dth)
                 or abs(dx - lx) > self.max_jump_m)
+
+    @property
+    def weak_direction(self):
+        """The unit weak direction (this frame) of the last scan's match when it was degenerate, else None."""
+        res = self.last_result
+        if res is None or res.reason != "degenerate" or not self.use_partial:
+            return None
+        return self._weak_dir
+
+    @property
+    def unconstrained_m(self) -> float:
+        """Travel since the last fully constrained match: how far the estimate may have drifted."""
+        return self._unconstrained_m
+
+    def fix_along_weak(self, pose, gain: float) -> None:
+        """Take a position fix from outside (``agents.matefix.fix_along``): the estimate moves to ``pose``
+        and the unconstrained travel shrinks as the fix's variance did."""
+        self._pose = (float(pose[0]), float(pose[1]), wrap_angle(float(pose[2])))
+        self._unconstrained_m *= max(0.0, 1.0 - float(gain))
+        self._count("mate_fixes")
 
     def _creep_anchor(self, step):
         """The pose dead-reckoned to this scan from the estimate ``creep_window`` scans back (None when the

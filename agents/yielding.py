@@ -29,6 +29,8 @@ class Mate:
     y: float
     moving: bool
     path: list = field(default_factory=list)  # upcoming waypoints [(x, y), ...]
+    speed: float = 0.0   # m/s, from its beacon
+    drift_m: float = 0.0  # its travel since its last full scan match, from its beacon
 
 
 def in_the_way(xy, mates: list[Mate], conflict_m: float = CONFLICT_M) -> bool:

@@ -140,15 +140,19 @@ class Completion:
     goal: tuple
 
 
-@message("beacon_info", x=FINITE, y=FINITE, moving=BOOL, path=list_of(FINITE, 64))
+@message("beacon_info", x=FINITE, y=FINITE, moving=BOOL, path=list_of(FINITE, 64), speed=FINITE, drift_m=FINITE)
 class BeaconInfo:
     """What a robot says about itself in its beacons (common frame): its estimated position, whether it
-    is driving to a goal, and the next metres of its path as [x0, y0, x1, y1, ...]."""
+    is driving to a goal, the next metres of its path as [x0, y0, x1, y1, ...], its speed (m/s) and its
+    travel since its scan matcher last fixed its position fully (m; how far its estimate may have drifted).
+    """
 
     x: float
     y: float
     moving: bool
     path: list
+    speed: float = 0.0
+    drift_m: float = 0.0
 
 
 @message("placement", transforms=dict_of(INT, floats(3)))

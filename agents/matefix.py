@@ -1,0 +1,87 @@
+"""Teammates as landmarks along a corridor (docs/slam.md, session 8; off by default).
+
+In a corridor the scan matcher cannot see where along it the robot is, and that position is the
+odometry's random walk (docs/slam.md, sessions 4 to 8). A teammate standing in view is a landmark whose
+position the team already knows: its beacon carries its estimate in the common frame. This robot sees
+the teammate's disc in its own scan, so the disc's centre relative to the robot, turned by the robot's
+heading, says where the robot is, along the corridor too. ``fit_disc`` measures the centre from the
+scan's hits on the disc; ``fix_along`` fuses the position it implies along the matcher's weak direction
+only, as a scalar Kalman update against the travel the matcher has not constrained.
+
+Everything here is a pure function of what the robot has: its scan, its estimate, the weak direction of
+its last match, and the teammate's beacon. Nothing reads the truth.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["MateFixParams", "fit_disc", "fix_along"]
+
+
+@dataclass(frozen=True)
+class MateFixParams:
+    min_hits: int = 6              # hits on the disc needed to fit its centre
+    max_fit_rms_m: float = 0.015   # a fit worse than this is something else (a wall behind, two robots)
+    still_speed: float = 0.02      # m/s: the teammate's beaconed speed below which it is a landmark
+    odom_sigma_m: float = 0.015    # the odometry's along-track random walk, per sqrt(m) unconstrained
+    mate_sigma_m: float = 0.02     # floor of the teammate's own position error
+    mate_drift_sigma_m: float = 0.015  # its error's growth per sqrt(m) of its unconstrained travel
+    fit_sigma_m: float = 0.01      # the disc fit's error
+    gate: float = 3.0              # innovations beyond this many standard deviations are refused
+    min_travel_m: float = 0.3      # only after this much unconstrained travel (less: nothing to fix)
+
+
+def fit_disc(points: np.ndarray, radius: float, iters: int = 10):
+    """Centre of a disc of known ``radius`` from points on its visible arc (robot frame, the sensor at the
+    origin): Gauss-Newton on sum (|p - c| - radius)^2, started behind the points' mean by the radius.
+    Returns ``(centre (2,), rms residual)`` or None when the points do not pin it."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if len(p) < 3:
+        return None
+    m = p.mean(axis=0)
+    n = float(np.hypot(*m))
+    if n < 1e-6:
+        return None
+    c = m + radius * m / n  # the centre lies behind the arc as seen from the sensor
+    for _ in range(iters):
+        d = p - c
+        r = np.hypot(d[:, 0], d[:, 1])
+        if np.any(r < 1e-9):
+            return None
+        J = -d / r[:, None]
+        e = r - radius
+        H = J.T @ J
+        if np.linalg.cond(H) > 1e8:
+            return None
+        step = -np.linalg.solve(H, J.T @ e)
+        c = c + step
+        if np.hypot(*step) < 1e-6:
+            break
+    rms = float(np.sqrt(np.mean((np.hypot(*(p - c).T) - radius) ** 2)))
+    return c, rms
+
+
+def fix_along(pose, weak_dir, travel_m: float, mate_xy, centre_body, mate_travel_m: float,
+              p: MateFixParams | None = None):
+    """The robot's position corrected along ``weak_dir`` (unit, this robot's frame) by a teammate seen at
+    ``centre_body`` (its disc centre in the robot's body frame) whose beacon puts it at ``mate_xy`` (this
+    robot's frame). ``travel_m``: this robot's travel since the matcher last constrained that direction;
+    ``mate_travel_m``: the teammate's own. Returns ``(pose, gain)`` with the heading unchanged, or None when
+    the innovation is refused by the gate or there is nothing to fix."""
+    p = p or MateFixParams()
+    if travel_m < p.min_travel_m:
+        return None
+    x, y, th = pose
+    c, s = math.cos(th), math.sin(th)
+    seen = (x + c * centre_body[0] - s * centre_body[1], y + s * centre_body[0] + c * centre_body[1])
+    u = np.asarray(weak_dir, dtype=np.float64)
+    innov = float(u @ (np.asarray(mate_xy, dtype=np.float64) - np.asarray(seen)))
+    var_robot = p.odom_sigma_m ** 2 * travel_m
+    var_meas = p.mate_sigma_m ** 2 + p.mate_drift_sigma_m ** 2 * mate_travel_m + p.fit_sigma_m ** 2
+    if abs(innov) > p.gate * math.sqrt(var_robot + var_meas):
+        return None
+    g = var_robot / (var_robot + var_meas)
+    return (x + g * innov * u[0], y + g * innov * u[1], th), g
