@@ -143,6 +143,7 @@ class PoseTracker:
         self._scans: list[np.ndarray] = []
         self._edge_du = 0.0            # travel not fully matched (degenerate or unmatched) since the last node
         self._weak_dir = None          # world-frame weak direction of the latest degenerate match
+        self._weak_now = None          # the same, only when this scan's match was that degenerate match
         self._edge_weak = None         # weak direction over the loose steps since the last node (None: any)
         self._dead = (0.0, 0.0, 0.0)   # the predictions chained (odometry after the slip check)
         self._dead_at_node = None
@@ -327,6 +328,7 @@ class PoseTracker:
         known = (self.known_skip > 0.0 and (matched or weak is not None or hold)
                  and res.inliers >= self.known_skip * max(res.n_points, 1))
         self._pose = (pose[0], pose[1], wrap_angle(pose[2]))
+        self._weak_now = weak
         if self.creep_window:
             self._recent.append((self._pose, step))
         if self._moved_enough():
@@ -386,11 +388,9 @@ class PoseTracker:
 
     @property
     def weak_direction(self):
-        """The unit weak direction (this frame) of the last scan's match when it was degenerate, else None."""
-        res = self.last_result
-        if res is None or res.reason != "degenerate" or not self.use_partial:
-            return None
-        return self._weak_dir
+        """The unit weak direction (this frame) of the last scan's match when it was degenerate with one
+        weak translation, else None."""
+        return self._weak_now
 
     @property
     def unconstrained_m(self) -> float:
