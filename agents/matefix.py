@@ -27,7 +27,10 @@ class MateFixParams:
     max_fit_rms_m: float = 0.015   # a fit worse than this is something else (a wall behind, two robots)
     still_speed: float = 0.02      # m/s: the teammate's beaconed speed below which it is a landmark
     odom_sigma_m: float = 0.015    # the odometry's along-track random walk, per sqrt(m) unconstrained
-    mate_sigma_m: float = 0.02     # floor of the teammate's own position error
+    # Floor of the teammate's own position error. 0.05 m, not the 0.02 m a well-localised robot has: a
+    # teammate that re-localised onto its own displaced map claims no drift (docs/slam.md, session 8:
+    # 0.02 m pulled good robots onto bad teammates, 0.05 m kept the corridor fixes and not that).
+    mate_sigma_m: float = 0.05
     mate_drift_sigma_m: float = 0.015  # its error's growth per sqrt(m) of its unconstrained travel
     fit_sigma_m: float = 0.01      # the disc fit's error
     gate: float = 3.0              # innovations beyond this many standard deviations are refused

@@ -45,7 +45,8 @@ def test_fix_along_moves_only_along_the_weak_direction_and_weighs_the_travel():
     pose = (1.00, 0.02, 0.0)
     centre = (1.90, -0.02)
     fixed, gain = fix_along(pose, (1.0, 0.0), 4.0, (3.0, 0.0), centre, 0.0)
-    assert 0.5 < gain < 1.0
+    # variances: the robot (1.5 cm)^2 per m x 4 m, the teammate (5 cm)^2 + the fit (1 cm)^2
+    assert gain == pytest.approx(0.0009 / (0.0009 + 0.0026))
     assert fixed[0] == pytest.approx(1.00 + gain * 0.10)
     assert fixed[1] == pose[1] and fixed[2] == pose[2]  # across the corridor the matcher's value stays
     # A teammate that itself drove far unconstrained counts for less.
