@@ -197,15 +197,12 @@ class Robot:
         """Still teammates whose disc this scan sees: (mate, disc centre in the body frame) for each one
         whose hits fit a disc of our radius (agents/matefix.py)."""
         out = []
-        hit = np.isfinite(scan)
+        hit, ex, ey = self._beam_ends(scan)
         if not hit.any():
             return out
         ang = np.arange(len(scan)) * (2 * math.pi / len(scan))
         r = np.where(hit, scan, 0.0)
         bx, by = r * np.cos(ang), r * np.sin(ang)  # body frame
-        x, y, th = self.pose
-        c, s = math.cos(th), math.sin(th)
-        ex, ey = x + c * bx - s * by, y + s * bx + c * by
         p = self.MATE_FIX
         for m in self.teammates(t):
             if m.speed > p.still_speed:
@@ -230,16 +227,19 @@ class Robot:
                 tr.fix_along_weak(*fix)
         return tr.pose
 
+    def _beam_ends(self, scan: np.ndarray):
+        """Which beams hit something, and where they end in this robot's frame at its current estimate."""
+        x, y, th = self.pose
+        ang = th + np.arange(len(scan)) * (2 * math.pi / len(scan))
+        hit = np.isfinite(scan)
+        return hit, x + np.where(hit, scan, 0) * np.cos(ang), y + np.where(hit, scan, 0) * np.sin(ang)
+
     def _mask_teammates(self, scan: np.ndarray, t: float) -> np.ndarray:
         """Drop beams that end on a teammate, so robots do not map each other as walls."""
         mates = self.teammates(t)
         if not mates:
             return scan
-        x, y, th = self.pose
-        ang = th + np.arange(len(scan)) * (2 * math.pi / len(scan))
-        hit = np.isfinite(scan)
-        ex = x + np.where(hit, scan, 0) * np.cos(ang)
-        ey = y + np.where(hit, scan, 0) * np.sin(ang)
+        hit, ex, ey = self._beam_ends(scan)
         mask = np.zeros(len(scan), bool)
         for m in mates:
             mask |= hit & (np.hypot(ex - m.x, ey - m.y) < self.TEAMMATE_MASK_M)
