@@ -138,8 +138,9 @@ class Robot:
             # with known start poses arrives well before; with feature merging it follows the map)
             if odom is not None and t >= self.MAP_AFTER_S:
                 changes = self.tracker.map_changes
-                seen = self._still_mates_seen(inp.scan, t) if self.tracker.mate_fix else []
-                self.pose = self.tracker.update(odom, self._mask_teammates(inp.scan, t))
+                mates = self.teammates(t)
+                seen = self._still_mates_seen(inp.scan, mates) if self.tracker.mate_fix else []
+                self.pose = self.tracker.update(odom, self._mask_teammates(inp.scan, mates))
                 if seen:
                     self.pose = self._fix_from_mates(seen)
                 self.odom_at_estimate = odom
@@ -193,8 +194,8 @@ class Robot:
             out.append(Mate(origin, *to_frame(T, info.x, info.y), info.moving, path, info.speed, info.drift_m))
         return out
 
-    def _still_mates_seen(self, scan: np.ndarray, t: float):
-        """Still teammates whose disc this scan sees: (mate, disc centre in the body frame) for each one
+    def _still_mates_seen(self, scan: np.ndarray, mates: list[Mate]):
+        """Still ``mates`` whose disc this scan sees: (mate, disc centre in the body frame) for each one
         whose hits fit a disc of our radius (agents/matefix.py)."""
         out = []
         hit, ex, ey = self._beam_ends(scan)
@@ -204,7 +205,7 @@ class Robot:
         r = np.where(hit, scan, 0.0)
         bx, by = r * np.cos(ang), r * np.sin(ang)  # body frame
         p = self.MATE_FIX
-        for m in self.teammates(t):
+        for m in mates:
             if m.speed > p.still_speed:
                 continue
             on = hit & (np.hypot(ex - m.x, ey - m.y) < self.TEAMMATE_MASK_M)
@@ -234,9 +235,8 @@ class Robot:
         hit = np.isfinite(scan)
         return hit, x + np.where(hit, scan, 0) * np.cos(ang), y + np.where(hit, scan, 0) * np.sin(ang)
 
-    def _mask_teammates(self, scan: np.ndarray, t: float) -> np.ndarray:
-        """Drop beams that end on a teammate, so robots do not map each other as walls."""
-        mates = self.teammates(t)
+    def _mask_teammates(self, scan: np.ndarray, mates: list[Mate]) -> np.ndarray:
+        """Drop beams that end on one of ``mates``, so robots do not map each other as walls."""
         if not mates:
             return scan
         hit, ex, ey = self._beam_ends(scan)
