@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MateFixParams", "fit_disc", "fix_along"]
+__all__ = ["MateFixParams", "MateTrack", "fit_disc", "fix_along", "fix_tracked"]
 
 
 @dataclass(frozen=True)
@@ -35,6 +35,11 @@ class MateFixParams:
     fit_sigma_m: float = 0.01      # the disc fit's error
     gate: float = 3.0              # innovations beyond this many standard deviations are refused
     min_travel_m: float = 0.3      # only after this much unconstrained travel (less: nothing to fix)
+    # Keep, per still teammate, what earlier fixes said about its error (``fix_tracked``): its error is
+    # the same at every scan, so fusing each scan's sighting as new evidence (``fix_along``) pulls the
+    # robot all the way onto a displaced teammate within a few seconds.
+    tracked: bool = False
+    track_turn_deg: float = 20.0   # a weak direction turned farther than this starts a new track
 
 
 def fit_disc(points: np.ndarray, radius: float, iters: int = 10):
@@ -88,3 +93,68 @@ def fix_along(pose, weak_dir, travel_m: float, mate_xy, centre_body, mate_travel
         return None
     g = var_robot / (var_robot + var_meas)
     return (x + g * innov * u[0], y + g * innov * u[1], th), g
+
+
+@dataclass
+class MateTrack:
+    """What a robot knows about one still teammate, along one weak direction ``u`` (its frame): the
+    teammate's position error ``b`` (beacon minus truth, along ``u``) and the covariance ``P`` of
+    [this robot's error along ``u``, b]. The robot's own mean error is always 0, because every fix is
+    applied to its estimate at once (an error-state filter)."""
+
+    u: np.ndarray
+    b: float
+    P: np.ndarray
+    robot_var: float  # this robot's variance along u after the last fix: a lower one later means a
+    #                   full match intervened, which ends the correlation with the teammate's error
+    at: tuple = (0.0, 0.0)  # the teammate's beaconed position then: when it has moved since, its error
+    #                         has walked with its odometry
+
+
+def fix_tracked(track: MateTrack | None, pose, weak_dir, travel_m: float, mate_xy, centre_body,
+                mate_travel_m: float, p: MateFixParams | None = None):
+    """``fix_along`` for a teammate seen at many scans (docs/slam.md, session 9): a two-state Kalman
+    filter over this robot's error along the weak direction (a random walk, variance growing with its
+    unconstrained travel) and the teammate's error (constant while it stands still). The first sighting
+    is ``fix_along``'s update; later ones carry only what changed since, so the robot keeps its place
+    relative to the teammate without being pulled onto the teammate's error. Returns ``(pose, gain,
+    track)``; ``pose`` is None (and ``gain`` 0) when there is nothing to fix or the gate refuses."""
+    p = p or MateFixParams()
+    u = np.asarray(weak_dir, dtype=np.float64)
+    var_r = p.odom_sigma_m ** 2 * travel_m
+    if track is not None:
+        d = float(u @ track.u)
+        if abs(d) < math.cos(math.radians(p.track_turn_deg)):
+            track = None
+        elif d < 0.0:
+            u = -u  # an eigenvector's sign is arbitrary: keep the track's
+    if track is None:
+        var_b = p.mate_sigma_m ** 2 + p.mate_drift_sigma_m ** 2 * mate_travel_m
+        track = MateTrack(u.copy(), 0.0, np.diag([var_r, var_b]), var_r, tuple(mate_xy))
+    else:
+        P = track.P.copy()
+        if var_r < track.robot_var - 1e-12:
+            # a full match since: the robot's error is no longer tied to the teammate's
+            P[0, 1] = P[1, 0] = 0.0
+        P[0, 0] = var_r  # the tracker's unconstrained travel is the robot's variance, growth included
+        moved = math.hypot(mate_xy[0] - track.at[0], mate_xy[1] - track.at[1])
+        P[1, 1] += p.mate_drift_sigma_m ** 2 * moved
+        track = MateTrack(track.u, track.b, P, var_r, track.at)
+    if travel_m < p.min_travel_m:
+        return None, 0.0, track
+    x, y, th = pose
+    c, s = math.cos(th), math.sin(th)
+    seen = np.array((x + c * centre_body[0] - s * centre_body[1], y + s * centre_body[0] + c * centre_body[1]))
+    z = float(u @ (np.asarray(mate_xy, dtype=np.float64) - seen))  # = b - robot error + fit noise
+    H = np.array([-1.0, 1.0])
+    S = float(H @ track.P @ H) + p.fit_sigma_m ** 2
+    nu = z - track.b
+    if S <= 0.0 or abs(nu) > p.gate * math.sqrt(S):
+        return None, 0.0, track
+    K = track.P @ H / S
+    P = track.P - np.outer(K, H @ track.P)
+    P = 0.5 * (P + P.T)
+    e_r = float(K[0] * nu)  # the robot's error along u: its estimate moves by -e_r
+    gain = 1.0 - P[0, 0] / track.P[0, 0] if track.P[0, 0] > 0.0 else 0.0
+    new = MateTrack(track.u, track.b + float(K[1] * nu), P, float(P[0, 0]), tuple(mate_xy))
+    return (x - e_r * u[0], y - e_r * u[1], th), max(0.0, gain), new

@@ -14,7 +14,7 @@ import numpy as np
 
 from agents.choice import FrontierPoint, choose
 from agents.mapping import LogOddsGrid
-from agents.matefix import MateFixParams, fit_disc, fix_along
+from agents.matefix import MateFixParams, fit_disc, fix_along, fix_tracked
 from agents.local_explore import pick_local_goal
 from agents.navigator import Navigator
 from agents.slam import PoseTracker, compose, relative
@@ -95,6 +95,7 @@ class Robot:
         self.grid = LogOddsGrid()
         self.tracker = new_tracker(self.grid, cfg.lidar_range_max, cfg.radius)
         self.odom_at_estimate = None  # odometry reading at the tracker's last update
+        self._mate_tracks: dict = {}  # teammate id -> agents.matefix.MateTrack (teammate fixes, tracked)
         self.last_cmd = (0.0, 0.0)
         self.nav = Navigator(cfg)
         self.pose = (0.0, 0.0, 0.0)
@@ -140,6 +141,7 @@ class Robot:
                 changes = self.tracker.map_changes
                 mates = self.teammates(t)
                 seen = self._still_mates_seen(inp.scan, mates) if self.tracker.mate_fix else []
+                self._forget_moving_mates(mates)
                 self.pose = self.tracker.update(odom, self._mask_teammates(inp.scan, mates))
                 if seen:
                     self.pose = self._fix_from_mates(seen)
@@ -219,14 +221,27 @@ class Robot:
     def _fix_from_mates(self, seen):
         """The tracker's estimate after fixes from the teammates seen, along its weak direction."""
         tr = self.tracker
+        p = self.MATE_FIX
         for m, centre in seen:
             u = tr.weak_direction
             if u is None:
                 break
-            fix = fix_along(tr.pose, u, tr.unconstrained_m, (m.x, m.y), centre, m.drift_m, self.MATE_FIX)
+            if p.tracked:
+                pose, gain, self._mate_tracks[m.id] = fix_tracked(
+                    self._mate_tracks.get(m.id), tr.pose, u, tr.unconstrained_m, (m.x, m.y), centre, m.drift_m, p)
+                fix = None if pose is None else (pose, gain)
+            else:
+                fix = fix_along(tr.pose, u, tr.unconstrained_m, (m.x, m.y), centre, m.drift_m, p)
             if fix is not None:
                 tr.fix_along_weak(*fix)
         return tr.pose
+
+    def _forget_moving_mates(self, mates) -> None:
+        """What we knew of a teammate's error is void once it is no longer heard. (A teammate that moved
+        keeps its track: ``fix_tracked`` widens it by the distance moved.)"""
+        heard = {m.id for m in mates}
+        for i in [i for i in self._mate_tracks if i not in heard]:
+            del self._mate_tracks[i]
 
     def _beam_ends(self, scan: np.ndarray):
         """Which beams hit something, and where they end in this robot's frame at its current estimate."""
