@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MateFixParams", "MateTrack", "fit_disc", "fix_along", "fix_tracked"]
+__all__ = ["MateFixParams", "MateTrack", "MateTrack2", "fit_disc", "fix_along", "fix_tracked", "fix_tracked2"]
 
 
 @dataclass(frozen=True)
@@ -40,6 +40,9 @@ class MateFixParams:
     # robot all the way onto a displaced teammate within a few seconds.
     tracked: bool = False
     track_turn_deg: float = 20.0   # a weak direction turned farther than this starts a new track
+    # The same in the plane (``fix_tracked2``), learning the teammate's error while fully localised.
+    tracked2: bool = False
+    localised_sigma_m: float = 0.01  # a fully constrained robot's own error
 
 
 def fit_disc(points: np.ndarray, radius: float, iters: int = 10):
@@ -158,3 +161,69 @@ def fix_tracked(track: MateTrack | None, pose, weak_dir, travel_m: float, mate_x
     gain = 1.0 - P[0, 0] / track.P[0, 0] if track.P[0, 0] > 0.0 else 0.0
     new = MateTrack(track.u, track.b + float(K[1] * nu), P, float(P[0, 0]), tuple(mate_xy))
     return (x - e_r * u[0], y - e_r * u[1], th), max(0.0, gain), new
+
+
+@dataclass
+class MateTrack2:
+    """``MateTrack`` in the plane: the teammate's beacon error ``b`` (2,) and the covariance ``P`` (4x4)
+    of [this robot's error (2), b (2)]. Sightings while this robot is fully localised (no weak
+    direction) measure ``b``; later sightings from a corridor then place the robot along it."""
+
+    b: np.ndarray
+    P: np.ndarray
+    robot_P: np.ndarray  # this robot's error covariance after the last sighting
+    at: tuple
+
+
+def _robot_cov(weak_dir, travel_m: float, p: MateFixParams) -> np.ndarray:
+    floor = p.localised_sigma_m ** 2 * np.eye(2)
+    if weak_dir is None:
+        return floor
+    u = np.asarray(weak_dir, dtype=np.float64)
+    return floor + p.odom_sigma_m ** 2 * travel_m * np.outer(u, u)
+
+
+def fix_tracked2(track: MateTrack2 | None, pose, weak_dir, travel_m: float, mate_xy, centre_body,
+                 mate_travel_m: float, p: MateFixParams | None = None):
+    """``fix_tracked`` with the teammate's error in the plane (docs/slam.md, session 9). Returns
+    ``(pose or None, gain, track)``; the robot moves only along ``weak_dir``."""
+    p = p or MateFixParams()
+    Pr = _robot_cov(weak_dir, travel_m, p)
+    mate_xy = (float(mate_xy[0]), float(mate_xy[1]))
+    if track is None:
+        var_b = p.mate_sigma_m ** 2 + p.mate_drift_sigma_m ** 2 * mate_travel_m
+        P = np.zeros((4, 4))
+        P[:2, :2] = Pr
+        P[2:, 2:] = var_b * np.eye(2)
+        track = MateTrack2(np.zeros(2), P, Pr, mate_xy)
+    else:
+        P = track.P.copy()
+        if np.linalg.eigvalsh(Pr - track.robot_P).min() < -1e-12:
+            # the robot's error shrank (a full match) or turned: no longer tied to the teammate's
+            P[:2, 2:] = 0.0
+            P[2:, :2] = 0.0
+        P[:2, :2] = Pr
+        moved = math.hypot(mate_xy[0] - track.at[0], mate_xy[1] - track.at[1])
+        P[2:, 2:] += p.mate_drift_sigma_m ** 2 * moved * np.eye(2)
+        track = MateTrack2(track.b, P, Pr, track.at)
+    x, y, th = pose
+    c, s = math.cos(th), math.sin(th)
+    seen = np.array((x + c * centre_body[0] - s * centre_body[1], y + s * centre_body[0] + c * centre_body[1]))
+    z = np.asarray(mate_xy) - seen  # = b - robot error + fit noise
+    H = np.hstack([-np.eye(2), np.eye(2)])
+    S = H @ track.P @ H.T + p.fit_sigma_m ** 2 * np.eye(2)
+    nu = z - track.b
+    if float(nu @ np.linalg.solve(S, nu)) > p.gate ** 2:
+        return None, 0.0, track
+    K = track.P @ H.T @ np.linalg.inv(S)
+    dx = K @ nu
+    P = track.P - K @ H @ track.P
+    P = 0.5 * (P + P.T)
+    new = MateTrack2(track.b + dx[2:], P, P[:2, :2].copy(), mate_xy)
+    if weak_dir is None or travel_m < p.min_travel_m:
+        return None, 0.0, new  # nothing to fix: a measurement of the teammate's error
+    u = np.asarray(weak_dir, dtype=np.float64)
+    e_r = float(u @ dx[:2])
+    before, after = float(u @ Pr @ u), float(u @ P[:2, :2] @ u)
+    gain = max(0.0, 1.0 - after / before) if before > 0.0 else 0.0
+    return (x - e_r * u[0], y - e_r * u[1], th), gain, new

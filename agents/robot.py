@@ -14,7 +14,7 @@ import numpy as np
 
 from agents.choice import FrontierPoint, choose
 from agents.mapping import LogOddsGrid
-from agents.matefix import MateFixParams, fit_disc, fix_along, fix_tracked
+from agents.matefix import MateFixParams, fit_disc, fix_along, fix_tracked, fix_tracked2
 from agents.local_explore import pick_local_goal
 from agents.navigator import Navigator
 from agents.slam import PoseTracker, compose, relative
@@ -224,6 +224,12 @@ class Robot:
         p = self.MATE_FIX
         for m, centre in seen:
             u = tr.weak_direction
+            if p.tracked2:
+                pose, gain, self._mate_tracks[m.id] = fix_tracked2(
+                    self._mate_tracks.get(m.id), tr.pose, u, tr.unconstrained_m, (m.x, m.y), centre, m.drift_m, p)
+                if pose is not None:
+                    tr.fix_along_weak(pose, gain)
+                continue
             if u is None:
                 break
             if p.tracked:
