@@ -43,6 +43,10 @@ class MateFixParams:
     # The same in the plane (``fix_tracked2``), learning the teammate's error while fully localised.
     tracked2: bool = False
     localised_sigma_m: float = 0.01  # a fully constrained robot's own error
+    # Moving teammates too, their beaconed position carried forward to the scan along their direction
+    # of travel; the carried distance adds this fraction of itself to the teammate's error.
+    moving_mates: bool = False
+    carried_sigma_frac: float = 0.25
 
 
 def fit_disc(points: np.ndarray, radius: float, iters: int = 10):
@@ -183,8 +187,24 @@ def _robot_cov(weak_dir, travel_m: float, p: MateFixParams) -> np.ndarray:
     return floor + p.odom_sigma_m ** 2 * travel_m * np.outer(u, u)
 
 
+def carried_forward(mate, t: float):
+    """``mate`` (an ``agents.yielding.Mate``) with its beaconed position carried forward to sim time
+    ``t`` at its beaconed speed along its direction of travel."""
+    import dataclasses
+    age = max(0.0, t - mate.t_est)
+    return dataclasses.replace(mate, x=mate.x + mate.speed * age * math.cos(mate.heading),
+                               y=mate.y + mate.speed * age * math.sin(mate.heading))
+
+
+def carried_var(mate, t: float, p: MateFixParams) -> float:
+    """The variance that carrying ``mate``'s position forward to ``t`` adds (0 for a still teammate)."""
+    if mate.speed <= p.still_speed:
+        return 0.0
+    return (p.carried_sigma_frac * mate.speed * max(0.0, t - mate.t_est)) ** 2
+
+
 def fix_tracked2(track: MateTrack2 | None, pose, weak_dir, travel_m: float, mate_xy, centre_body,
-                 mate_travel_m: float, p: MateFixParams | None = None):
+                 mate_travel_m: float, p: MateFixParams | None = None, extra_var: float = 0.0):
     """``fix_tracked`` with the teammate's error in the plane (docs/slam.md, session 9). Returns
     ``(pose or None, gain, track)``; the robot moves only along ``weak_dir``."""
     p = p or MateFixParams()
@@ -211,7 +231,7 @@ def fix_tracked2(track: MateTrack2 | None, pose, weak_dir, travel_m: float, mate
     seen = np.array((x + c * centre_body[0] - s * centre_body[1], y + s * centre_body[0] + c * centre_body[1]))
     z = np.asarray(mate_xy) - seen  # = b - robot error + fit noise
     H = np.hstack([-np.eye(2), np.eye(2)])
-    S = H @ track.P @ H.T + p.fit_sigma_m ** 2 * np.eye(2)
+    S = H @ track.P @ H.T + (p.fit_sigma_m ** 2 + extra_var) * np.eye(2)
     nu = z - track.b
     if float(nu @ np.linalg.solve(S, nu)) > p.gate ** 2:
         return None, 0.0, track

@@ -14,7 +14,8 @@ import numpy as np
 
 from agents.choice import FrontierPoint, choose
 from agents.mapping import LogOddsGrid
-from agents.matefix import MateFixParams, fit_disc, fix_along, fix_tracked, fix_tracked2
+from agents.matefix import (MateFixParams, carried_forward, carried_var, fit_disc, fix_along, fix_tracked,
+                            fix_tracked2)
 from agents.local_explore import pick_local_goal
 from agents.navigator import Navigator
 from agents.slam import PoseTracker, compose, relative
@@ -132,7 +133,7 @@ class Robot:
             self.pose = compose(self.tracker.pose, relative(self.odom_at_estimate, odom))
         elif odom is not None:
             self.pose = odom
-        self._set_beacon()
+        self._set_beacon(t)
         if inp.scan is not None:
             self.nav.on_scan(inp.scan)
             # map from 1 s on, when teammates' beacons are in (masking them needs our transform, which
@@ -140,11 +141,11 @@ class Robot:
             if odom is not None and t >= self.MAP_AFTER_S:
                 changes = self.tracker.map_changes
                 mates = self.teammates(t)
-                seen = self._still_mates_seen(inp.scan, mates) if self.tracker.mate_fix else []
+                seen = self._still_mates_seen(inp.scan, mates, t) if self.tracker.mate_fix else []
                 self._forget_moving_mates(mates)
                 self.pose = self.tracker.update(odom, self._mask_teammates(inp.scan, mates))
                 if seen:
-                    self.pose = self._fix_from_mates(seen)
+                    self.pose = self._fix_from_mates(seen, t)
                 self.odom_at_estimate = odom
                 self.grid.clear_disc(self.pose[0], self.pose[1], self.cfg.radius)
                 self.map_dirty = self.map_dirty or self.tracker.map_changes != changes
@@ -165,7 +166,7 @@ class Robot:
                 st[f"slam_{k}"] = v
         return st
 
-    def _set_beacon(self) -> None:
+    def _set_beacon(self, t: float) -> None:
         """Tell the others, in every beacon, where this robot is and where it is about to drive."""
         if self.transform is None:
             return
@@ -175,8 +176,11 @@ class Robot:
             for x, y in upcoming(self.nav.path, self.pose):
                 path += list(from_frame(self.transform, x, y))
         x, y = from_frame(self.transform, self.pose[0], self.pose[1])
+        # the direction of travel, so that a listener can carry the position forward (reversing: turned)
+        heading = self.pose[2] + self.transform[2] + (math.pi if self.last_cmd[0] < 0 else 0.0)
         self.router.beacon_payload = encode(BeaconInfo(x, y, moving, path[:64], abs(self.last_cmd[0]),
-                                                       self.tracker.unconstrained_m))
+                                                       self.tracker.unconstrained_m, t,
+                                                       math.atan2(math.sin(heading), math.cos(heading))))
 
     def teammates(self, t: float) -> list[Mate]:
         """Teammates in this robot's frame, from their beacons (no ground truth)."""
@@ -193,10 +197,11 @@ class Robot:
                 continue
             T = self.transform
             path = [to_frame(T, info.path[i], info.path[i + 1]) for i in range(0, len(info.path) - 1, 2)]
-            out.append(Mate(origin, *to_frame(T, info.x, info.y), info.moving, path, info.speed, info.drift_m))
+            out.append(Mate(origin, *to_frame(T, info.x, info.y), info.moving, path, info.speed, info.drift_m,
+                            info.t, info.heading - T[2]))
         return out
 
-    def _still_mates_seen(self, scan: np.ndarray, mates: list[Mate]):
+    def _still_mates_seen(self, scan: np.ndarray, mates: list[Mate], t: float):
         """Still ``mates`` whose disc this scan sees: (mate, disc centre in the body frame) for each one
         whose hits fit a disc of our radius (agents/matefix.py)."""
         out = []
@@ -209,7 +214,9 @@ class Robot:
         p = self.MATE_FIX
         for m in mates:
             if m.speed > p.still_speed:
-                continue
+                if not p.moving_mates:
+                    continue
+                m = carried_forward(m, t)
             on = hit & (np.hypot(ex - m.x, ey - m.y) < self.TEAMMATE_MASK_M)
             if int(on.sum()) < p.min_hits:
                 continue
@@ -218,7 +225,7 @@ class Robot:
                 out.append((m, fit[0]))
         return out
 
-    def _fix_from_mates(self, seen):
+    def _fix_from_mates(self, seen, t: float):
         """The tracker's estimate after fixes from the teammates seen, along its weak direction."""
         tr = self.tracker
         p = self.MATE_FIX
@@ -226,7 +233,8 @@ class Robot:
             u = tr.weak_direction
             if p.tracked2:
                 pose, gain, self._mate_tracks[m.id] = fix_tracked2(
-                    self._mate_tracks.get(m.id), tr.pose, u, tr.unconstrained_m, (m.x, m.y), centre, m.drift_m, p)
+                    self._mate_tracks.get(m.id), tr.pose, u, tr.unconstrained_m, (m.x, m.y), centre, m.drift_m, p,
+                    carried_var(m, t, p))
                 if pose is not None:
                     tr.fix_along_weak(pose, gain)
                 continue

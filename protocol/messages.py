@@ -140,11 +140,14 @@ class Completion:
     goal: tuple
 
 
-@message("beacon_info", x=FINITE, y=FINITE, moving=BOOL, path=list_of(FINITE, 64), speed=FINITE, drift_m=FINITE)
+@message("beacon_info", x=FINITE, y=FINITE, moving=BOOL, path=list_of(FINITE, 64), speed=FINITE, drift_m=FINITE,
+         t=FINITE, heading=FINITE)
 class BeaconInfo:
     """What a robot says about itself in its beacons (common frame): its estimated position, whether it
-    is driving to a goal, the next metres of its path as [x0, y0, x1, y1, ...], its speed (m/s) and its
-    travel since its scan matcher last fixed its position fully (m; how far its estimate may have drifted).
+    is driving to a goal, the next metres of its path as [x0, y0, x1, y1, ...], its speed (m/s), its
+    travel since its scan matcher last fixed its position fully (m; how far its estimate may have
+    drifted), and the sim time and heading (rad) of that estimate, so that a listener can carry a moving
+    robot's position forward to its own scan.
     """
 
     x: float
@@ -153,6 +156,8 @@ class BeaconInfo:
     path: list
     speed: float = 0.0
     drift_m: float = 0.0
+    t: float = 0.0
+    heading: float = 0.0
 
 
 @message("placement", transforms=dict_of(INT, floats(3)))
