@@ -13,12 +13,13 @@ its last match, and the teammate's beacon. Nothing reads the truth.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MateFixParams", "MateTrack", "MateTrack2", "fit_disc", "fix_along", "fix_tracked", "fix_tracked2"]
+__all__ = ["MateFixParams", "MateTrack", "carried_forward", "carried_var", "fit_disc", "fix_along", "fix_tracked"]
 
 
 @dataclass(frozen=True)
@@ -35,13 +36,10 @@ class MateFixParams:
     fit_sigma_m: float = 0.01      # the disc fit's error
     gate: float = 3.0              # innovations beyond this many standard deviations are refused
     min_travel_m: float = 0.3      # only after this much unconstrained travel (less: nothing to fix)
-    # Keep, per still teammate, what earlier fixes said about its error (``fix_tracked``): its error is
+    # Keep, per teammate, what earlier sightings said about its error (``fix_tracked``): its error is
     # the same at every scan, so fusing each scan's sighting as new evidence (``fix_along``) pulls the
     # robot all the way onto a displaced teammate within a few seconds.
     tracked: bool = False
-    track_turn_deg: float = 20.0   # a weak direction turned farther than this starts a new track
-    # The same in the plane (``fix_tracked2``), learning the teammate's error while fully localised.
-    tracked2: bool = False
     localised_sigma_m: float = 0.01  # a fully constrained robot's own error
     # Moving teammates too, their beaconed position carried forward to the scan along their direction
     # of travel; the carried distance adds this fraction of itself to the teammate's error.
@@ -104,74 +102,11 @@ def fix_along(pose, weak_dir, travel_m: float, mate_xy, centre_body, mate_travel
 
 @dataclass
 class MateTrack:
-    """What a robot knows about one still teammate, along one weak direction ``u`` (its frame): the
-    teammate's position error ``b`` (beacon minus truth, along ``u``) and the covariance ``P`` of
-    [this robot's error along ``u``, b]. The robot's own mean error is always 0, because every fix is
-    applied to its estimate at once (an error-state filter)."""
-
-    u: np.ndarray
-    b: float
-    P: np.ndarray
-    robot_var: float  # this robot's variance along u after the last fix: a lower one later means a
-    #                   full match intervened, which ends the correlation with the teammate's error
-    at: tuple = (0.0, 0.0)  # the teammate's beaconed position then: when it has moved since, its error
-    #                         has walked with its odometry
-
-
-def fix_tracked(track: MateTrack | None, pose, weak_dir, travel_m: float, mate_xy, centre_body,
-                mate_travel_m: float, p: MateFixParams | None = None):
-    """``fix_along`` for a teammate seen at many scans (docs/slam.md, session 9): a two-state Kalman
-    filter over this robot's error along the weak direction (a random walk, variance growing with its
-    unconstrained travel) and the teammate's error (constant while it stands still). The first sighting
-    is ``fix_along``'s update; later ones carry only what changed since, so the robot keeps its place
-    relative to the teammate without being pulled onto the teammate's error. Returns ``(pose, gain,
-    track)``; ``pose`` is None (and ``gain`` 0) when there is nothing to fix or the gate refuses."""
-    p = p or MateFixParams()
-    u = np.asarray(weak_dir, dtype=np.float64)
-    var_r = p.odom_sigma_m ** 2 * travel_m
-    if track is not None:
-        d = float(u @ track.u)
-        if abs(d) < math.cos(math.radians(p.track_turn_deg)):
-            track = None
-        elif d < 0.0:
-            u = -u  # an eigenvector's sign is arbitrary: keep the track's
-    if track is None:
-        var_b = p.mate_sigma_m ** 2 + p.mate_drift_sigma_m ** 2 * mate_travel_m
-        track = MateTrack(u.copy(), 0.0, np.diag([var_r, var_b]), var_r, tuple(mate_xy))
-    else:
-        P = track.P.copy()
-        if var_r < track.robot_var - 1e-12:
-            # a full match since: the robot's error is no longer tied to the teammate's
-            P[0, 1] = P[1, 0] = 0.0
-        P[0, 0] = var_r  # the tracker's unconstrained travel is the robot's variance, growth included
-        moved = math.hypot(mate_xy[0] - track.at[0], mate_xy[1] - track.at[1])
-        P[1, 1] += p.mate_drift_sigma_m ** 2 * moved
-        track = MateTrack(track.u, track.b, P, var_r, track.at)
-    if travel_m < p.min_travel_m:
-        return None, 0.0, track
-    x, y, th = pose
-    c, s = math.cos(th), math.sin(th)
-    seen = np.array((x + c * centre_body[0] - s * centre_body[1], y + s * centre_body[0] + c * centre_body[1]))
-    z = float(u @ (np.asarray(mate_xy, dtype=np.float64) - seen))  # = b - robot error + fit noise
-    H = np.array([-1.0, 1.0])
-    S = float(H @ track.P @ H) + p.fit_sigma_m ** 2
-    nu = z - track.b
-    if S <= 0.0 or abs(nu) > p.gate * math.sqrt(S):
-        return None, 0.0, track
-    K = track.P @ H / S
-    P = track.P - np.outer(K, H @ track.P)
-    P = 0.5 * (P + P.T)
-    e_r = float(K[0] * nu)  # the robot's error along u: its estimate moves by -e_r
-    gain = 1.0 - P[0, 0] / track.P[0, 0] if track.P[0, 0] > 0.0 else 0.0
-    new = MateTrack(track.u, track.b + float(K[1] * nu), P, float(P[0, 0]), tuple(mate_xy))
-    return (x - e_r * u[0], y - e_r * u[1], th), max(0.0, gain), new
-
-
-@dataclass
-class MateTrack2:
-    """``MateTrack`` in the plane: the teammate's beacon error ``b`` (2,) and the covariance ``P`` (4x4)
-    of [this robot's error (2), b (2)]. Sightings while this robot is fully localised (no weak
-    direction) measure ``b``; later sightings from a corridor then place the robot along it."""
+    """What a robot knows about one teammate: the teammate's beacon error ``b`` (beacon minus truth, 2,
+    this robot's frame) and the covariance ``P`` (4x4) of [this robot's error (2), b]. The robot's own
+    mean error is always 0, because every fix is applied to its estimate at once (an error-state
+    filter). Sightings while the robot is fully localised (no weak direction) measure ``b``; sightings
+    from a corridor then place the robot along it."""
 
     b: np.ndarray
     P: np.ndarray
@@ -190,7 +125,6 @@ def _robot_cov(weak_dir, travel_m: float, p: MateFixParams) -> np.ndarray:
 def carried_forward(mate, t: float):
     """``mate`` (an ``agents.yielding.Mate``) with its beaconed position carried forward to sim time
     ``t`` at its beaconed speed along its direction of travel."""
-    import dataclasses
     age = max(0.0, t - mate.t_est)
     return dataclasses.replace(mate, x=mate.x + mate.speed * age * math.cos(mate.heading),
                                y=mate.y + mate.speed * age * math.sin(mate.heading))
@@ -203,10 +137,18 @@ def carried_var(mate, t: float, p: MateFixParams) -> float:
     return (p.carried_sigma_frac * mate.speed * max(0.0, t - mate.t_est)) ** 2
 
 
-def fix_tracked2(track: MateTrack2 | None, pose, weak_dir, travel_m: float, mate_xy, centre_body,
+def fix_tracked(track: MateTrack | None, pose, weak_dir, travel_m: float, mate_xy, centre_body,
                  mate_travel_m: float, p: MateFixParams | None = None, extra_var: float = 0.0):
-    """``fix_tracked`` with the teammate's error in the plane (docs/slam.md, session 9). Returns
-    ``(pose or None, gain, track)``; the robot moves only along ``weak_dir``."""
+    """``fix_along`` for a teammate seen at many scans (docs/slam.md, session 9): a Kalman filter over
+    this robot's error (a random walk along the weak direction, growing with its unconstrained travel)
+    and the teammate's beacon error (constant while it stands still, walking with its odometry while it
+    drives). Fusing each sighting as new evidence, as ``fix_along`` would, pulls the robot onto the
+    teammate's error within seconds, since that error is the same at every scan; here later sightings
+    carry only what changed since. The robot keeps its place relative to the teammate, and what it
+    measured of the teammate's error while it was localised itself places it in a corridor.
+    ``extra_var``: the variance of carrying a moving teammate's beacon forward (``carried_var``).
+    Returns ``(pose or None, gain, track)``: the robot moves only along ``weak_dir``, and ``gain`` is the
+    share of its variance along it that the sighting removed."""
     p = p or MateFixParams()
     Pr = _robot_cov(weak_dir, travel_m, p)
     mate_xy = (float(mate_xy[0]), float(mate_xy[1]))
@@ -215,7 +157,7 @@ def fix_tracked2(track: MateTrack2 | None, pose, weak_dir, travel_m: float, mate
         P = np.zeros((4, 4))
         P[:2, :2] = Pr
         P[2:, 2:] = var_b * np.eye(2)
-        track = MateTrack2(np.zeros(2), P, Pr, mate_xy)
+        track = MateTrack(np.zeros(2), P, Pr, mate_xy)
     else:
         P = track.P.copy()
         if np.linalg.eigvalsh(Pr - track.robot_P).min() < -1e-12:
@@ -225,7 +167,7 @@ def fix_tracked2(track: MateTrack2 | None, pose, weak_dir, travel_m: float, mate
         P[:2, :2] = Pr
         moved = math.hypot(mate_xy[0] - track.at[0], mate_xy[1] - track.at[1])
         P[2:, 2:] += p.mate_drift_sigma_m ** 2 * moved * np.eye(2)
-        track = MateTrack2(track.b, P, Pr, track.at)
+        track = MateTrack(track.b, P, Pr, track.at)
     x, y, th = pose
     c, s = math.cos(th), math.sin(th)
     seen = np.array((x + c * centre_body[0] - s * centre_body[1], y + s * centre_body[0] + c * centre_body[1]))
@@ -239,7 +181,7 @@ def fix_tracked2(track: MateTrack2 | None, pose, weak_dir, travel_m: float, mate
     dx = K @ nu
     P = track.P - K @ H @ track.P
     P = 0.5 * (P + P.T)
-    new = MateTrack2(track.b + dx[2:], P, P[:2, :2].copy(), mate_xy)
+    new = MateTrack(track.b + dx[2:], P, P[:2, :2].copy(), mate_xy)
     if weak_dir is None or travel_m < p.min_travel_m:
         return None, 0.0, new  # nothing to fix: a measurement of the teammate's error
     u = np.asarray(weak_dir, dtype=np.float64)

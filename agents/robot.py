@@ -14,8 +14,7 @@ import numpy as np
 
 from agents.choice import FrontierPoint, choose
 from agents.mapping import LogOddsGrid
-from agents.matefix import (MateFixParams, carried_forward, carried_var, fit_disc, fix_along, fix_tracked,
-                            fix_tracked2)
+from agents.matefix import MateFixParams, carried_forward, carried_var, fit_disc, fix_along, fix_tracked
 from agents.local_explore import pick_local_goal
 from agents.navigator import Navigator
 from agents.slam import PoseTracker, compose, relative
@@ -231,8 +230,8 @@ class Robot:
         p = self.MATE_FIX
         for m, centre in seen:
             u = tr.weak_direction
-            if p.tracked2:
-                pose, gain, self._mate_tracks[m.id] = fix_tracked2(
+            if p.tracked:
+                pose, gain, self._mate_tracks[m.id] = fix_tracked(
                     self._mate_tracks.get(m.id), tr.pose, u, tr.unconstrained_m, (m.x, m.y), centre, m.drift_m, p,
                     carried_var(m, t, p))
                 if pose is not None:
@@ -240,12 +239,7 @@ class Robot:
                 continue
             if u is None:
                 break
-            if p.tracked:
-                pose, gain, self._mate_tracks[m.id] = fix_tracked(
-                    self._mate_tracks.get(m.id), tr.pose, u, tr.unconstrained_m, (m.x, m.y), centre, m.drift_m, p)
-                fix = None if pose is None else (pose, gain)
-            else:
-                fix = fix_along(tr.pose, u, tr.unconstrained_m, (m.x, m.y), centre, m.drift_m, p)
+            fix = fix_along(tr.pose, u, tr.unconstrained_m, (m.x, m.y), centre, m.drift_m, p)
             if fix is not None:
                 tr.fix_along_weak(*fix)
         return tr.pose

@@ -84,14 +84,49 @@ def _sightings(errors, mate_bias, p, mate_moves=None, u=(1.0, 0.0)):
     return est_err, track
 
 
-def test_fix_tracked_first_sighting_is_fix_along():
+def test_fix_tracked_first_sighting_weighs_like_fix_along():
+    # The robot believes x = 1.00 after 4 m of corridor and is at 1.10 (the setting of the test above).
     p = MateFixParams(tracked=True)
     pose, centre = (1.00, 0.02, 0.0), (1.90, -0.02)
     fixed, gain, track = fix_tracked(None, pose, (1.0, 0.0), 4.0, (3.0, 0.0), centre, 0.0, p)
-    ref, ref_gain = fix_along(pose, (1.0, 0.0), 4.0, (3.0, 0.0), centre, 0.0, p)
-    assert fixed == pytest.approx(ref) and gain == pytest.approx(ref_gain)
-    # the teammate's share of the innovation: its variance (5 cm)^2 of the total (0.0035 m^2)
-    assert track.b == pytest.approx(0.10 * 0.0025 / 0.0035)
+    # along x: the robot (1.5 cm)^2 per m x 4 m + its localised floor (1 cm)^2, the teammate (5 cm)^2, the fit (1 cm)^2
+    assert fixed[0] == pytest.approx(1.00 + 0.10 * 0.0010 / 0.0036)
+    assert fixed[1] == pose[1] and fixed[2] == pose[2]  # only along the weak direction
+    assert gain == pytest.approx(1.0 - (0.0010 - 0.0010 ** 2 / 0.0036) / 0.0010)
+    assert track.b[0] == pytest.approx(0.10 * 0.0025 / 0.0036)  # the teammate's share of the innovation
+
+
+def test_fix_tracked_learns_a_teammates_error_while_localised_and_uses_it_in_the_corridor():
+    # A teammate at (3, 0) beacons (2.92, 0): 8 cm off. Fully localised at x = 0 the robot measures that
+    # (no weak direction: nothing is fixed). Then it drives 2 m along the corridor, its odometry losing
+    # 6 cm, and sees the teammate again: it must come back to within 2 cm of the truth, where a fix that
+    # trusts the beacon (and the untracked one, which starts afresh) would put it 8 cm off.
+    p = MateFixParams(tracked=True)
+    track = None
+    for _ in range(10):
+        pose, gain, track = fix_tracked(track, (0.0, 0.0, 0.0), None, 0.0, (2.92, 0.0), (3.0, 0.0), 0.0, p)
+        assert pose is None
+    assert track.b[0] == pytest.approx(-0.08, abs=0.01)
+    true_x, est_err, travel = 2.0, -0.06, 2.0
+    for _ in range(15):
+        new, gain, track = fix_tracked(track, (true_x + est_err, 0.0, 0.0), (1.0, 0.0), travel, (2.92, 0.0),
+                                       (3.0 - true_x, 0.0), 0.0, p)
+        if new is not None:
+            est_err = new[0] - true_x
+            travel *= 1.0 - gain
+    assert abs(est_err) < 0.02
+
+
+def test_carried_forward_moves_a_driving_teammate_along_its_travel():
+    from agents.yielding import Mate
+    from agents.matefix import carried_forward, carried_var
+    p = MateFixParams(tracked=True, moving_mates=True)
+    m = Mate(2, 1.0, 1.0, True, [], speed=0.2, t_est=10.0, heading=math.pi / 2)
+    c = carried_forward(m, 10.5)
+    assert (c.x, c.y) == pytest.approx((1.0, 1.1))
+    assert carried_var(m, 10.5, p) == pytest.approx((0.25 * 0.1) ** 2)
+    still = Mate(2, 1.0, 1.0, False, [], speed=0.0, t_est=10.0)
+    assert carried_var(still, 12.0, p) == 0.0 and (carried_forward(still, 12.0).x, carried_forward(still, 12.0).y) == (1.0, 1.0)
 
 
 def test_fix_tracked_is_not_pulled_onto_a_displaced_teammate():
@@ -100,7 +135,7 @@ def test_fix_tracked_is_not_pulled_onto_a_displaced_teammate():
     p = MateFixParams(tracked=True)
     err, track = _sightings([0.0] * 40, -0.10, p)
     assert abs(err) < 0.015
-    assert track.b == pytest.approx(-0.10, abs=0.02)
+    assert track.b[0] == pytest.approx(-0.10, abs=0.02)
     est_err, travel = 0.0, 1.0
     pose_x = 0.0
     for k in range(40):
@@ -124,4 +159,4 @@ def test_fix_tracked_widens_a_teammate_that_moved():
     p = MateFixParams(tracked=True)
     _, still = _sightings([0.0] * 20, -0.05, p)
     _, moved = _sightings([0.0] * 20, -0.05, p, mate_moves={19: 0.5})
-    assert moved.P[1, 1] > 1.2 * still.P[1, 1]  # what the robot knew of its error is worth less
+    assert moved.P[2, 2] > 1.15 * still.P[2, 2]  # what the robot knew of its error is worth less
