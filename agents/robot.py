@@ -96,6 +96,8 @@ class Robot:
         self.tracker = new_tracker(self.grid, cfg.lidar_range_max, cfg.radius)
         self.odom_at_estimate = None  # odometry reading at the tracker's last update
         self._mate_tracks: dict = {}  # teammate id -> agents.matefix.MateTrack (teammate fixes, tracked)
+        # fixes from teammates in view (agents/matefix.py): the scenario's slam.teammate_fixes and the tracker's
+        self.teammate_fixes = bool(cfg.teammate_fixes) and self.tracker.mate_fix
         self.last_cmd = (0.0, 0.0)
         self.nav = Navigator(cfg)
         self.pose = (0.0, 0.0, 0.0)
@@ -140,7 +142,7 @@ class Robot:
             if odom is not None and t >= self.MAP_AFTER_S:
                 changes = self.tracker.map_changes
                 mates = self.teammates(t)
-                seen = self._still_mates_seen(inp.scan, mates, t) if self.tracker.mate_fix else []
+                seen = self._still_mates_seen(inp.scan, mates, t) if self.teammate_fixes else []
                 self._forget_moving_mates(mates)
                 self.pose = self.tracker.update(odom, self._mask_teammates(inp.scan, mates))
                 if seen:

@@ -258,9 +258,10 @@ class Shutdown:
 
 
 @message("robot_config", robot=INT, radius=FINITE, max_v=FINITE, max_w=FINITE, lidar_beams=INT,
-         lidar_range_max=FINITE, dt=FINITE)
+         lidar_range_max=FINITE, dt=FINITE, teammate_fixes=BOOL)
 class RobotConfig:
-    """What a robot's own hardware description would say: footprint, speed limits, lidar."""
+    """What a robot's own hardware description would say: footprint, speed limits, lidar; and whether its
+    SLAM may take position fixes from teammates it sees (docs/slam.md, "Teammate fixes")."""
 
     robot: int
     radius: float
@@ -269,6 +270,7 @@ class RobotConfig:
     lidar_beams: int
     lidar_range_max: float
     dt: float
+    teammate_fixes: bool = True
 
 
 @message("mission_config", source=floats(2), robots=list_of(INT, 1024), start_poses=dict_of(INT, floats(3)),

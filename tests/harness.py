@@ -18,11 +18,10 @@ class InProcess:
     def __init__(self, scenario, seed=1):
         self.world = World(scenario, seed)
         sc = scenario
-        from world.__main__ import mission_config
+        from world.__main__ import mission_config, robot_config
         self.mission = mission_config(sc, self.world)
         self.station = Station(self.mission)
-        self.robots = {i: Robot(RobotConfig(i, sc.robot.radius, sc.robot.max_v, sc.robot.max_w, sc.lidar.beams,
-                                            sc.lidar.range_max, self.world.dt)) for i in self.world.robots}
+        self.robots = {i: Robot(robot_config(sc, self.world, i)) for i in self.world.robots}
         self.rx = {}
         self.published = []
 

@@ -85,6 +85,8 @@ def test_full_file(tmp_path):
     s = load_scenario(str(_scen(tmp_path, BASE)))
     assert s.name == "t" and s.radio == type(s.radio)(range_m=3.0, occlusion=False, drop_prob=0.1)
     assert s.lidar.beams == 360 and s.limits.max_iterations == 40 and s.frontiers.min_size_cells == 8
+    assert s.slam.teammate_fixes is True
+    assert load_scenario(str(_scen(tmp_path, BASE + "slam: {teammate_fixes: false}\n"))).slam.teammate_fixes is False
     _check_poses(s)
 
 
@@ -110,6 +112,7 @@ def test_full_file(tmp_path):
     (BASE.replace("spacing_m: 0.6", "spacing_m: 0.6, poses: [[1, 1, 0]]"),
      "scenario s.yaml: robots.poses: only allowed with placement: explicit"),
     (BASE.replace("count: 2", "count: 40"), "scenario s.yaml: robots: only"),
+    (BASE + "slam: {teammate_fixes: yes please}\n", "scenario s.yaml: slam.teammate_fixes: must be true or false"),
 ])
 def test_errors_name_the_field(tmp_path, text, msg):
     with pytest.raises(ScenarioError) as e:

@@ -31,6 +31,12 @@ def mission_config(scenario, world) -> MissionConfig:
                          scenario.frontiers.min_size_cells, scenario.robot.radius, scenario.merge, world.dt, 1.0, 1.0)
 
 
+def robot_config(scenario, world, robot: int) -> RobotConfig:
+    """What robot ``robot`` is told: its hardware, and whether it may take position fixes from teammates."""
+    return RobotConfig(robot, scenario.robot.radius, scenario.robot.max_v, scenario.robot.max_w,
+                       scenario.lidar.beams, scenario.lidar.range_max, world.dt, scenario.slam.teammate_fixes)
+
+
 def parse_args(argv=None):
     p = argparse.ArgumentParser(prog="python -m world", description=__doc__)
     p.add_argument("--scenario", default="house",
@@ -80,9 +86,7 @@ def main(argv=None) -> int:
     session = open_client(args.connect) if args.connect else open_router(args.listen)
     try:
         mission = encode(mission_config(scenario, world))
-        robot_cfg = {i: encode(RobotConfig(i, scenario.robot.radius, scenario.robot.max_v, scenario.robot.max_w,
-                                           scenario.lidar.beams, scenario.lidar.range_max, world.dt))
-                     for i in world.robots}
+        robot_cfg = {i: encode(robot_config(scenario, world, i)) for i in world.robots}
 
         def serve(query):
             node = keys.node_from_key(str(query.key_expr))

@@ -75,6 +75,13 @@ class FrontierSpec:
 
 
 @dataclass(frozen=True)
+class SlamSpec:
+    """What the robots' SLAM may use besides odometry and lidar (docs/slam.md)."""
+
+    teammate_fixes: bool = True  # position fixes from teammates seen in the scan, along corridors
+
+
+@dataclass(frozen=True)
 class RobotsSpec:
     count: int = 3
     placement: str = "near_source"
@@ -103,6 +110,7 @@ class Scenario:
     start_poses: list
     seed: int
     merge: str = "known"  # how central merges maps: known start poses, or features (no start poses)
+    slam: SlamSpec = SlamSpec()
 
     @property
     def n_robots(self) -> int:
@@ -129,6 +137,7 @@ class Scenario:
             "odometry": dataclasses.asdict(self.odometry),
             "limits": dataclasses.asdict(self.limits),
             "frontiers": dataclasses.asdict(self.frontiers),
+            "slam": dataclasses.asdict(self.slam),
         }
 
     def public_dict(self) -> dict:
@@ -144,6 +153,7 @@ class Scenario:
             "lidar": dataclasses.asdict(self.lidar),
             "limits": dataclasses.asdict(self.limits),
             "frontiers": dataclasses.asdict(self.frontiers),
+            "slam": dataclasses.asdict(self.slam),
         }
 
 
@@ -182,6 +192,7 @@ _SECTIONS = {
     "odometry": (OdometrySpec, {k.name: _nonneg_num for k in dataclasses.fields(OdometrySpec)}),
     "limits": (Limits, {"max_iterations": _pos_int, "max_sim_time_s": _pos_num}),
     "frontiers": (FrontierSpec, {"min_size_cells": _pos_int}),
+    "slam": (SlamSpec, {"teammate_fixes": _bool}),
 }
 _TOP_KEYS = {"name", "description", "map", "unknown_is_solid", "source", "robots", "merge", *_SECTIONS}
 MERGE_MODES = ("known", "features")
