@@ -1,12 +1,16 @@
-"""Teammates as landmarks along a corridor (docs/slam.md, session 8; off by default).
+"""Teammates as landmarks (docs/slam.md, "Teammate fixes", sessions 8 and 9; on by default).
 
 In a corridor the scan matcher cannot see where along it the robot is, and that position is the
-odometry's random walk (docs/slam.md, sessions 4 to 8). A teammate standing in view is a landmark whose
-position the team already knows: its beacon carries its estimate in the common frame. This robot sees
-the teammate's disc in its own scan, so the disc's centre relative to the robot, turned by the robot's
+odometry's random walk (docs/slam.md, sessions 4 to 8). A teammate in view is a landmark whose position
+the team already knows: its beacon carries its estimate in the common frame. This robot sees the
+teammate's disc in its own scan, so the disc's centre relative to the robot, turned by the robot's
 heading, says where the robot is, along the corridor too. ``fit_disc`` measures the centre from the
-scan's hits on the disc; ``fix_along`` fuses the position it implies along the matcher's weak direction
-only, as a scalar Kalman update against the travel the matcher has not constrained.
+scan's hits on the disc. ``fix_tracked`` (the default) fuses it in a small Kalman filter over this
+robot's error and the teammate's beacon error, so that a teammate whose own estimate is off is learnt
+rather than followed, and corrects the robot along the matcher's weak direction only. A moving
+teammate's beacon is carried forward to the scan (``carried_forward``). ``fix_along`` is the filter's
+first step alone, which fuses every sighting as if it were new evidence (session 8; kept for
+``MateFixParams(tracked=False)``).
 
 Everything here is a pure function of what the robot has: its scan, its estimate, the weak direction of
 its last match, and the teammate's beacon. Nothing reads the truth.
@@ -39,11 +43,11 @@ class MateFixParams:
     # Keep, per teammate, what earlier sightings said about its error (``fix_tracked``): its error is
     # the same at every scan, so fusing each scan's sighting as new evidence (``fix_along``) pulls the
     # robot all the way onto a displaced teammate within a few seconds.
-    tracked: bool = False
+    tracked: bool = True
     localised_sigma_m: float = 0.01  # a fully constrained robot's own error
     # Moving teammates too, their beaconed position carried forward to the scan along their direction
     # of travel; the carried distance adds this fraction of itself to the teammate's error.
-    moving_mates: bool = False
+    moving_mates: bool = True
     carried_sigma_frac: float = 0.25
 
 

@@ -37,7 +37,7 @@ def new_tracker(grid: LogOddsGrid, range_max: float, radius: float, **overrides)
     Motion is commanded without acceleration limits, so a step may jump from 0 to full speed: only a step
     beyond top speed (or sideways) says "slip". ``overrides`` are PoseTracker arguments (bench variants).
     """
-    kw = dict(range_max=range_max, max_jump_m=1.0, max_lateral_m=0.03)
+    kw = dict(range_max=range_max, max_jump_m=1.0, max_lateral_m=0.03, mate_fix=True)
     kw.update(overrides)
     tracker = PoseTracker(grid, **kw)
     tracker.clear_radius = radius

@@ -160,3 +160,21 @@ def test_fix_tracked_widens_a_teammate_that_moved():
     _, still = _sightings([0.0] * 20, -0.05, p)
     _, moved = _sightings([0.0] * 20, -0.05, p, mate_moves={19: 0.5})
     assert moved.P[2, 2] > 1.15 * still.P[2, 2]  # what the robot knew of its error is worth less
+
+
+@pytest.mark.parametrize("text, on", [("", True), ("slam: {teammate_fixes: false}\n", False)])
+def test_the_scenario_turns_teammate_fixes_on_and_off_in_every_robot(tmp_path, text, on):
+    import agents.robot
+    from protocol.codec import decode, encode
+    from protocol.messages import RobotConfig
+    from world.__main__ import robot_config
+    from world.scenario import load_scenario
+    from world.sim import World
+    base = load_scenario("house", robots=2)
+    path = tmp_path / "s.yaml"
+    path.write_text(f"map: {base.map_file}\nsource: {list(base.source)}\nrobots: {{count: 2}}\n" + text)
+    sc = load_scenario(str(path))
+    world = World(sc, 1)
+    cfg = decode(encode(robot_config(sc, world, 1)), RobotConfig)  # as the robot receives it
+    assert cfg.teammate_fixes is on
+    assert agents.robot.Robot(cfg).teammate_fixes is on
