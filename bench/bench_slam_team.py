@@ -59,8 +59,14 @@ def record(path: Path, scenario: str, robots: int, range_m: float, seed: int, un
     sc = load_scenario(scenario, robots=robots, range_m=range_m, seed=seed)
     h = harness.InProcess(sc, seed)
     start = {i: r.pose for i, r in h.world.robots.items()}
-    rec = {i: {"odom": [], "ranges": [], "truth": [], "t": [], "est": []} for i in h.robots}
+    rec = {i: {"odom": [], "ranges": [], "truth": [], "t": [], "est": [], "fixes": []} for i in h.robots}
     for i, robot in h.robots.items():
+        def fix(pose, gain, _fix=robot.tracker.fix_along_weak, _tracker=robot.tracker, _i=i):
+            # a teammate fix after the scan's update: replayed as the same shift, an input like the scan
+            before = _tracker.pose
+            rec[_i]["fixes"].append((len(rec[_i]["est"]) - 1, pose[0] - before[0], pose[1] - before[1], gain))
+            _fix(pose, gain)
+        robot.tracker.fix_along_weak = fix
         def update(odom, ranges, _update=robot.tracker.update, _i=i):
             r = rec[_i]
             r["odom"].append(tuple(odom))
@@ -83,6 +89,7 @@ def record(path: Path, scenario: str, robots: int, range_m: float, seed: int, un
         arrays[f"r{i}_t"] = np.array(r["t"])
         arrays[f"r{i}_start"] = np.array(start[i])
         arrays[f"r{i}_est"] = np.array(r["est"])  # what the tracker returned in the run
+        arrays[f"r{i}_fixes"] = np.array(r["fixes"], dtype=np.float64).reshape(-1, 4)  # (scan, dx, dy, gain)
     np.savez_compressed(path, **arrays)
     return path
 
@@ -112,17 +119,26 @@ def replay(path: Path, overrides: dict) -> dict:
     for i in d["ids"]:
         grid = LogOddsGrid()
         tracker = new_tracker(grid, rmax, radius, **overrides)
-        est = []
-        for o, r in zip(d[f"r{i}_odom"], d[f"r{i}_ranges"]):
+        est, final = [], []  # what update returned (as recorded), and the estimate after teammate fixes
+        fixes = d[f"r{i}_fixes"] if f"r{i}_fixes" in d else np.zeros((0, 4))
+        k_fix = 0
+        for k, (o, r) in enumerate(zip(d[f"r{i}_odom"], d[f"r{i}_ranges"])):
             p = tracker.update(tuple(o), r)
-            grid.clear_disc(p[0], p[1], radius)  # as the robot does after every update
             est.append(p)
+            # the run's teammate fixes at this scan, as the same shifts (the beacons are not recorded)
+            while k_fix < len(fixes) and int(fixes[k_fix, 0]) == k:
+                x, y, th = tracker.pose
+                tracker.fix_along_weak((x + fixes[k_fix, 1], y + fixes[k_fix, 2], th), float(fixes[k_fix, 3]))
+                k_fix += 1
+            p = tracker.pose
+            final.append(p)
+            grid.clear_disc(p[0], p[1], radius)  # as the robot does after every update
         truth, odom = d[f"r{i}_truth"], d[f"r{i}_odom"]
         start = tuple(d[f"r{i}_start"])
         own = (grid.to_grid(), grid.meta, start)
         maps.append(own)
         q = evaluate.map_quality(*merge_known([own]), sc.grid, sc.meta)
-        a, a_odo = ate(est, truth), ate(odom, truth)
+        a, a_odo = ate(final, truth), ate(odom, truth)
         rmse, mx, o_rmse, o_max = a["rmse_m"], a["max_m"], a_odo["rmse_m"], a_odo["max_m"]
         # With the default tracker the replay must give the run's estimates exactly (same inputs, and
         # nothing in the tracker depends on wall-clock time).

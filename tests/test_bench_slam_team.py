@@ -11,9 +11,12 @@ import bench_slam_team as team  # noqa: E402
 
 
 def test_replay_reproduces_the_run_and_scores_it(tmp_path):
-    path = team.record(tmp_path / "house.npz", "house", 2, 4.0, 1, until_s=25.0)
+    path = team.record(tmp_path / "house.npz", "house", 3, 4.0, 1, until_s=40.0)
     res = team.replay(path, {})
-    assert set(res["robots"]) == {1, 2}
+    assert set(res["robots"]) == {1, 2, 3}
+    import numpy as np
+    d = np.load(path)
+    assert sum(len(d[f"r{i}_fixes"]) for i in (1, 2, 3)) > 0  # teammate fixes happened, and replay too
     for r in res["robots"].values():
         assert r["scans"] > 80
         assert r["max_diff_from_run"] == 0.0  # same inputs, same estimates: no wall-clock dependence
