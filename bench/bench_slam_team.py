@@ -94,6 +94,23 @@ def record(path: Path, scenario: str, robots: int, range_m: float, seed: int, un
     return path
 
 
+def recorded_fixes(d, robot: int) -> dict:
+    """The run's teammate fixes of ``robot`` by scan index: {k: [(dx, dy, gain), ...]}."""
+    out: dict = {}
+    key = f"r{robot}_fixes"
+    for k, dx, dy, gain in (d[key] if key in d else ()):
+        out.setdefault(int(k), []).append((float(dx), float(dy), float(gain)))
+    return out
+
+
+def apply_fixes(tracker, fixes) -> None:
+    """Replay teammate fixes after a scan's update as the shifts they made in the run (the beacons that
+    caused them are not recorded)."""
+    for dx, dy, gain in fixes:
+        x, y, th = tracker.pose
+        tracker.fix_along_weak((x + dx, y + dy, th), gain)
+
+
 def tracker_arguments(overrides: dict) -> dict:
     """PoseTracker keyword arguments from variant keys: ``match.NAME`` set MatchParams fields,
     ``loop.NAME`` LoopParams fields, the others PoseTracker arguments."""
@@ -120,16 +137,11 @@ def replay(path: Path, overrides: dict) -> dict:
         grid = LogOddsGrid()
         tracker = new_tracker(grid, rmax, radius, **overrides)
         est, final = [], []  # what update returned (as recorded), and the estimate after teammate fixes
-        fixes = d[f"r{i}_fixes"] if f"r{i}_fixes" in d else np.zeros((0, 4))
-        k_fix = 0
+        fixes = recorded_fixes(d, i)
         for k, (o, r) in enumerate(zip(d[f"r{i}_odom"], d[f"r{i}_ranges"])):
             p = tracker.update(tuple(o), r)
             est.append(p)
-            # the run's teammate fixes at this scan, as the same shifts (the beacons are not recorded)
-            while k_fix < len(fixes) and int(fixes[k_fix, 0]) == k:
-                x, y, th = tracker.pose
-                tracker.fix_along_weak((x + fixes[k_fix, 1], y + fixes[k_fix, 2], th), float(fixes[k_fix, 3]))
-                k_fix += 1
+            apply_fixes(tracker, fixes.get(k, ()))
             p = tracker.pose
             final.append(p)
             grid.clear_disc(p[0], p[1], radius)  # as the robot does after every update

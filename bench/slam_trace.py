@@ -31,7 +31,7 @@ for p in (ROOT, ROOT / "bench"):
 
 from agents.mapping import LogOddsGrid  # noqa: E402
 from agents.robot import new_tracker  # noqa: E402
-from bench_slam_team import _parse_variant, tracker_arguments  # noqa: E402
+from bench_slam_team import _parse_variant, apply_fixes, recorded_fixes, tracker_arguments  # noqa: E402
 
 
 def _rot(theta: float, v):
@@ -46,11 +46,14 @@ def replay_robot(d, robot: int, overrides: dict):
     radius = float(d["radius"])
     tracker = new_tracker(grid, float(d["range_max"]), radius, **tracker_arguments(overrides))
     start = d[f"r{robot}_start"]
+    fixes = recorded_fixes(d, robot)
     for k, (o, r, truth, t) in enumerate(zip(d[f"r{robot}_odom"], d[f"r{robot}_ranges"], d[f"r{robot}_truth"],
                                              d[f"r{robot}_t"])):
         tracker.last_result = None
         inserts = tracker.inserts
-        est = tracker.update(tuple(o), r)
+        tracker.update(tuple(o), r)
+        apply_fixes(tracker, fixes.get(k, ()))  # the run's teammate fixes, as in the run
+        est = tracker.pose
         grid.clear_disc(est[0], est[1], radius)
         res = tracker.last_result
         row = {"k": k, "t": float(t), "at": tuple(np.add(start[:2], _rot(start[2], truth[:2]))),
