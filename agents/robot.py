@@ -142,8 +142,8 @@ class Robot:
             if odom is not None and t >= self.MAP_AFTER_S:
                 changes = self.tracker.map_changes
                 mates = self.teammates(t)
-                seen = self._still_mates_seen(inp.scan, mates, t) if self.teammate_fixes else []
-                self._forget_moving_mates(mates)
+                seen = self._mates_seen(inp.scan, mates, t) if self.teammate_fixes else []
+                self._forget_unheard_mates(mates)
                 self.pose = self.tracker.update(odom, self._mask_teammates(inp.scan, mates))
                 if seen:
                     self.pose = self._fix_from_mates(seen, t)
@@ -202,9 +202,10 @@ class Robot:
                             info.t, info.heading - T[2]))
         return out
 
-    def _still_mates_seen(self, scan: np.ndarray, mates: list[Mate], t: float):
-        """Still ``mates`` whose disc this scan sees: (mate, disc centre in the body frame) for each one
-        whose hits fit a disc of our radius (agents/matefix.py)."""
+    def _mates_seen(self, scan: np.ndarray, mates: list[Mate], t: float):
+        """``mates`` whose disc this scan sees: (mate, disc centre in the body frame) for each one whose hits
+        fit a disc of our radius (agents/matefix.py). A moving teammate's beaconed position is carried
+        forward to ``t`` (with ``MateFixParams.moving_mates``; without, only still teammates count)."""
         out = []
         hit, ex, ey = self._beam_ends(scan)
         if not hit.any():
@@ -246,7 +247,7 @@ class Robot:
                 tr.fix_along_weak(*fix)
         return tr.pose
 
-    def _forget_moving_mates(self, mates) -> None:
+    def _forget_unheard_mates(self, mates) -> None:
         """What we knew of a teammate's error is void once it is no longer heard. (A teammate that moved
         keeps its track: ``fix_tracked`` widens it by the distance moved.)"""
         heard = {m.id for m in mates}

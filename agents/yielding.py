@@ -32,7 +32,7 @@ class Mate:
     speed: float = 0.0   # m/s, from its beacon
     drift_m: float = 0.0  # its travel since its last full scan match, from its beacon
     t_est: float = 0.0    # sim time of the beaconed estimate
-    heading: float = 0.0  # its beaconed heading, this robot's frame
+    heading: float = 0.0  # its beaconed direction of travel, this robot's frame
 
 
 def in_the_way(xy, mates: list[Mate], conflict_m: float = CONFLICT_M) -> bool:
