@@ -142,9 +142,10 @@ class Robot:
             if odom is not None and t >= self.MAP_AFTER_S:
                 changes = self.tracker.map_changes
                 mates = self.teammates(t)
-                seen = self._mates_seen(inp.scan, mates, t) if self.teammate_fixes else []
+                ends = self._beam_ends(inp.scan) if mates else None  # for the fixes and the mask alike
+                seen = self._mates_seen(inp.scan, ends, mates, t) if self.teammate_fixes and mates else []
                 self._forget_unheard_mates(mates)
-                self.pose = self.tracker.update(odom, self._mask_teammates(inp.scan, mates))
+                self.pose = self.tracker.update(odom, self._mask_teammates(inp.scan, ends, mates))
                 if seen:
                     self.pose = self._fix_from_mates(seen, t)
                 self.odom_at_estimate = odom
@@ -202,12 +203,13 @@ class Robot:
                             info.t, info.heading - T[2]))
         return out
 
-    def _mates_seen(self, scan: np.ndarray, mates: list[Mate], t: float):
+    def _mates_seen(self, scan: np.ndarray, ends, mates: list[Mate], t: float):
         """``mates`` whose disc this scan sees: (mate, disc centre in the body frame) for each one whose hits
         fit a disc of our radius (agents/matefix.py). A moving teammate's beaconed position is carried
-        forward to ``t`` (with ``MateFixParams.moving_mates``; without, only still teammates count)."""
+        forward to ``t`` (with ``MateFixParams.moving_mates``; without, only still teammates count).
+        ``ends``: ``_beam_ends(scan)``."""
         out = []
-        hit, ex, ey = self._beam_ends(scan)
+        hit, ex, ey = ends
         if not hit.any():
             return out
         ang = np.arange(len(scan)) * (2 * math.pi / len(scan))
@@ -261,11 +263,12 @@ class Robot:
         hit = np.isfinite(scan)
         return hit, x + np.where(hit, scan, 0) * np.cos(ang), y + np.where(hit, scan, 0) * np.sin(ang)
 
-    def _mask_teammates(self, scan: np.ndarray, mates: list[Mate]) -> np.ndarray:
-        """Drop beams that end on one of ``mates``, so robots do not map each other as walls."""
+    def _mask_teammates(self, scan: np.ndarray, ends, mates: list[Mate]) -> np.ndarray:
+        """Drop beams that end on one of ``mates``, so robots do not map each other as walls. ``ends``:
+        ``_beam_ends(scan)``."""
         if not mates:
             return scan
-        hit, ex, ey = self._beam_ends(scan)
+        hit, ex, ey = ends
         mask = np.zeros(len(scan), bool)
         for m in mates:
             mask |= hit & (np.hypot(ex - m.x, ey - m.y) < self.TEAMMATE_MASK_M)

@@ -194,9 +194,10 @@ class PoseTracker:
         # Facing test (docs/slam.md, session 8; off): the sub-cell finish pairs a point only with a face on
         # the side its beam comes from (scanmatch.surfel_model, free=...).
         self.facing = bool(facing)
-        # Teammate fixes (agents/matefix.py, docs/slam.md session 8; off): the robot, which hears the
-        # beacons, corrects the estimate along a degenerate match's weak direction with a still teammate
-        # seen in the scan (``fix_along_weak``).
+        # Teammate fixes (agents/matefix.py, docs/slam.md sessions 8 and 9): the robot, which hears the
+        # beacons, corrects the estimate along a degenerate match's weak direction with a teammate seen in
+        # the scan (``fix_along_weak``). The tracker only carries the flag (the robot's tracker has it on,
+        # agents.robot.new_tracker); the fixes are the robot's.
         self.mate_fix = bool(mate_fix)
         self._recent: deque = deque(maxlen=max(self.creep_window, 1))  # (estimate, step into it), oldest first
         self.map_changes = 0           # insertions plus re-renders: the map the robot sends changed
@@ -398,8 +399,8 @@ class PoseTracker:
         return self._unconstrained_m
 
     def fix_along_weak(self, pose, gain: float) -> None:
-        """Take a position fix from outside (``agents.matefix.fix_along``): the estimate moves to ``pose``
-        and the unconstrained travel shrinks as the fix's variance did."""
+        """Take a position fix from outside (``agents.matefix.fix_tracked`` or ``fix_along``): the estimate
+        moves to ``pose`` and the unconstrained travel shrinks as the fix's variance did."""
         self._pose = (float(pose[0]), float(pose[1]), wrap_angle(float(pose[2])))
         self._unconstrained_m *= max(0.0, 1.0 - float(gain))
         self._count("mate_fixes")
