@@ -9,6 +9,11 @@ Replay: agents.slam.PoseTracker on a fresh LogOddsGrid, and odometry alone, agai
 ATE is the position (and heading) error at every scan in the robot frame, with no alignment: both
 frames coincide at the start by definition.
 
+Baseline in the same run: a textbook scan-to-scan point-to-point ICP (``reference_icp``: scipy's k-d tree,
+Kabsch steps, seeded with the odometry increment) over the same scans. The matcher's time is also given
+as a multiple of the baseline's, which holds on a busy or a quiet machine where the milliseconds do not,
+and the baseline's chained poses show what plain scan matching without a map gives.
+
     python bench/bench_slam.py                      # record seed 1 to /tmp, replay, print
     python bench/bench_slam.py --seeds 1 2 3 4 5    # several recordings
     python bench/bench_slam.py --replay run.npz     # replay an existing recording
@@ -30,10 +35,11 @@ if str(ROOT) not in sys.path:
 
 from agents.mapping import LogOddsGrid  # noqa: E402
 from agents.planner import astar  # noqa: E402
+from agents.scanmatch import scan_points  # noqa: E402
 from agents.slam import PoseTracker  # noqa: E402
 from protocol.grid import cell_to_world, world_to_cell  # noqa: E402
 from world.evaluate import clearance_m  # noqa: E402
-from world.odometry import relative, wrap_angle  # noqa: E402
+from world.odometry import compose, relative, wrap_angle  # noqa: E402
 from world.scenario import OdometrySpec, load_scenario  # noqa: E402
 from world.sim import World  # noqa: E402
 
@@ -109,6 +115,50 @@ def ate(est, truth):
             "rmse_deg": float(np.sqrt(np.mean(th * th))), "max_deg": float(th.max())}
 
 
+def reference_icp(src, dst, guess=(0.0, 0.0, 0.0), iters: int = 20, max_pair_m: float = 0.3):
+    """Point-to-point ICP (Besl and McKay 1992): the pose (x, y, theta) of ``src``'s frame in ``dst``'s
+    that brings the points ``src`` (N, 2) onto ``dst`` (M, 2), from ``guess``. Each iteration pairs every
+    moved point with its nearest ``dst`` point (pairs longer than ``max_pair_m`` dropped) and solves the
+    rigid fit in closed form (Kabsch). The bench's timing baseline, not part of the robots."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(dst)
+    x, y, th = (float(v) for v in guess)
+    for _ in range(iters):
+        c, s = math.cos(th), math.sin(th)
+        moved = src @ np.array([[c, s], [-s, c]]) + (x, y)
+        d, j = tree.query(moved, distance_upper_bound=max_pair_m)
+        ok = np.isfinite(d)
+        if ok.sum() < 3:
+            break
+        a, b = src[ok], dst[j[ok]]
+        ma, mb = a.mean(axis=0), b.mean(axis=0)
+        h = (a - ma).T @ (b - mb)
+        th_new = math.atan2(h[0, 1] - h[1, 0], h[0, 0] + h[1, 1])
+        c, s = math.cos(th_new), math.sin(th_new)
+        t = mb - np.array([[c, -s], [s, c]]) @ ma
+        done = abs(th_new - th) < 1e-6 and math.hypot(t[0] - x, t[1] - y) < 1e-6
+        x, y, th = float(t[0]), float(t[1]), th_new
+        if done:
+            break
+    return x, y, th
+
+
+def replay_reference(odom, scans):
+    """Chain ``reference_icp`` scan to scan; returns (poses (N, 3), time per scan in ms)."""
+    poses, times = [tuple(odom[0])], []
+    prev = scan_points(scans[0])[0]
+    for k in range(1, len(odom)):
+        pts = scan_points(scans[k])[0]
+        t0 = time.perf_counter()
+        step = reference_icp(pts, prev, relative(odom[k - 1], odom[k])) if len(pts) >= 3 and len(prev) >= 3 \
+            else relative(odom[k - 1], odom[k])
+        times.append((time.perf_counter() - t0) * 1e3)
+        poses.append(compose(poses[-1], step))
+        prev = pts
+    return np.array(poses), np.array(times)
+
+
 def replay(path: Path, verbose: bool = True) -> dict:
     d = np.load(path)
     odom, truth, scans = d["odom"], d["truth"], d["scans"]
@@ -118,11 +168,15 @@ def replay(path: Path, verbose: bool = True) -> dict:
     mt = np.array(tracker.times["match_ms"])
     ct = np.array(tracker.times["match_cpu_ms"])
     ut = np.array(tracker.times["update_ms"])
+    ref_poses, rt = replay_reference(odom, scans)
+    a_ref = ate(ref_poses, truth)
     out = {"file": str(path), "scans": len(odom), "path_m": float(d["path_m"]), "slips": int(d["slips"]),
            "odom": a_odo, "slam": a_slam, "ratio": a_odo["rmse_m"] / max(a_slam["rmse_m"], 1e-9),
            "match_median_ms": float(np.median(mt)), "match_p95_ms": float(np.percentile(mt, 95)),
            "match_cpu_median_ms": float(np.median(ct)), "match_cpu_p95_ms": float(np.percentile(ct, 95)),
            "update_median_ms": float(np.median(ut)), "update_p95_ms": float(np.percentile(ut, 95)),
+           "reference": a_ref, "reference_median_ms": float(np.median(rt)),
+           "match_over_reference": float(np.median(mt)) / max(float(np.median(rt)), 1e-9),
            "stats": tracker.stats}
     if verbose:
         print(f"{path.name}: {out['scans']} scans, {out['path_m']:.1f} m driven, {out['slips']} wheel slips")
@@ -136,6 +190,9 @@ def replay(path: Path, verbose: bool = True) -> dict:
         print(f"  ATE SLAM:          RMSE {a_slam['rmse_m']:.3f} m / {a_slam['rmse_deg']:.2f} deg,"
               f" max {a_slam['max_m']:.3f} m / {a_slam['max_deg']:.2f} deg")
         print(f"  odometry / SLAM RMSE ratio: {out['ratio']:.1f}x")
+        print(f"  baseline, scan-to-scan point-to-point ICP: median {out['reference_median_ms']:.2f} ms per scan,"
+              f" ATE RMSE {a_ref['rmse_m']:.3f} m / max {a_ref['max_m']:.3f} m;"
+              f" matcher time / baseline time: {out['match_over_reference']:.2f}")
         st = {k: v for k, v in tracker.stats.items() if not k.endswith("_ms")}
         print(f"  gate: {st}")
     return out
@@ -169,6 +226,8 @@ def main(argv=None) -> int:
         allm = np.array([r["match_median_ms"] for r in results])
         allc = np.array([r["match_cpu_median_ms"] for r in results])
         print(f"  matcher median per run: wall {np.round(allm, 2).tolist()} ms, CPU {np.round(allc, 2).tolist()} ms")
+        allr = np.array([r["match_over_reference"] for r in results])
+        print(f"  matcher time / baseline ICP time per run: {np.round(allr, 2).tolist()}")
     return 0
 
 
