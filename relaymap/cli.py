@@ -25,6 +25,9 @@ def main(argv=None) -> int:
     run.add_argument("--port", type=positive_int, default=None, help="Zenoh router port (default: a free one)")
     run.add_argument("--merge", choices=["known", "features"], default=None,
                      help="map merging: known start poses, or features from the maps alone (default: scenario's)")
+    run.add_argument("--teammate-fixes", choices=["on", "off"], default=None,
+                     help="SLAM fixes from teammates seen in the scan, or each robot on its own odometry and"
+                          " lidar only (default: the scenario's, else on)")
     run.add_argument("--max-sim-time", type=positive_float, default=None, help="cap on sim time (s)")
     run.add_argument("--max-iterations", type=positive_int, default=None, help="cap on iterations")
     run.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
@@ -55,6 +58,8 @@ def main(argv=None) -> int:
         world_args += ["--rtf", str(args.rtf)]
     if args.merge is not None:
         world_args += ["--merge", args.merge]
+    if args.teammate_fixes is not None:
+        world_args += ["--teammate-fixes", args.teammate_fixes]
     if args.max_sim_time is not None:
         world_args += ["--max-sim-time", str(args.max_sim_time)]
     if args.max_iterations is not None:

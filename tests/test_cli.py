@@ -19,6 +19,7 @@ def run(*args, module="relaymap.cli"):
     (["run", "--range", "abc"], "--range"),
     (["run", "--seed", "-1"], "--seed"),
     (["run", "--source", "1"], "--source"),
+    (["run", "--teammate-fixes", "maybe"], "--teammate-fixes"),
 ])
 def test_bad_flags_name_the_flag(args, field):
     p = run(*args)

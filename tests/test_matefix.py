@@ -178,3 +178,22 @@ def test_the_scenario_turns_teammate_fixes_on_and_off_in_every_robot(tmp_path, t
     cfg = decode(encode(robot_config(sc, world, 1)), RobotConfig)  # as the robot receives it
     assert cfg.teammate_fixes is on
     assert agents.robot.Robot(cfg).teammate_fixes is on
+
+
+@pytest.mark.parametrize("flag, on", [([], True), (["--teammate-fixes", "off"], False), (["--teammate-fixes", "on"], True)])
+def test_the_command_line_overrides_the_scenario_and_the_result_says_so(tmp_path, flag, on):
+    import json
+
+    from protocol.codec import decode, encode
+    from protocol.messages import RobotConfig
+    from world.__main__ import parse_args, robot_config, with_overrides
+    from world.recorder import Recorder
+    from world.scenario import load_scenario
+    from world.sim import World
+    args = parse_args(["--scenario", "house", "--robots", "2"] + flag)
+    sc = with_overrides(load_scenario("house", robots=2), args)
+    world = World(sc, 1)
+    assert decode(encode(robot_config(sc, world, 2)), RobotConfig).teammate_fixes is on
+    res = Recorder(sc, world, 1).result(1.0)
+    assert json.loads(json.dumps(res))["settings"]["slam"] == {"teammate_fixes": on}
+    assert res["settings"]["odometry"]["alpha_trans"] == sc.odometry.alpha_trans

@@ -37,6 +37,19 @@ def robot_config(scenario, world, robot: int) -> RobotConfig:
                        scenario.lidar.beams, scenario.lidar.range_max, world.dt, scenario.slam.teammate_fixes)
 
 
+def with_overrides(scenario, args):
+    """``scenario`` with what the command line overrides: the caps, the merge mode, teammate fixes."""
+    limits = scenario.limits
+    if args.max_sim_time is not None:
+        limits = dataclasses.replace(limits, max_sim_time_s=args.max_sim_time)
+    if args.max_iterations is not None:
+        limits = dataclasses.replace(limits, max_iterations=args.max_iterations)
+    slam = scenario.slam
+    if args.teammate_fixes is not None:
+        slam = dataclasses.replace(slam, teammate_fixes=args.teammate_fixes == "on")
+    return dataclasses.replace(scenario, limits=limits, merge=args.merge or scenario.merge, slam=slam)
+
+
 def parse_args(argv=None):
     p = argparse.ArgumentParser(prog="python -m world", description=__doc__)
     p.add_argument("--scenario", default="house",
@@ -49,6 +62,9 @@ def parse_args(argv=None):
     p.add_argument("--merge", choices=["known", "features"], default=None,
                    help="how central merges maps: known start poses, or features from the maps alone "
                         "(default: the scenario's, else known)")
+    p.add_argument("--teammate-fixes", choices=["on", "off"], default=None,
+                   help="robots' SLAM takes position fixes from teammates seen in the scan, or each robot uses "
+                        "its own odometry and lidar only (default: the scenario's slam.teammate_fixes, else on)")
     p.add_argument("--listen", type=endpoint, default=DEFAULT_ENDPOINT,
                    help=f"endpoint the world's Zenoh router listens on (default {DEFAULT_ENDPOINT})")
     p.add_argument("--connect", type=endpoint, default=None,
@@ -75,12 +91,7 @@ def main(argv=None) -> int:
     except ScenarioError as e:
         print(f"python -m world: error: {e}", file=sys.stderr)
         return 2
-    limits = scenario.limits
-    if args.max_sim_time is not None:
-        limits = dataclasses.replace(limits, max_sim_time_s=args.max_sim_time)
-    if args.max_iterations is not None:
-        limits = dataclasses.replace(limits, max_iterations=args.max_iterations)
-    scenario = dataclasses.replace(scenario, limits=limits, merge=args.merge or scenario.merge)
+    scenario = with_overrides(scenario, args)
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     world = World(scenario, seed=args.seed)
     session = open_client(args.connect) if args.connect else open_router(args.listen)

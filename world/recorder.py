@@ -143,6 +143,8 @@ class Recorder:
                       **{str(r): self.merge.get(r, {"placed_at_s": None}) for r in sorted(self.world.robots)}},
             "end_reason": self.end_reason,
             "iteration_log": self.choices,
+            # the scenario as run, command-line overrides included (noise, radio, teammate fixes, caps)
+            "settings": self.scenario.to_dict(),
         }
 
     def write(self, out_dir: Path, wall_time_s: float, links) -> dict:

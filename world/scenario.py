@@ -138,6 +138,7 @@ class Scenario:
             "limits": dataclasses.asdict(self.limits),
             "frontiers": dataclasses.asdict(self.frontiers),
             "slam": dataclasses.asdict(self.slam),
+            "merge": self.merge,
         }
 
     def public_dict(self) -> dict:
