@@ -9,28 +9,60 @@ from pathlib import Path
 from protocol.cli import non_negative_int, positive_float, positive_int
 
 
+def _scenario_flags(p: argparse.ArgumentParser) -> None:
+    """What ``run`` and ``sweep`` share: the scenario and what may override it."""
+    p.add_argument("--scenario", default="house",
+                   help="built-in scenario (house, office), a scenario YAML, or a map_server YAML with --source")
+    p.add_argument("--source", default=None, help="x,y of the radio source, for a bare map_server YAML")
+    p.add_argument("--merge", choices=["known", "features"], default=None,
+                   help="map merging: known start poses, or features from the maps alone (default: scenario's)")
+    p.add_argument("--teammate-fixes", choices=["on", "off"], default=None,
+                   help="SLAM fixes from teammates seen in the scan, or each robot on its own odometry and"
+                        " lidar only (default: the scenario's, else on)")
+    p.add_argument("--max-sim-time", type=positive_float, default=None, help="cap on sim time (s)")
+    p.add_argument("--max-iterations", type=positive_int, default=None, help="cap on iterations")
+
+
+def _override_args(args) -> list[str]:
+    """The world's flags for what the command line overrides in the scenario."""
+    out = []
+    if args.source is not None:
+        out += ["--source", args.source]
+    if args.merge is not None:
+        out += ["--merge", args.merge]
+    if args.teammate_fixes is not None:
+        out += ["--teammate-fixes", args.teammate_fixes]
+    if args.max_sim_time is not None:
+        out += ["--max-sim-time", str(args.max_sim_time)]
+    if args.max_iterations is not None:
+        out += ["--max-iterations", str(args.max_iterations)]
+    return out
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="relaymap", description="Communication-constrained multi-robot exploration")
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run one exploration: world, central and N robots as processes")
-    run.add_argument("--scenario", default="house",
-                     help="built-in scenario (house, office), a scenario YAML, or a map_server YAML with --source")
+    _scenario_flags(run)
     run.add_argument("--robots", type=positive_int, default=None, help="number of robots (default: the scenario's)")
     run.add_argument("--range", dest="range_m", type=positive_float, default=None, help="radio range in metres")
     run.add_argument("--seed", type=non_negative_int, default=1, help="random seed (default 1)")
-    run.add_argument("--source", default=None, help="x,y of the radio source, for a bare map_server YAML")
     run.add_argument("--out", type=Path, default=None, help="results folder (default runs/<scenario>-<time>)")
     run.add_argument("--rtf", type=positive_float, default=None,
                      help="tick at this real-time factor instead of lockstep (demos; not reproducible)")
     run.add_argument("--port", type=positive_int, default=None, help="Zenoh router port (default: a free one)")
-    run.add_argument("--merge", choices=["known", "features"], default=None,
-                     help="map merging: known start poses, or features from the maps alone (default: scenario's)")
-    run.add_argument("--teammate-fixes", choices=["on", "off"], default=None,
-                     help="SLAM fixes from teammates seen in the scan, or each robot on its own odometry and"
-                          " lidar only (default: the scenario's, else on)")
-    run.add_argument("--max-sim-time", type=positive_float, default=None, help="cap on sim time (s)")
-    run.add_argument("--max-iterations", type=positive_int, default=None, help="cap on iterations")
     run.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    sw = sub.add_parser("sweep", help="one scenario over team sizes, ranges and seeds: a run each, and a summary")
+    _scenario_flags(sw)
+    sw.add_argument("--robots", type=positive_int, nargs="+", default=None,
+                    help="team sizes (default: the scenario's)")
+    sw.add_argument("--range", dest="range_m", type=positive_float, nargs="+", default=None,
+                    help="radio ranges in metres (default: the scenario's)")
+    sw.add_argument("--seeds", nargs="+", default=["1"], help="seeds and ranges of seeds, e.g. 1 2 5-10 (default 1)")
+    sw.add_argument("--jobs", type=positive_int, default=1,
+                    help="runs at a time (default 1; each run is 2 + N processes, and its figures do not depend on it)")
+    sw.add_argument("--out", type=Path, default=None, help="sweep folder (default runs/sweep-<scenario>-<time>)")
+    sw.add_argument("--resume", action="store_true", help="keep the runs of OUT that already have a result.json")
     args = p.parse_args(argv)
 
     from world.scenario import ScenarioError, load_scenario
@@ -42,6 +74,29 @@ def main(argv=None) -> int:
             source = point(args.source)
         except argparse.ArgumentTypeError as e:
             p.error(f"argument --source: {e}")
+    if args.command == "sweep":
+        from relaymap import sweep
+
+        try:
+            seeds = sweep.parse_seeds(args.seeds)
+        except ValueError as e:
+            p.error(f"argument --seeds: {e}")
+        try:
+            # every combination once up front, so that a bad value stops before any run starts
+            combos = [(n, r) for n in (args.robots or [None]) for r in (args.range_m or [None])]
+            scenarios = [load_scenario(args.scenario, robots=n, range_m=r, seed=seeds[0], source=source)
+                         for n, r in combos]
+        except ScenarioError as e:
+            print(f"relaymap: error: {e}", file=sys.stderr)
+            return 2
+        robots = sorted({len(sc.start_poses) for sc in scenarios})
+        ranges = sorted({sc.radio.range_m for sc in scenarios})
+        out = args.out or Path("runs") / f"sweep-{scenarios[0].name}-{time.strftime('%Y%m%d-%H%M%S')}"
+        runs = sweep.plan(robots, ranges, seeds)
+        print(f"relaymap sweep: {scenarios[0].name}, robots {robots}, ranges {ranges} m, seeds {seeds}: "
+              f"{len(runs)} runs, {args.jobs} at a time; results go to {out}", flush=True)
+        return sweep.sweep(args.scenario, runs, out, args.jobs, _override_args(args), args.resume,
+                           print_fn=lambda *a, **k: print(*a, flush=True))
     try:
         scenario = load_scenario(args.scenario, robots=args.robots, range_m=args.range_m, seed=args.seed,
                                  source=source)
@@ -52,18 +107,9 @@ def main(argv=None) -> int:
     world_args = ["--scenario", args.scenario, "--seed", str(args.seed), "--robots", str(len(scenario.start_poses))]
     if args.range_m is not None:
         world_args += ["--range", str(args.range_m)]
-    if args.source is not None:
-        world_args += ["--source", args.source]
     if args.rtf is not None:
         world_args += ["--rtf", str(args.rtf)]
-    if args.merge is not None:
-        world_args += ["--merge", args.merge]
-    if args.teammate_fixes is not None:
-        world_args += ["--teammate-fixes", args.teammate_fixes]
-    if args.max_sim_time is not None:
-        world_args += ["--max-sim-time", str(args.max_sim_time)]
-    if args.max_iterations is not None:
-        world_args += ["--max-iterations", str(args.max_iterations)]
+    world_args += _override_args(args)
     from relaymap.launcher import Launcher
 
     print(f"relaymap: {scenario.name}, {len(scenario.start_poses)} robots, range {scenario.radio.range_m} m, "

@@ -1,0 +1,173 @@
+"""``relaymap sweep``: one scenario over team sizes, radio ranges and seeds, each a full ``relaymap run``.
+
+Every run is the real thing (world, central and N robots as processes over Zenoh, in its own folder with
+its own result.json and logs); the sweep only starts them, at most ``jobs`` at a time, and then reads the
+result files into ``summary.csv`` (one row per run) and a table of the mean and the minimum over seeds
+for each team size and range. Runs are in sim time, so running several at once changes their wall time
+only, never their figures.
+"""
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from relaymap.launcher import free_port
+
+__all__ = ["Run", "COLUMNS", "parse_seeds", "plan", "row", "summarize", "sweep"]
+
+
+@dataclass(frozen=True)
+class Run:
+    robots: int
+    range_m: float
+    seed: int
+
+    @property
+    def name(self) -> str:
+        return f"n{self.robots}_r{self.range_m:g}_s{self.seed}"
+
+
+# summary.csv, in this order: the run, then what its result.json says
+COLUMNS = ["robots", "range_m", "seed", "end_reason", "iterations", "completion_pct", "sim_time_s", "wall_time_s",
+           "occupied_precision", "free_precision", "worst_ate_rmse_m", "worst_ate_max_m", "radio_max_hops",
+           "radio_dropped_range", "radio_relayed", "rejected_frames"]
+
+
+def parse_seeds(items: list[str]) -> list[int]:
+    """Seeds from ``["1", "3-5"]`` -> [1, 3, 4, 5] (ranges inclusive, order kept, repeats dropped).
+    Raises ValueError naming the bad item."""
+    out: list[int] = []
+    for item in items:
+        lo, sep, hi = item.partition("-")
+        try:
+            a, b = (int(lo), int(hi)) if sep else (int(item), int(item))
+        except ValueError:
+            raise ValueError(f"seed {item!r} is not an integer or a range like 1-10") from None
+        if a < 0 or b < a:
+            raise ValueError(f"seed {item!r}: seeds are >= 0 and a range goes up (1-10)")
+        out += [s for s in range(a, b + 1) if s not in out]
+    return out
+
+
+def plan(robots: list[int], ranges: list[float], seeds: list[int]) -> list[Run]:
+    """Every combination, team size slowest, seed fastest."""
+    return [Run(n, r, s) for n, r, s in itertools.product(robots, ranges, seeds)]
+
+
+def row(run: Run, result: dict) -> dict:
+    """One summary.csv row from a run's result.json."""
+    ate = [a for a in (result.get("ate") or {}).values() if a.get("rmse_m") is not None]
+    mq = result.get("map_quality") or {}
+    radio = result.get("radio") or {}
+    return {
+        "robots": run.robots, "range_m": run.range_m, "seed": run.seed,
+        "end_reason": result.get("end_reason"), "iterations": result.get("iterations"),
+        "completion_pct": result.get("completion_pct"), "sim_time_s": result.get("sim_time_s"),
+        "wall_time_s": result.get("wall_time_s"),
+        "occupied_precision": mq.get("occupied_precision"), "free_precision": mq.get("free_precision"),
+        "worst_ate_rmse_m": max((a["rmse_m"] for a in ate), default=None),
+        "worst_ate_max_m": max((a["max_m"] for a in ate), default=None),
+        "radio_max_hops": radio.get("max_hops"), "radio_dropped_range": radio.get("dropped_range"),
+        "radio_relayed": radio.get("relayed"),
+        "rejected_frames": sum((result.get("rejected_frames") or {}).values()),
+    }
+
+
+def summarize(rows: list[dict]) -> list[dict]:
+    """Per (robots, range_m): the number of runs, and the mean and the minimum (the maximum for ATE and
+    iterations, where less is better) of the main figures over the seeds that produced them."""
+    out = []
+    key = lambda r: (r["robots"], r["range_m"])  # noqa: E731
+    for (n, rng), group in itertools.groupby(sorted(rows, key=key), key=key):
+        group = list(group)
+        s = {"robots": n, "range_m": rng, "runs": len(group)}
+        for col, worst in (("completion_pct", min), ("iterations", max), ("occupied_precision", min),
+                           ("free_precision", min), ("worst_ate_rmse_m", max), ("radio_max_hops", max)):
+            vals = [r[col] for r in group if isinstance(r[col], (int, float)) and math.isfinite(r[col])]
+            s[f"{col}_mean"] = round(sum(vals) / len(vals), 4) if vals else None
+            s[f"{col}_worst"] = worst(vals) if vals else None
+        out.append(s)
+    return out
+
+
+def _command(scenario: str, run: Run, out: Path, extra: list[str]) -> list[str]:
+    return [sys.executable, "-m", "relaymap.cli", "run", "--scenario", scenario, "--robots", str(run.robots),
+            "--range", f"{run.range_m:g}", "--seed", str(run.seed), "--out", str(out),
+            "--port", str(free_port()), *extra]
+
+
+def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[str] | None = None,
+          resume: bool = False, print_fn=print) -> int:
+    """Run ``runs`` (each ``relaymap run`` in ``out/<run.name>``), at most ``jobs`` at a time; write
+    ``out/summary.csv`` and print the per-configuration table. With ``resume``, a run whose folder
+    already holds a result.json is read, not run again. Returns 0 if every run wrote a result, else 1."""
+    extra = list(extra or [])
+    out.mkdir(parents=True, exist_ok=True)
+    todo = [r for r in runs if not (resume and (out / r.name / "result.json").exists())]
+    for r in runs:
+        if r not in todo:
+            print_fn(f"sweep: {r.name}: kept from an earlier sweep (--resume)")
+    running: dict[Run, tuple[subprocess.Popen, object, float]] = {}
+    failed: list[Run] = []
+    interrupted = False
+    try:
+        while todo or running:
+            while todo and len(running) < max(1, jobs):
+                r = todo.pop(0)
+                (out / r.name).mkdir(parents=True, exist_ok=True)
+                log = open(out / r.name / "run.log", "w")
+                p = subprocess.Popen(_command(scenario, r, out / r.name, extra), stdout=log, stderr=subprocess.STDOUT)
+                running[r] = (p, log, time.monotonic())
+            time.sleep(0.2)
+            for r, (p, log, t0) in list(running.items()):
+                if p.poll() is None:
+                    continue
+                log.close()
+                del running[r]
+                res = out / r.name / "result.json"
+                if p.returncode != 0 or not res.exists():
+                    failed.append(r)
+                    print_fn(f"sweep: {r.name}: failed (exit {p.returncode}); see {out / r.name / 'run.log'}")
+                    continue
+                d = json.loads(res.read_text())
+                print_fn(f"sweep: {r.name}: completion {d['completion_pct']} % in {d['iterations']} iterations, "
+                         f"map {(d.get('map_quality') or {}).get('occupied_precision')} "
+                         f"({time.monotonic() - t0:.0f} s wall)")
+    except KeyboardInterrupt:
+        interrupted = True
+        print_fn("sweep: interrupted; stopping the runs in progress, summarising the finished ones")
+    finally:
+        for p, log, _ in running.values():  # interrupted: each run stops its own processes on SIGTERM
+            if p.poll() is None:
+                p.terminate()
+        for p, log, _ in running.values():
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+            log.close()
+    rows = [row(r, json.loads((out / r.name / "result.json").read_text()))
+            for r in runs if r not in failed and (out / r.name / "result.json").exists()]
+    with open(out / "summary.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    print_fn("")
+    print_fn(f"sweep: {scenario}, {len(rows)} of {len(runs)} runs; per team size and range, mean (worst) over seeds:")
+    for s in summarize(rows):
+        print_fn(f"  {s['robots']} robots, {s['range_m']:g} m, {s['runs']} runs: completion "
+                 f"{s['completion_pct_mean']} % ({s['completion_pct_worst']}), iterations {s['iterations_mean']} "
+                 f"({s['iterations_worst']}), occupied precision {s['occupied_precision_mean']} "
+                 f"({s['occupied_precision_worst']}), worst robot ATE {s['worst_ate_rmse_m_mean']} m "
+                 f"({s['worst_ate_rmse_m_worst']}), max hops {s['radio_max_hops_worst']}")
+    print_fn(f"sweep: every run in {out}/<run>/, one row per run in {out / 'summary.csv'}")
+    if interrupted:
+        return 130
+    return 0 if not failed and len(rows) == len(runs) else 1

@@ -1,0 +1,79 @@
+"""relaymap sweep: seeds and combinations, the summary's arithmetic, and a real two-run sweep."""
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from relaymap import sweep
+from test_integration import corridor_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_seeds_take_lists_and_ranges_and_bad_ones_are_named():
+    assert sweep.parse_seeds(["1", "3-5", "4", "0"]) == [1, 3, 4, 5, 0]
+    for bad in ("x", "5-3", "-1", "2-"):
+        with pytest.raises(ValueError, match=repr(bad)):
+            sweep.parse_seeds([bad])
+
+
+def test_plan_covers_every_combination_once():
+    runs = sweep.plan([2, 3], [3.0, 4.5], [1, 2])
+    assert len(runs) == len(set(runs)) == 8
+    assert runs[0] == sweep.Run(2, 3.0, 1) and runs[-1] == sweep.Run(3, 4.5, 2)
+    assert len({r.name for r in runs}) == 8 and runs[1].name == "n2_r3_s2"
+
+
+def _result(completion, occ, rmse, hops=2):
+    return {"end_reason": "done", "iterations": 5, "completion_pct": completion, "sim_time_s": 100.0,
+            "wall_time_s": 10.0, "map_quality": {"occupied_precision": occ, "free_precision": 0.99},
+            "ate": {"1": {"rmse_m": rmse, "max_m": 2 * rmse}, "2": {"rmse_m": rmse / 2, "max_m": rmse}},
+            "radio": {"max_hops": hops, "dropped_range": 7, "relayed": 3}, "rejected_frames": {"0": 1, "1": 2}}
+
+
+def test_rows_and_summary_take_the_worst_robot_and_the_worst_seed():
+    rows = [sweep.row(sweep.Run(2, 3.0, 1), _result(90.0, 0.96, 0.04)),
+            sweep.row(sweep.Run(2, 3.0, 2), _result(80.0, 0.98, 0.02, hops=3)),
+            sweep.row(sweep.Run(3, 3.0, 1), _result(95.0, None, 0.01))]
+    assert rows[0]["worst_ate_rmse_m"] == 0.04 and rows[0]["worst_ate_max_m"] == 0.08
+    assert rows[0]["rejected_frames"] == 3 and list(rows[0]) == sweep.COLUMNS
+    two, three = sweep.summarize(rows)
+    assert (two["robots"], two["runs"]) == (2, 2)
+    assert two["completion_pct_mean"] == 85.0 and two["completion_pct_worst"] == 80.0
+    assert two["occupied_precision_mean"] == 0.97 and two["occupied_precision_worst"] == 0.96
+    assert two["worst_ate_rmse_m_worst"] == 0.04 and two["radio_max_hops_worst"] == 3
+    assert three["occupied_precision_mean"] is None  # a run without a merged map has no figure, not a zero
+
+
+def test_a_sweep_runs_each_combination_as_a_real_run_and_summarises_them(tmp_path):
+    scenario = corridor_scenario(tmp_path)
+    out = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "relaymap.cli", "sweep", "--scenario", str(scenario), "--robots", "2",
+           "--range", "3", "--seeds", "1-2", "--jobs", "2", "--max-sim-time", "25", "--teammate-fixes", "off",
+           "--out", str(out)]
+    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout + p.stderr
+    rows = list(csv.DictReader(open(out / "summary.csv")))
+    assert [(r["robots"], r["range_m"], r["seed"]) for r in rows] == [("2", "3.0", "1"), ("2", "3.0", "2")]
+    for r in rows:
+        res = json.loads((out / f"n2_r3_s{r['seed']}" / "result.json").read_text())
+        assert res["seed"] == int(r["seed"]) and res["robots"] == 2
+        assert res["settings"]["slam"]["teammate_fixes"] is False  # the override reached every run
+        assert res["sim_time_s"] <= 25.5 and float(r["completion_pct"]) == res["completion_pct"] > 0
+        assert (out / f"n2_r3_s{r['seed']}" / "logs" / "robot2.log").exists()  # real processes, logged
+    assert "2 robots, 3 m, 2 runs" in p.stdout
+    # --resume reads what is there instead of running it again
+    again = subprocess.run(cmd + ["--resume"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0 and again.stdout.count("kept from an earlier sweep") == 2
+
+
+def test_a_bad_sweep_value_names_the_flag(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "relaymap.cli", "sweep", "--seeds", "3-1"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "--seeds" in p.stderr
+    p = subprocess.run([sys.executable, "-m", "relaymap.cli", "sweep", "--robots", "0"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "--robots" in p.stderr
