@@ -48,6 +48,7 @@ class Station:
         self.state_t = 0.0
         self.completions: dict[int, Completion] = {}
         self.ended: str | None = None
+        self.t = 0.0  # sim time of the last tick
         self.merged = None
         self.map_hops: dict[int, int] = {}
         self.last_order: list[int] = []
@@ -77,6 +78,7 @@ class Station:
 
     def step(self, inp: TickInput) -> TickOutput:
         t = inp.t
+        self.t = t
         out = TickOutput()
         for f in inp.frames:
             for d in self.router.receive(f, t):
@@ -254,11 +256,26 @@ class Station:
         log.info("run ends at sim %.1f s after %d iterations: %s", t, self.iteration, reason)
         if self.merged is None:
             self._merged()
-        if self.merged is not None:
-            out.publish.append((keys.EVAL_MAP, self._eval_map(t, final=True)))
-            if self.out_dir is not None:
-                from protocol.mapio import save_map
-                self.out_dir.mkdir(parents=True, exist_ok=True)
-                save_map(self.out_dir / "map.yaml", self.merged[0], self.merged[1])
+        out.publish += self._final_map(t)
         out.publish.append((keys.CONTROL_END, encode(End(reason, self.iteration, t))))
+
+    def on_shutdown(self) -> list:
+        """The world ended the run (its sim-time cap, or a stop): what to publish before leaving. The
+        final merged map, from every map received so far, as when central ends the run itself; without
+        it a capped run would be judged on the map of its last finished iteration."""
+        if self.ended is not None:
+            return []  # _end published it already
+        self.ended = "ended by the world"
+        self._merged()
+        return self._final_map(self.t)
+
+    def _final_map(self, t: float) -> list:
+        """The final merged map for the evaluator, and OUT/map.yaml (map_server format)."""
+        if self.merged is None:
+            return []
+        if self.out_dir is not None:
+            from protocol.mapio import save_map
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            save_map(self.out_dir / "map.yaml", self.merged[0], self.merged[1])
+        return [(keys.EVAL_MAP, self._eval_map(t, final=True))]
 

@@ -88,6 +88,8 @@ class LockstepNode:
         try:
             self._loop()
         finally:
+            if self.shutdown_reason not in (None, "world silent"):
+                self._publish_final()
             self._publish_stats()
             token.undeclare()
             for sub in subs:
@@ -145,6 +147,18 @@ class LockstepNode:
                 continue
             raws.append(raw)
         self._tx.put(encode(TxBatch(k, raws)))
+
+    def _publish_final(self) -> None:
+        """What the handler has to say once the world has ended the run (central: its final merged map),
+        published before the stats, which the world waits for."""
+        final = getattr(self.handler, "on_shutdown", None)
+        if final is None:
+            return
+        try:
+            for key, data in final():
+                self.session.put(key, data, congestion_control=zenoh.CongestionControl.BLOCK)
+        except Exception as e:  # the world may be gone already
+            log.warning("node %d could not publish its final output: %s", self.id, e)
 
     def _publish_stats(self) -> None:
         st = self.handler.stats()

@@ -71,3 +71,25 @@ def test_a_crashed_robot_does_not_stop_the_run(tmp_path):
     result = json.loads((tmp_path / "out" / "result.json").read_text())
     assert result["iterations"] >= 1
     assert _pids(f"127.0.0.1:{port}") == []
+
+
+def test_a_run_the_world_caps_is_judged_on_central_s_final_map(tmp_path):
+    """At the sim-time cap the world ends the run, not central: central still hands in its final merged
+    map (result.json's completion and map quality are that map's, and OUT/map.yaml is written), so a
+    capped run is not judged on the map of its last finished iteration."""
+    from protocol.mapio import load_map
+    from world import evaluate
+    from world.scenario import load_scenario
+
+    p = _start(tmp_path, free_port(), "--max-sim-time", "25")
+    out, _ = p.communicate(timeout=300)
+    assert p.returncode == 0, out
+    res = json.loads((tmp_path / "out" / "result.json").read_text())
+    assert res["end_reason"] == "sim time cap 25 s"
+    grid, meta = load_map(tmp_path / "out" / "map.yaml")
+    sc = load_scenario(str(tmp_path / "corridor.yaml"), robots=2, range_m=3.0)
+    complete = evaluate.complete_mask_cached(sc.name, sc.grid, sc.meta, sc.source, sc.robot.radius,
+                                             range_max=sc.lidar.range_max)
+    assert res["completion_pct"] == round(evaluate.completion_pct(grid, meta, complete, sc.meta), 2) > 0
+    assert res["completion_pct"] >= max(res["completion_per_iteration"] or [0.0])
+    assert res["map_quality"] == evaluate.map_quality(grid, meta, sc.grid, sc.meta)
