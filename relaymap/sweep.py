@@ -12,6 +12,7 @@ import csv
 import itertools
 import json
 import math
+import signal
 import subprocess
 import sys
 import time
@@ -117,6 +118,11 @@ def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[
     running: dict[Run, tuple[subprocess.Popen, object, float]] = {}
     failed: list[Run] = []
     interrupted = False
+
+    def on_term(signum, frame):
+        raise KeyboardInterrupt  # SIGTERM as Ctrl-C: the runs in progress are stopped, none is orphaned
+
+    old_term = signal.signal(signal.SIGTERM, on_term)
     try:
         while todo or running:
             while todo and len(running) < max(1, jobs):
@@ -153,6 +159,7 @@ def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[
             except subprocess.TimeoutExpired:
                 p.kill()
             log.close()
+        signal.signal(signal.SIGTERM, old_term)
     rows = [row(r, json.loads((out / r.name / "result.json").read_text()))
             for r in runs if r not in failed and (out / r.name / "result.json").exists()]
     with open(out / "summary.csv", "w", newline="") as f:

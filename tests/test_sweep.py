@@ -77,3 +77,33 @@ def test_a_bad_sweep_value_names_the_flag(tmp_path):
     p = subprocess.run([sys.executable, "-m", "relaymap.cli", "sweep", "--robots", "0"], cwd=ROOT,
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "--robots" in p.stderr
+
+
+def test_a_stopped_sweep_stops_its_runs_and_leaves_no_process(tmp_path):
+    import os
+    import signal
+    import time
+
+    scenario = corridor_scenario(tmp_path)
+    out = tmp_path / "stopped"
+    p = subprocess.Popen([sys.executable, "-m", "relaymap.cli", "sweep", "--scenario", str(scenario), "--robots", "2",
+                          "--range", "3", "--seeds", "1-3", "--out", str(out)], cwd=ROOT,
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+    def children():
+        ps = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout.split()
+        return [int(x) for x in ps if int(x) != os.getpid()]
+
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (out / "n2_r3_s1" / "logs" / "robot2.log").exists():
+        time.sleep(0.2)
+    assert children(), "the first run never started"
+    time.sleep(2.0)
+    p.send_signal(signal.SIGTERM)
+    text, _ = p.communicate(timeout=90)
+    assert p.returncode == 130, text
+    assert "interrupted" in text
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and children():
+        time.sleep(0.5)
+    assert not children(), "processes of the stopped sweep are still running"
