@@ -145,18 +145,19 @@ def reference_icp(src, dst, guess=(0.0, 0.0, 0.0), iters: int = 20, max_pair_m: 
 
 
 def replay_reference(odom, scans):
-    """Chain ``reference_icp`` scan to scan; returns (poses (N, 3), time per scan in ms)."""
-    poses, times = [tuple(odom[0])], []
+    """Chain ``reference_icp`` scan to scan; returns (poses (N, 3), wall ms per scan, CPU ms per scan)."""
+    poses, times, cpu = [tuple(odom[0])], [], []
     prev = scan_points(scans[0])[0]
     for k in range(1, len(odom)):
         pts = scan_points(scans[k])[0]
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         step = reference_icp(pts, prev, relative(odom[k - 1], odom[k])) if len(pts) >= 3 and len(prev) >= 3 \
             else relative(odom[k - 1], odom[k])
         times.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.process_time() - c0) * 1e3)
         poses.append(compose(poses[-1], step))
         prev = pts
-    return np.array(poses), np.array(times)
+    return np.array(poses), np.array(times), np.array(cpu)
 
 
 def replay(path: Path, verbose: bool = True) -> dict:
@@ -168,7 +169,7 @@ def replay(path: Path, verbose: bool = True) -> dict:
     mt = np.array(tracker.times["match_ms"])
     ct = np.array(tracker.times["match_cpu_ms"])
     ut = np.array(tracker.times["update_ms"])
-    ref_poses, rt = replay_reference(odom, scans)
+    ref_poses, rt, rc = replay_reference(odom, scans)
     a_ref = ate(ref_poses, truth)
     out = {"file": str(path), "scans": len(odom), "path_m": float(d["path_m"]), "slips": int(d["slips"]),
            "odom": a_odo, "slam": a_slam, "ratio": a_odo["rmse_m"] / max(a_slam["rmse_m"], 1e-9),
@@ -177,6 +178,7 @@ def replay(path: Path, verbose: bool = True) -> dict:
            "update_median_ms": float(np.median(ut)), "update_p95_ms": float(np.percentile(ut, 95)),
            "reference": a_ref, "reference_median_ms": float(np.median(rt)),
            "match_over_reference": float(np.median(mt)) / max(float(np.median(rt)), 1e-9),
+           "match_over_reference_cpu": float(np.median(ct)) / max(float(np.median(rc)), 1e-9),
            "stats": tracker.stats}
     if verbose:
         print(f"{path.name}: {out['scans']} scans, {out['path_m']:.1f} m driven, {out['slips']} wheel slips")
@@ -192,7 +194,8 @@ def replay(path: Path, verbose: bool = True) -> dict:
         print(f"  odometry / SLAM RMSE ratio: {out['ratio']:.1f}x")
         print(f"  baseline, scan-to-scan point-to-point ICP: median {out['reference_median_ms']:.2f} ms per scan,"
               f" ATE RMSE {a_ref['rmse_m']:.3f} m / max {a_ref['max_m']:.3f} m;"
-              f" matcher time / baseline time: {out['match_over_reference']:.2f}")
+              f" matcher time / baseline time: {out['match_over_reference']:.2f} wall,"
+              f" {out['match_over_reference_cpu']:.2f} CPU")
         st = {k: v for k, v in tracker.stats.items() if not k.endswith("_ms")}
         print(f"  gate: {st}")
     return out
