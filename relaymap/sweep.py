@@ -128,6 +128,7 @@ def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[
             while todo and len(running) < max(1, jobs):
                 r = todo.pop(0)
                 (out / r.name).mkdir(parents=True, exist_ok=True)
+                (out / r.name / "result.json").unlink(missing_ok=True)  # an earlier sweep's, now run again
                 log = open(out / r.name / "run.log", "w")
                 p = subprocess.Popen(_command(scenario, r, out / r.name, extra), stdout=log, stderr=subprocess.STDOUT)
                 running[r] = (p, log, time.monotonic())
