@@ -112,8 +112,10 @@ def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[
     extra = list(extra or [])
     out.mkdir(parents=True, exist_ok=True)
     todo = [r for r in runs if not (resume and (out / r.name / "result.json").exists())]
+    results: dict[Run, dict] = {}  # every run that wrote its result.json, read once
     for r in runs:
         if r not in todo:
+            results[r] = json.loads((out / r.name / "result.json").read_text())
             print_fn(f"sweep: {r.name}: kept from an earlier sweep (--resume)")
     running: dict[Run, tuple[subprocess.Popen, object, float]] = {}
     failed: list[Run] = []
@@ -143,7 +145,7 @@ def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[
                     failed.append(r)
                     print_fn(f"sweep: {r.name}: failed (exit {p.returncode}); see {out / r.name / 'run.log'}")
                     continue
-                d = json.loads(res.read_text())
+                d = results[r] = json.loads(res.read_text())
                 print_fn(f"sweep: {r.name}: completion {d['completion_pct']} % in {d['iterations']} iterations, "
                          f"map {(d.get('map_quality') or {}).get('occupied_precision')} "
                          f"({time.monotonic() - t0:.0f} s wall)")
@@ -161,8 +163,7 @@ def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[
                 p.kill()
             log.close()
         signal.signal(signal.SIGTERM, old_term)
-    rows = [row(r, json.loads((out / r.name / "result.json").read_text()))
-            for r in runs if r not in failed and (out / r.name / "result.json").exists()]
+    rows = [row(r, results[r]) for r in runs if r in results]
     with open(out / "summary.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS)
         w.writeheader()
