@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from protocol.poses import wrap_angle
+from mapcore.poses import wrap_angle
 
 __all__ = ["PathFollower", "wrap_angle"]
 

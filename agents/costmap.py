@@ -6,31 +6,12 @@ and a soft band around obstacles keeps paths off the walls.
 """
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
-from protocol.grid import FREE, OCCUPIED, GridMeta
+from mapcore.grid import FREE, OCCUPIED, GridMeta
+from mapcore.traversability import inflate, obstacle_distance
 
-__all__ = ["inflate", "obstacle_distance", "downsample", "coarse_costs", "coarse_costs_with_grid"]
-
-
-def obstacle_distance(grid: np.ndarray, resolution: float) -> np.ndarray:
-    """Euclidean distance (m) from every cell centre to the nearest OCCUPIED cell centre (inf if none)."""
-    if grid.size == 0:
-        return np.zeros(grid.shape, dtype=np.float32)
-    occ = grid == OCCUPIED
-    if not occ.any():
-        return np.full(grid.shape, np.inf, dtype=np.float32)
-    # cv2's exact EDT is several times faster than scipy's on these sizes; zeros are the obstacles.
-    src = np.where(occ, 0, 1).astype(np.uint8)
-    dist = cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    return dist * np.float32(resolution)
-
-
-def inflate(grid: np.ndarray, resolution: float, radius: float) -> np.ndarray:
-    """Boolean lethal mask: cells whose centre lies within ``radius`` m of an OCCUPIED cell centre."""
-    # A tiny slack makes "exactly radius away" count, independent of float rounding in the EDT.
-    return obstacle_distance(grid, resolution) <= radius + 1e-6
+__all__ = ["downsample", "coarse_costs", "coarse_costs_with_grid"]
 
 
 def downsample(grid: np.ndarray, factor: int) -> np.ndarray:

@@ -11,9 +11,9 @@ import math
 
 import numpy as np
 
-from central.frontiers import extract, select_points
-from agents.costmap import inflate
-from protocol.grid import FREE, GridMeta, cell_to_world, world_to_cell
+from mapcore.frontiers import extract, select_points
+from mapcore.grid import GridMeta, cell_to_world, world_to_cell
+from mapcore.traversability import traversable
 
 LOCAL_RADIUS_M = 3.5
 
@@ -27,9 +27,8 @@ def pick_local_goal(grid: np.ndarray, meta: GridMeta, pose, anchor_xy, robot_rad
     fronts = extract(grid, cell, min_size)
     if not fronts:
         return None
-    traversable = (grid == FREE) & ~inflate(grid, meta.resolution, robot_radius)
     best, best_d = None, math.inf
-    for f in select_points(fronts, traversable):
+    for f in select_points(fronts, traversable(grid, meta.resolution, robot_radius)):
         x, y = cell_to_world(meta, *f.point)
         d = math.hypot(x - anchor_xy[0], y - anchor_xy[1])
         if d <= radius_m:

@@ -19,7 +19,7 @@ import numpy as np
 
 from agents import scanmatch
 from agents.mapping import LogOddsGrid
-from protocol.poses import compose, relative
+from mapcore.poses import compose, relative
 
 __all__ = ["LoopParams", "submap_nodes", "match_submap"]
 

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world, world_to_cell
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world, world_to_cell
 
 __all__ = ["LogOddsGrid"]
 

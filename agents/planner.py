@@ -8,7 +8,7 @@ import numpy as np
 from scipy import ndimage
 
 from agents.costmap import coarse_costs_with_grid
-from protocol.grid import OCCUPIED, UNKNOWN, GridMeta, cell_to_world, world_to_cell
+from mapcore.grid import OCCUPIED, UNKNOWN, GridMeta, cell_to_world, world_to_cell
 
 __all__ = ["astar", "plan"]
 

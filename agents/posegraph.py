@@ -18,7 +18,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.linalg import spsolve
 
-from protocol.poses import relative, wrap_angle
+from mapcore.poses import relative, wrap_angle
 
 __all__ = ["Edge", "PoseGraph", "edge_information"]
 

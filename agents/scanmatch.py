@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from protocol.grid import OCCUPIED, GridMeta
+from mapcore.grid import OCCUPIED, GridMeta
 
 __all__ = [
     "MatchParams",

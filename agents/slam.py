@@ -24,9 +24,9 @@ from agents import loopclosure, scanmatch
 from agents.mapping import LogOddsGrid
 from agents.odomcal import HeadingDrift
 from agents.posegraph import PoseGraph, edge_information
-from protocol.grid import GridMeta
+from mapcore.grid import GridMeta
 
-from protocol.poses import compose, relative, wrap_angle
+from mapcore.poses import compose, relative, wrap_angle
 
 __all__ = ["PoseTracker", "compose", "relative"]
 

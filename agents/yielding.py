@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
-from agents.costmap import inflate
-from protocol.grid import FREE, GridMeta, cell_to_world, world_to_cell
+from mapcore.grid import FREE, GridMeta, cell_to_world, world_to_cell
+from mapcore.traversability import inflate
 
 CONFLICT_M = 0.6  # standing this close to a teammate's upcoming path blocks it
 REFUGE_CLEAR_M = 0.75  # a refuge keeps at least this far from every upcoming path

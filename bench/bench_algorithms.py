@@ -4,7 +4,7 @@ Run from the repo root: ``python bench/bench_algorithms.py``.
 
 Times the operations the unit tests used to time (those tests now only check behaviour):
 
-* ``central.geodesic.distance_field`` on a 400 x 300 grid (random 2 % obstacles, walls with doors),
+* ``mapcore.geodesic.distance_field`` on a 400 x 300 grid (random 2 % obstacles, walls with doors),
 * ``world.geometry.walls_from_grid`` on a random 600 x 600 ternary grid,
 * ``agents.mapping.LogOddsGrid.update`` for one 360-beam scan in a 6 x 6 m room,
 * ``agents.planner.plan`` on the built-in house map (scenarios/house_map.yaml), three start/goal pairs.
@@ -30,9 +30,10 @@ sys.path.insert(0, str(ROOT))
 
 from agents.mapping import LogOddsGrid  # noqa: E402
 from agents.planner import plan  # noqa: E402
-from central.geodesic import distance_field, traversable  # noqa: E402
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world, world_to_cell  # noqa: E402
-from protocol.mapio import load_map  # noqa: E402
+from mapcore.geodesic import distance_field  # noqa: E402
+from mapcore.traversability import traversable  # noqa: E402
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world, world_to_cell  # noqa: E402
+from mapcore.mapio import load_map  # noqa: E402
 from world.geometry import walls_from_grid  # noqa: E402
 
 MAX_REPEATS = 60

@@ -2,7 +2,7 @@
 
 Run: ``python bench/bench_frontiers.py``. Builds a 2000 x 2000 map with about 3 M known cells (a grid of
 rooms joined by doors, with unexplored blotches and an unexplored band), times
-``central.frontiers.extract`` and ``extract_reference`` in the same run, checks that they return the
+``mapcore.frontiers.extract`` and ``extract_reference`` in the same run, checks that they return the
 same frontiers, and prints both times and the ratio. Exits non-zero if they disagree or the speed-up is
 below 100x.
 """
@@ -17,8 +17,8 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from central.frontiers import extract, extract_reference  # noqa: E402
-from protocol.grid import FREE, OCCUPIED, UNKNOWN  # noqa: E402
+from mapcore.frontiers import extract, extract_reference  # noqa: E402
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN  # noqa: E402
 
 SIZE = 2000
 PITCH = 50          # room size in cells, walls included

@@ -17,7 +17,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world  # noqa: E402
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world  # noqa: E402
 from world.geometry import boundary_segments, rect_edges, walls_from_grid  # noqa: E402
 from world.lidar import Lidar  # noqa: E402
 from world.physics import Physics  # noqa: E402

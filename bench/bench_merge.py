@@ -22,9 +22,9 @@ sys.path.insert(0, str(ROOT))
 
 from central.featuremerge import estimate_transforms  # noqa: E402
 from central.merge import merge_known  # noqa: E402
-from protocol.grid import UNKNOWN, GridMeta  # noqa: E402
-from protocol.mapio import load_map  # noqa: E402
-from protocol.poses import compose, relative  # noqa: E402
+from mapcore.grid import UNKNOWN, GridMeta  # noqa: E402
+from mapcore.mapio import load_map  # noqa: E402
+from mapcore.poses import compose, relative  # noqa: E402
 
 # Start poses in the office's world frame; robot 1 is the anchor, so truth is inv(P1) * Pk.
 POSES = {1: (2.0, 3.0, 0.4), 2: (18.0, 2.5, -2.2), 3: (3.0, 11.0, 1.3), 4: (19.0, 12.0, 2.9)}

@@ -37,15 +37,15 @@ from agents.mapping import LogOddsGrid  # noqa: E402
 from agents.planner import astar  # noqa: E402
 from agents.scanmatch import scan_points  # noqa: E402
 from agents.slam import PoseTracker  # noqa: E402
-from protocol.grid import cell_to_world, world_to_cell  # noqa: E402
-from world.evaluate import clearance_m  # noqa: E402
-from world.odometry import compose, relative, wrap_angle  # noqa: E402
-from world.scenario import OdometrySpec, load_scenario  # noqa: E402
+from mapcore.grid import cell_to_world, world_to_cell  # noqa: E402
+from mapcore.traversability import clearance_m  # noqa: E402
+from mapcore.poses import compose, relative, wrap_angle  # noqa: E402
+from world.odometry import OdometryNoise  # noqa: E402
+from world.scenario import load_scenario  # noqa: E402
 from world.sim import World  # noqa: E402
 
-# Proposed defaults for a worn TurtleBot3 on a smooth floor (docs/slam.md gives the reasoning).
-WORN_TB3 = OdometrySpec(alpha_trans=0.1, alpha_rot=0.1, drift_rad_per_m=0.015, slip_prob_per_m=0.03,
-                        slip_max_m=0.3, slip_max_deg=10.0)
+# The scenario default: a worn TurtleBot3 on a smooth floor (docs/slam.md gives the reasoning).
+WORN_TB3 = OdometryNoise()
 
 # Rooms of the house, in visiting order from the start near the source; ends back at the start so the
 # run closes a loop. About 60 m.
@@ -74,7 +74,7 @@ def plan_route(scn, start_xy, goals, clearance=0.3):
     return np.array(pts)
 
 
-def record(path: Path, seed: int = 1, noise: OdometrySpec = WORN_TB3, max_s: float = 900.0) -> Path:
+def record(path: Path, seed: int = 1, noise: OdometryNoise = WORN_TB3, max_s: float = 900.0) -> Path:
     scn = load_scenario("house", robots=1, seed=seed)
     scn = dataclasses.replace(scn, odometry=noise)
     world = World(scn, seed=seed)

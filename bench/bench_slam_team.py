@@ -47,7 +47,7 @@ from agents.loopclosure import LoopParams  # noqa: E402
 from agents.scanmatch import MatchParams  # noqa: E402
 from agents.slam import PoseTracker  # noqa: E402
 from central.merge import merge_known  # noqa: E402
-from protocol.poses import relative  # noqa: E402
+from mapcore.poses import relative  # noqa: E402
 from world import evaluate  # noqa: E402
 from world.scenario import load_scenario  # noqa: E402
 

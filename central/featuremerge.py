@@ -27,8 +27,9 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
-from protocol.poses import compose, relative, wrap_angle
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
+from mapcore.poses import compose, invert, wrap_angle
+from mapcore.registration import icp, kabsch, transform_points
 
 __all__ = ["PairMatch", "estimate_pair", "estimate_transforms"]
 
@@ -106,15 +107,6 @@ class PairMatch:
 
 
 # ---------------------------------------------------------------------------------------------- poses
-
-def _invert(a):
-    return relative(a, (0.0, 0.0, 0.0))
-
-
-def _apply(T, pts):
-    c, s = math.cos(T[2]), math.sin(T[2])
-    return np.column_stack((c * pts[:, 0] - s * pts[:, 1] + T[0], s * pts[:, 0] + c * pts[:, 1] + T[1]))
-
 
 def _close(a, b, dt=SAME_T_M, dth=SAME_TH_RAD):
     return math.hypot(a[0] - b[0], a[1] - b[1]) <= dt and abs(wrap_angle(a[2] - b[2])) <= dth
@@ -243,36 +235,6 @@ def _unit_scale(M):
     """Whether a 2x3 similarity has scale 1 within SCALE_TOL: both maps are in metres, so any other
     scale is a wrong match, not a unit mismatch to absorb."""
     return abs(math.hypot(M[0, 0], M[1, 0]) - 1.0) <= SCALE_TOL
-
-
-def _kabsch(src, dst):
-    """Rigid (x, y, theta) minimising |R src + t - dst|^2."""
-    ms, md = src.mean(0), dst.mean(0)
-    H = (src - ms).T @ (dst - md)
-    th = math.atan2(H[0, 1] - H[1, 0], H[0, 0] + H[1, 1])
-    c, s = math.cos(th), math.sin(th)
-    return (md[0] - (c * ms[0] - s * ms[1]), md[1] - (s * ms[0] + c * ms[1]), th)
-
-
-def _icp(T, src, tree, dst, res, gates=(4.0, 2.0, 1.5), iters=8, max_points=ICP_MAX_POINTS):
-    """Point-to-point ICP of ``src`` (b's occupied cells, b's frame) onto ``dst`` (a's), trimmed by a
-    shrinking distance gate (in cells) so that only the overlap pulls. Returns the refined T_a_b."""
-    if tree is None or len(src) < 3:
-        return T
-    if len(src) > max_points:
-        src = src[:: int(math.ceil(len(src) / max_points))]
-    for gate in gates:
-        for _ in range(iters):
-            d, idx = tree.query(_apply(T, src), distance_upper_bound=gate * res)
-            ok = np.isfinite(d)
-            if ok.sum() < 10:
-                return T
-            T_new = _kabsch(src[ok], dst[idx[ok]])
-            step = compose(T_new, _invert(T))
-            T = T_new
-            if math.hypot(step[0], step[1]) < 1e-2 * res and abs(step[2]) < 1e-4:
-                break
-    return T
 
 
 def _warp_into(a: _MapData, b: _MapData, T_a_b):
@@ -415,7 +377,7 @@ def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool):
                 break
             if _unit_scale(M):
                 # Made rigid: least squares rotation and translation on the inliers.
-                hyps.append((_kabsch(pb[left[inl]].astype(np.float64), pa[left[inl]].astype(np.float64)), k))
+                hyps.append((kabsch(pb[left[inl]].astype(np.float64), pa[left[inl]].astype(np.float64)), k))
             left = left[~inl]
     if prior is not None:
         hyps.append((tuple(prior), None))
@@ -428,7 +390,7 @@ def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool):
         # A cheap look before ICP: a hypothesis whose walls barely meet is not worth refining.
         if _verify(a, b, T0)[0] < PRECHECK_AGREEMENT:
             continue
-        T = _icp(T0, b.occ, a.tree, a.occ, res)
+        T = icp(T0, b.occ, a.tree, a.occ, res, max_points=ICP_MAX_POINTS)
         if not _close(T, T0, 2 * SAME_T_M, 2 * SAME_TH_RAD):
             continue                                       # ICP ran away: the hypothesis was poor
         agree, conflict, overlap, n_occ, blob = _verify(a, b, T)
@@ -469,7 +431,7 @@ def _support(a, b, pairs, T, res):
     """Matches that T explains within the RANSAC threshold."""
     if len(pairs) == 0:
         return 0
-    d = np.hypot(*(_apply(T, b.kp[pairs[:, 1]]) - a.kp[pairs[:, 0]]).T)
+    d = np.hypot(*(transform_points(T, b.kp[pairs[:, 1]]) - a.kp[pairs[:, 0]]).T)
     return int((d <= RANSAC_THRESH_CELLS * res).sum())
 
 
@@ -511,14 +473,14 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
     for i, j in itertools.combinations(ids, 2):
         prior = None
         if i in previous and j in previous:
-            prior = compose(_invert(previous[i]), previous[j])
+            prior = compose(invert(previous[i]), previous[j])
         res = min(maps[i][1].resolution, maps[j][1].resolution)
         m = _estimate(data(i, res), data(j, res), prior)
         if m is not None:
             edges[(i, j)] = m
 
     def edge_T(i, j):                                      # T_i_j from either stored direction
-        return edges[(i, j)].T if (i, j) in edges else _invert(edges[(j, i)].T)
+        return edges[(i, j)].T if (i, j) in edges else invert(edges[(j, i)].T)
 
     # Maximum spanning tree by confidence from the anchor (Prim).
     placed = {anchor: (0.0, 0.0, 0.0)}
@@ -550,7 +512,7 @@ def _joint_icp(placed, anchor, data):
     for i in placed:
         if i == anchor:
             continue
-        others = [_apply(out[j], data[j].occ) for j in placed if j != i and len(data[j].occ)]
+        others = [transform_points(out[j], data[j].occ) for j in placed if j != i and len(data[j].occ)]
         if not others:
             continue
         dst = np.concatenate(others)
@@ -560,10 +522,10 @@ def _joint_icp(placed, anchor, data):
         near = src[np.hypot(src[:, 0], src[:, 1]) <= START_AREA_M]
         if len(near):
             # Only where the others mapped the start area too: walls there must have partners.
-            d, _ = tree.query(_apply(out[i], near), distance_upper_bound=2.0 * res)
+            d, _ = tree.query(transform_points(out[i], near), distance_upper_bound=2.0 * res)
             if int(np.isfinite(d).sum()) >= START_AREA_MIN_CELLS:
                 src = near
-        T = _icp(out[i], src, tree, dst, res, gates=(2.0, 1.5), max_points=ICP_FINAL_POINTS)
+        T = icp(out[i], src, tree, dst, res, gates=(2.0, 1.5), max_points=ICP_FINAL_POINTS)
         if _close(T, out[i], MAX_REFINE_T_M, MAX_REFINE_TH_RAD):
             out[i] = T
     return out

@@ -11,7 +11,7 @@ import math
 import cv2
 import numpy as np
 
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 
 __all__ = ["merge_known"]
 

@@ -7,9 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from central import frontiers as fr
-from central import geodesic
-from protocol.grid import GridMeta, cell_to_world, world_to_cell
+from mapcore import frontiers as fr
+from mapcore import geodesic
+from mapcore.grid import GridMeta, cell_to_world, world_to_cell
+from mapcore.traversability import traversable
 
 MAX_POINTS = 40
 
@@ -21,7 +22,7 @@ def frontier_points(merged: np.ndarray, meta: GridMeta, source_xy, robot_radius:
     fronts = fr.extract(merged, source_cell, min_size)
     if not fronts:
         return []
-    passable = geodesic.traversable(merged, meta.resolution, robot_radius)
+    passable = traversable(merged, meta.resolution, robot_radius)
     field = geodesic.distance_field(passable, source_cell, meta.resolution)
     reachable = np.isfinite(field.dist)
     fronts = fr.select_points(fronts, reachable)

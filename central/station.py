@@ -17,11 +17,11 @@ from central.merge import merge_known
 from central.planning import frontier_points
 from protocol import keys
 from protocol.codec import RejectLog, encode
-from protocol.grid import GridMeta
+from mapcore.grid import GridMeta
 from protocol.messages import (Completion, End, EvalIteration, EvalMap, EvalPlacement, FrontierList, MapUpdate,
                                MissionConfig, PassDown, Placement)
 from protocol.node import TickInput, TickOutput
-from protocol.poses import compose, wrap_angle
+from mapcore.poses import compose, wrap_angle
 from protocol.routing import Router
 
 log = logging.getLogger("central")
@@ -274,7 +274,7 @@ class Station:
         if self.merged is None:
             return []
         if self.out_dir is not None:
-            from protocol.mapio import save_map
+            from mapcore.mapio import save_map
             self.out_dir.mkdir(parents=True, exist_ok=True)
             save_map(self.out_dir / "map.yaml", self.merged[0], self.merged[1])
         return [(keys.EVAL_MAP, self._eval_map(t, final=True))]

@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, world_to_cell
-from protocol.mapio import save_map
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, world_to_cell
+from mapcore.mapio import save_map
 
 RES = 0.05
 THICKNESS = 0.15

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, world_to_cell
-from protocol.mapio import save_map
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, world_to_cell
+from mapcore.mapio import save_map
 
 RES = 0.05
 MARGIN_M = 0.5

@@ -5,7 +5,7 @@ import cv2
 import numpy as np
 import pytest
 
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, world_to_cell
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, world_to_cell
 from world import evaluate
 from world.evaluate import (complete_mask_cached, completion_pct, path_length, reachable_free, render_final,
                             visible_cells, write_result)

@@ -11,9 +11,9 @@ import pytest
 
 from central.featuremerge import PairMatch, estimate_pair, estimate_transforms
 from central.merge import merge_known
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
-from protocol.poses import compose, relative
-from protocol.mapio import load_map
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
+from mapcore.poses import compose, relative
+from mapcore.mapio import load_map
 ROOT = Path(__file__).resolve().parents[1]
 MAPS = Path(os.environ.get("RELAYMAP_SHARED", ROOT.parent / "shared")) / "maps"
 TOL_M = 0.10

@@ -2,8 +2,8 @@
 ``extract`` against the literal ``extract_reference`` on many small grids."""
 import numpy as np
 
-from central.frontiers import Frontier, extract, extract_reference, frontier_mask, select_points
-from protocol.grid import FREE, OCCUPIED, UNKNOWN
+from mapcore.frontiers import Frontier, extract, extract_reference, frontier_mask, select_points
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN
 
 U, F, O = UNKNOWN, FREE, OCCUPIED
 

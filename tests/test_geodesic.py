@@ -4,8 +4,9 @@ import math
 
 import numpy as np
 
-from central.geodesic import DistanceField, coarse_path, distance_field, traversable
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world
+from mapcore.geodesic import DistanceField, coarse_path, distance_field
+from mapcore.traversability import traversable
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world
 
 SQ2 = math.sqrt(2)
 

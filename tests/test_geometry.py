@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 from conftest import shared_dir
-from protocol.mapio import load_map as load_map_file
+from mapcore.mapio import load_map as load_map_file
 
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 from world.geometry import boundary_segments, rect_edges, solid_mask, walls_from_grid
 
 MAPS = shared_dir() / "maps"

@@ -16,8 +16,8 @@ import pytest
 import yaml
 
 from protocol import keys
-from protocol.grid import GridMeta
-from protocol.mapio import save_map
+from mapcore.grid import GridMeta
+from mapcore.mapio import save_map
 
 ROOT = Path(__file__).resolve().parents[1]
 

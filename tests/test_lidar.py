@@ -5,9 +5,9 @@ import pymunk
 import pytest
 
 from conftest import shared_dir
-from protocol.mapio import load_map as load_map_file
+from mapcore.mapio import load_map as load_map_file
 
-from protocol.grid import FREE, cell_to_world
+from mapcore.grid import FREE, cell_to_world
 from world.geometry import boundary_segments, rect_edges, walls_from_grid
 from world.lidar import Lidar
 

@@ -1,7 +1,7 @@
 import numpy as np
 
 from agents.local_explore import pick_local_goal
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 
 
 def test_picks_the_largest_frontier_near_the_anchor_only():

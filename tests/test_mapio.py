@@ -4,8 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
-from protocol.mapio import MapFormatError, load_map, save_map
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
+from mapcore.mapio import MapFormatError, load_map, save_map
 
 SHARED = Path("/work/shared/maps")
 

@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from agents.mapping import LogOddsGrid
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, cell_to_world, world_to_cell
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, cell_to_world, world_to_cell
 
 HALF = 2.02  # room walls at x, y = +-HALF (off the cell boundaries of a 0.05 m grid)
 INC = 2 * math.pi / 360

@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from central.merge import merge_known
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 
 MAP = "/work/shared/maps/aws_small_house"
 

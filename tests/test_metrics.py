@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 from world.evaluate import ate, map_quality
 
 

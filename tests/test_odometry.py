@@ -3,7 +3,15 @@ import math
 import numpy as np
 import pytest
 
-from world.odometry import Odometry, OdometryNoise, compose, relative, wrap_angle
+import dataclasses
+
+from mapcore.poses import compose, relative, wrap_angle
+from world.odometry import NO_NOISE, Odometry, OdometryNoise
+
+
+def only(**levels) -> OdometryNoise:
+    """Perfect odometry but for ``levels``."""
+    return dataclasses.replace(NO_NOISE, **levels)
 
 
 def random_walk(start, n, seed):
@@ -37,7 +45,7 @@ def test_pose_algebra():
 def test_zero_noise_is_true_pose_in_start_frame():
     start = (2.0, -1.0, 2.8)
     poses = random_walk(start, 1000, seed=1)
-    odo = Odometry(OdometryNoise(), seed=5, start=start)
+    odo = Odometry(NO_NOISE, seed=5, start=start)
     assert odo.pose == (0.0, 0.0, 0.0)
     got = run(odo, poses)
     want = np.array([relative(start, p) for p in poses])
@@ -50,7 +58,7 @@ def test_zero_noise_is_true_pose_in_start_frame():
 
 
 def test_seeded_and_noisy():
-    noise = OdometryNoise(alpha_trans=0.05, alpha_rot=0.05)
+    noise = only(alpha_trans=0.05, alpha_rot=0.05)
     poses = random_walk((0, 0, 0), 300, seed=2)
     a = run(Odometry(noise, seed=3), poses)
     b = run(Odometry(noise, seed=3), poses)
@@ -63,14 +71,14 @@ def test_seeded_and_noisy():
 
 
 def test_no_motion_no_error():
-    odo = Odometry(OdometryNoise(alpha_trans=0.5, alpha_rot=0.5, drift_rad_per_m=1.0, slip_prob_per_m=10,
+    odo = Odometry(only(alpha_trans=0.5, alpha_rot=0.5, drift_rad_per_m=1.0, slip_prob_per_m=10,
                                  slip_max_m=1, slip_max_deg=90), seed=0)
     for _ in range(50):
         assert odo.update((1, 1, 1), (1, 1, 1)) == (0.0, 0.0, 0.0)
 
 
 def test_translation_noise_scales_with_distance():
-    noise = OdometryNoise(alpha_trans=0.1)
+    noise = only(alpha_trans=0.1)
     errs = []
     for seed in range(400):
         odo = Odometry(noise, seed=seed)
@@ -85,10 +93,10 @@ def test_translation_noise_scales_with_distance():
 def test_rotation_noise_and_drift():
     rot = []
     for seed in range(400):
-        rot.append(Odometry(OdometryNoise(alpha_rot=0.1), seed=seed).update((0, 0, 0), (0, 0, 1.0))[2])
+        rot.append(Odometry(only(alpha_rot=0.1), seed=seed).update((0, 0, 0), (0, 0, 1.0))[2])
     assert np.std(rot) == pytest.approx(0.1, rel=0.2)
     # Drift: a systematic heading bias per metre, no randomness.
-    odo = Odometry(OdometryNoise(drift_rad_per_m=0.05), seed=0)
+    odo = Odometry(only(drift_rad_per_m=0.05), seed=0)
     for i in range(10):
         odo.update((0.1 * i, 0, 0), (0.1 * (i + 1), 0, 0))
     assert odo.pose[2] == pytest.approx(0.05, abs=1e-12)
@@ -96,7 +104,7 @@ def test_rotation_noise_and_drift():
 
 
 def test_slips_are_bounded_and_counted():
-    noise = OdometryNoise(slip_prob_per_m=1.0, slip_max_m=0.3, slip_max_deg=12)
+    noise = only(slip_prob_per_m=1.0, slip_max_m=0.3, slip_max_deg=12)
     errs = []
     for seed in range(200):
         odo = Odometry(noise, seed=seed)
@@ -106,6 +114,6 @@ def test_slips_are_bounded_and_counted():
     e = np.array(errs)
     assert e[:, 0].max() <= 0.3 + 1e-12 and e[:, 1].max() <= math.radians(12) + 1e-12
     assert e[:, 0].max() > 0.2 and e[:, 1].max() > math.radians(9)
-    rare = Odometry(OdometryNoise(slip_prob_per_m=0.01, slip_max_m=0.3), seed=1)
+    rare = Odometry(only(slip_prob_per_m=0.01, slip_max_m=0.3), seed=1)
     run(rare, random_walk((0, 0, 0), 500, seed=8))
     assert rare.slips <= 3

@@ -5,9 +5,10 @@ import math
 
 import numpy as np
 
-from agents.costmap import coarse_costs, inflate
+from agents.costmap import coarse_costs
+from mapcore.traversability import inflate
 from agents.planner import astar, plan
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world, world_to_cell
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world, world_to_cell
 
 RES = 0.05
 RADIUS = 0.2

@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from agents.posegraph import PoseGraph, edge_information
-from protocol.poses import compose, relative
+from mapcore.poses import compose, relative
 
 
 def square(n_side=10, step=0.3):

@@ -77,7 +77,7 @@ def test_a_run_the_world_caps_is_judged_on_central_s_final_map(tmp_path):
     """At the sim-time cap the world ends the run, not central: central still hands in its final merged
     map (result.json's completion and map quality are that map's, and OUT/map.yaml is written), so a
     capped run is not judged on the map of its last finished iteration."""
-    from protocol.mapio import load_map
+    from mapcore.mapio import load_map
     from world import evaluate
     from world.scenario import load_scenario
 

@@ -8,7 +8,7 @@ import pytest
 
 from agents import scanmatch as sm
 from agents.mapping import LogOddsGrid
-from protocol.grid import GridMeta
+from mapcore.grid import GridMeta
 from world.lidar import Lidar
 
 

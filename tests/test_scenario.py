@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, world_to_cell
-from protocol.mapio import load_map, save_map
-from world.evaluate import clearance_m, reachable_free
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, world_to_cell
+from mapcore.mapio import load_map, save_map
+from mapcore.traversability import clearance_m, reachable_free
 from world.scenario import Scenario, ScenarioError, load_scenario, place_robots
 
 SCEN = Path(__file__).resolve().parent.parent / "scenarios"

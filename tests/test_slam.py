@@ -12,14 +12,15 @@ import numpy as np
 
 from agents.mapping import LogOddsGrid
 from agents.slam import PoseTracker, compose, relative
-from protocol.grid import OCCUPIED
-from world.odometry import wrap_angle
-from world.scenario import OdometrySpec, load_scenario
+from mapcore.grid import OCCUPIED
+from mapcore.poses import wrap_angle
+from world.odometry import OdometryNoise
+from world.scenario import load_scenario
 from world.sim import World
 
 from test_mapping import room_scan  # the square room's exact ranges
 
-NOISY = OdometrySpec(alpha_trans=0.1, alpha_rot=0.1, drift_rad_per_m=0.03, slip_prob_per_m=0.3,
+NOISY = OdometryNoise(alpha_trans=0.1, alpha_rot=0.1, drift_rad_per_m=0.03, slip_prob_per_m=0.3,
                      slip_max_m=0.3, slip_max_deg=10.0)
 # World waypoints in the house living area, from the start near the source (-3.0, 0.375).
 ROUTE = [(-3.0, 1.2), (-3.0, 3.4), (-4.2, 4.2), (-2.0, 4.4), (-1.2, 2.6), (-3.0, 1.2)]

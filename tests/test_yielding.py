@@ -4,7 +4,7 @@ import math
 import numpy as np
 
 from agents.yielding import Mate, in_the_way, refuge, upcoming
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 
 RES = 0.05
 

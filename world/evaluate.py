@@ -13,47 +13,8 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world, world_to_cell
-
-_EIGHT = np.ones((3, 3), dtype=bool)
-
-
-def solid_mask(grid: np.ndarray) -> np.ndarray:
-    """Occupied or unknown (anything that is not free) is solid."""
-    return np.asarray(grid) != FREE
-
-
-def clearance_m(grid: np.ndarray, meta: GridMeta) -> np.ndarray:
-    """Distance (m) from each cell centre to the nearest solid cell's boundary; 0 on solid cells.
-
-    Outside the grid counts as solid.
-    """
-    free = np.pad(~solid_mask(grid), 1, constant_values=False)
-    d = ndimage.distance_transform_edt(free)[1:-1, 1:-1]
-    # The transform measures centre to centre; the solid cell's face is half a cell nearer.
-    return np.where(d > 0, (d - 0.5) * meta.resolution, 0.0)
-
-
-def reachable_free(grid: np.ndarray, meta: GridMeta, source_xy, robot_radius: float) -> np.ndarray:
-    """Free cells with clearance > robot_radius, 8-connected to the source cell.
-
-    If the source cell itself is too close to a wall, the clear cells within robot_radius + one cell of
-    it seed the search instead (a wall cannot lie between them); no such cell gives an empty mask.
-    """
-    clear = clearance_m(grid, meta) > robot_radius
-    r, c = world_to_cell(meta, source_xy[0], source_xy[1])
-    h, w = clear.shape
-    if not (0 <= r < h and 0 <= c < w):
-        return np.zeros_like(clear)
-    lab, _ = ndimage.label(clear, structure=_EIGHT)
-    if clear[r, c]:
-        return lab == lab[r, c]
-    k = int(math.ceil(robot_radius / meta.resolution)) + 1
-    win = lab[max(0, r - k):r + k + 1, max(0, c - k):c + k + 1]
-    yy, xx = np.mgrid[max(0, r - k):r + k + 1, max(0, c - k):c + k + 1]
-    near = (np.hypot(yy - r, xx - c) * meta.resolution <= robot_radius + meta.resolution) & (win > 0)
-    return np.isin(lab, np.unique(win[near])) & clear
-
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world, world_to_cell
+from mapcore.traversability import reachable_free, solid_mask
 
 def sample_positions(reachable: np.ndarray, meta: GridMeta, stride_m: float) -> np.ndarray:
     """One reachable cell per stride x stride block (the one nearest the block centre): (K, 2) rows, cols."""

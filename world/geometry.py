@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from protocol.grid import OCCUPIED, UNKNOWN, GridMeta
+from mapcore.grid import OCCUPIED, UNKNOWN, GridMeta
 
 
 def solid_mask(grid: np.ndarray, unknown_is_solid: bool = True) -> np.ndarray:

@@ -6,12 +6,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from protocol.poses import compose, relative, wrap_angle  # noqa: F401  (re-exported)
+from mapcore.poses import compose, relative
 
 
 @dataclass(frozen=True)
 class OdometryNoise:
-    """Noise levels; all zero means perfect odometry.
+    """Noise levels, the scenario's ``odometry`` section. Defaults: a worn TurtleBot3 on a smooth floor
+    (docs/slam.md says why); ``NO_NOISE`` is perfect odometry.
 
     alpha_trans: std of translation error as a fraction of the distance moved.
     alpha_rot: std of rotation error as a fraction of the rotation made.
@@ -20,12 +21,15 @@ class OdometryNoise:
     slip_max_m, slip_max_deg: a slip adds a uniform error up to these in translation and heading.
     """
 
-    alpha_trans: float = 0.0
-    alpha_rot: float = 0.0
-    drift_rad_per_m: float = 0.0
-    slip_prob_per_m: float = 0.0
-    slip_max_m: float = 0.0
-    slip_max_deg: float = 0.0
+    alpha_trans: float = 0.10
+    alpha_rot: float = 0.10
+    drift_rad_per_m: float = 0.015
+    slip_prob_per_m: float = 0.03
+    slip_max_m: float = 0.3
+    slip_max_deg: float = 10.0
+
+
+NO_NOISE = OdometryNoise(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 class Odometry:

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pymunk
 
-from world.odometry import wrap_angle
+from mapcore.poses import wrap_angle
 
 WALL_TYPE = 1
 ROBOT_TYPE = 2

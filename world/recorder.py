@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from protocol.grid import GridMeta
+from mapcore.grid import GridMeta
 from world import evaluate
-from world.odometry import relative
+from mapcore.poses import relative
 
 log = logging.getLogger("world.recorder")
 

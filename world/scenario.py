@@ -13,12 +13,13 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import dijkstra
 
-from protocol.grid import FREE, UNKNOWN, GridMeta, world_to_cell
-from protocol.mapio import MapFormatError, load_map
-from world.evaluate import clearance_m, reachable_free
+from mapcore.grid import FREE, UNKNOWN, GridMeta, world_to_cell
+from mapcore.geodesic import distance_field
+from mapcore.mapio import MapFormatError, load_map
+from mapcore.poses import wrap_angle
+from mapcore.traversability import clearance_m, reachable_free
+from world.odometry import OdometryNoise
 
 # Extra clearance (m) beyond the robot radius for start poses, so no robot starts touching a wall.
 START_CLEARANCE_M = 0.05
@@ -49,18 +50,6 @@ class LidarSpec:
     range_max: float = 3.5
     rate_hz: float = 5.0
     sigma: float = 0.01
-
-
-@dataclass(frozen=True)
-class OdometrySpec:
-    """Wheel odometry noise. Defaults: a worn TurtleBot3 on a smooth floor (docs/slam.md says why)."""
-
-    alpha_trans: float = 0.10
-    alpha_rot: float = 0.10
-    drift_rad_per_m: float = 0.015
-    slip_prob_per_m: float = 0.03
-    slip_max_m: float = 0.3
-    slip_max_deg: float = 10.0
 
 
 @dataclass(frozen=True)
@@ -104,7 +93,7 @@ class Scenario:
     radio: Radio
     robot: RobotSpec
     lidar: LidarSpec
-    odometry: OdometrySpec
+    odometry: OdometryNoise
     limits: Limits
     frontiers: FrontierSpec
     start_poses: list
@@ -190,7 +179,7 @@ _SECTIONS = {
     "robot": (RobotSpec, {"radius": _pos_num, "max_v": _pos_num, "max_w": _pos_num}),
     "lidar": (LidarSpec, {"beams": _pos_int, "range_min": _nonneg_num, "range_max": _pos_num,
                           "rate_hz": _pos_num, "sigma": _nonneg_num}),
-    "odometry": (OdometrySpec, {k.name: _nonneg_num for k in dataclasses.fields(OdometrySpec)}),
+    "odometry": (OdometryNoise, {k.name: _nonneg_num for k in dataclasses.fields(OdometryNoise)}),
     "limits": (Limits, {"max_iterations": _pos_int, "max_sim_time_s": _pos_num}),
     "frontiers": (FrontierSpec, {"min_size_cells": _pos_int}),
     "slam": (SlamSpec, {"teammate_fixes": _bool}),
@@ -242,40 +231,12 @@ def _section(ctx: _Ctx, name: str, raw) -> object:
     return obj
 
 
-def _wrap_angle(a: float) -> float:
-    """To (-pi, pi]."""
-    a = math.atan2(math.sin(a), math.cos(a))
-    return math.pi if a <= -math.pi else a
-
-
 def _on_free(grid: np.ndarray, meta: GridMeta, x: float, y: float) -> bool:
     r, c = world_to_cell(meta, x, y)
     return 0 <= r < grid.shape[0] and 0 <= c < grid.shape[1] and grid[r, c] == FREE
 
 
 # ---------------------------------------------------------------- placement
-
-def _geodesic(mask: np.ndarray, start_rc, res: float) -> np.ndarray:
-    """8-connected path length (m) over ``mask`` from ``start_rc``; inf where unreachable."""
-    h, w = mask.shape
-    idx = -np.ones(mask.shape, dtype=np.int64)
-    rr, cc = np.nonzero(mask)
-    idx[rr, cc] = np.arange(rr.size)
-    rows, cols, wts = [], [], []
-    for dr, dc, cost in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2)), (1, -1, math.sqrt(2))):
-        r2, c2 = rr + dr, cc + dc
-        ok = (r2 >= 0) & (r2 < h) & (c2 >= 0) & (c2 < w)
-        ok[ok] &= mask[r2[ok], c2[ok]]
-        rows.append(idx[rr[ok], cc[ok]])
-        cols.append(idx[r2[ok], c2[ok]])
-        wts.append(np.full(int(ok.sum()), cost * res))
-    n = rr.size
-    g = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
-    d = dijkstra(g, directed=False, indices=int(idx[start_rc]))
-    out = np.full(mask.shape, np.inf)
-    out[rr, cc] = d
-    return out
-
 
 def place_robots(grid: np.ndarray, meta: GridMeta, source, n: int, spacing_m: float, radius: float) -> list:
     """n start poses on free cells near ``source``, deterministic.
@@ -290,11 +251,8 @@ def place_robots(grid: np.ndarray, meta: GridMeta, source, n: int, spacing_m: fl
     reach = reachable_free(grid, meta, (sx, sy), radius)
     if not reach.any():
         raise ScenarioError(f"robots: no free space around the source ({sx}, {sy}) fits a robot of radius {radius}")
-    # Start the geodesic from the reachable cell nearest to the source (the source cell when clear).
-    rr, cc = np.nonzero(reach)
-    sr, sc = world_to_cell(meta, sx, sy)
-    k = int(np.argmin((rr - sr) ** 2 + (cc - sc) ** 2))
-    dist = _geodesic(reach, (int(rr[k]), int(cc[k])), meta.resolution)
+    # The geodesic starts from the reachable cell nearest to the source (the source cell when clear).
+    dist = distance_field(reach, world_to_cell(meta, sx, sy), meta.resolution, corner_cutting=True).dist
     ok = reach & (clearance_m(grid, meta) > radius + START_CLEARANCE_M) & np.isfinite(dist)
     cr, cc2 = np.nonzero(ok)
     xs = meta.origin_x + (cc2 + 0.5) * meta.resolution
@@ -313,7 +271,7 @@ def place_robots(grid: np.ndarray, meta: GridMeta, source, n: int, spacing_m: fl
         raise ScenarioError(f"robots: only {len(chosen)} of {n} robots fit near the source ({sx}, {sy}) "
                             f"with spacing {spacing_m} m and radius {radius} m")
     # Rounding hides float noise of cell-centre arithmetic in logs and result files.
-    return [(round(x, 6), round(y, 6), round(_wrap_angle(math.atan2(y - sy, x - sx)), 9)) for x, y in chosen]
+    return [(round(x, 6), round(y, 6), round(wrap_angle(math.atan2(y - sy, x - sx)), 9)) for x, y in chosen]
 
 
 # ---------------------------------------------------------------- loading
@@ -448,7 +406,7 @@ def _robots(ctx: _Ctx, raw, grid: np.ndarray, meta: GridMeta) -> RobotsSpec:
             x, y, th = ctx.xy(f"robots.poses[{i}]", p, 3)
             if not _on_free(grid, meta, x, y):
                 ctx.fail(f"robots.poses[{i}]", f"({x}, {y}) is not on a free cell of the map")
-            out.append((x, y, _wrap_angle(th)))
+            out.append((x, y, wrap_angle(th)))
         poses = tuple(out)
     elif "poses" in d:
         ctx.fail("robots.poses", "only allowed with placement: explicit")

@@ -13,7 +13,7 @@ from protocol.codec import RejectLog
 from protocol.messages import Frame
 from world import geometry
 from world.lidar import Lidar
-from world.odometry import Odometry, OdometryNoise
+from world.odometry import Odometry
 from world.physics import Physics
 from world.radio import Medium, Transmission
 
@@ -43,10 +43,6 @@ class World:
         self.lidar = Lidar(self.segments, n_beams=ls.beams, range_min=ls.range_min, range_max=ls.range_max,
                            sigma=ls.sigma, one_sided=True)
         self.lidar_every = max(1, int(round(1.0 / (ls.rate_hz * dt))))
-        o = scenario.odometry
-        noise = OdometryNoise(alpha_trans=o.alpha_trans, alpha_rot=o.alpha_rot, drift_rad_per_m=o.drift_rad_per_m,
-                              slip_prob_per_m=o.slip_prob_per_m, slip_max_m=o.slip_max_m,
-                              slip_max_deg=o.slip_max_deg)
         self.robots: dict[int, RobotTruth] = {}
         self.odometry: dict[int, Odometry] = {}
         self.lidar_rng: dict[int, np.random.Generator] = {}
@@ -54,7 +50,7 @@ class World:
             self.physics.add_robot(i, pose)
             p = self.physics.pose(i)
             self.robots[i] = RobotTruth(p, (0.0, 0.0, 0.0))
-            self.odometry[i] = Odometry(noise, seed=seed * 1000 + i)
+            self.odometry[i] = Odometry(scenario.odometry, seed=seed * 1000 + i)
             # one generator per robot: readings do not depend on the order robots are processed in
             self.lidar_rng[i] = np.random.default_rng([seed, i, 7])
         r = scenario.radio

@@ -27,3 +27,8 @@ def relative(a, b) -> tuple[float, float, float]:
     c, s = math.cos(at), math.sin(at)
     dx, dy = bx - ax, by - ay
     return c * dx + s * dy, -s * dx + c * dy, wrap_angle(bt - at)
+
+
+def invert(a) -> tuple[float, float, float]:
+    """The inverse pose: compose(a, invert(a)) == (0, 0, 0)."""
+    return relative(a, (0.0, 0.0, 0.0))

@@ -1,8 +1,8 @@
-"""Geodesic distances on the merged map: where a robot fits, and shortest 8-connected paths.
+"""Geodesic distances: shortest 8-connected collision-free paths over a grid of passable cells.
 
 Used by central to check that frontier points are reachable (MISSION change to Algorithm 5) and by the
 backup choice (thesis Algorithm 7), which needs each frontier point's shortest collision-free path to
-the source and relay poses placed along it.
+the source and relay poses placed along it; by the world to place the robots' start poses.
 """
 from __future__ import annotations
 
@@ -10,29 +10,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from protocol.grid import FREE, UNKNOWN, GridMeta, cell_to_world, nearest_true
+from mapcore.grid import GridMeta, cell_to_world, nearest_true
 
-__all__ = ["traversable", "DistanceField", "distance_field", "coarse_path"]
-
-
-def traversable(grid: np.ndarray, resolution: float, robot_radius: float) -> np.ndarray:
-    """Cells a robot centre may occupy: FREE and farther than ``robot_radius`` (metres) from every
-    obstacle cell (centre to centre). Unknown cells are never traversable.
-
-    Obstacles are the cells that are neither FREE nor UNKNOWN (normally OCCUPIED = 100).
-    """
-    grid = np.asarray(grid)
-    free = grid == FREE
-    obstacle = (grid != FREE) & (grid != UNKNOWN)
-    if not obstacle.any():
-        # No obstacle at all: the distance transform would have no zero to measure from.
-        return free
-    clearance = ndimage.distance_transform_edt(~obstacle) * float(resolution)
-    return free & (clearance > robot_radius)
+__all__ = ["DistanceField", "distance_field", "coarse_path"]
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """ROS map_server map files: a YAML description plus a PGM (or other 8-bit) image.
 
 ``load_map(yaml_path) -> (grid, meta)`` and ``save_map(yaml_path, grid, meta)``. Grid conventions are those of
-``protocol.grid``: int8, -1 unknown, 0 free, 100 occupied, cell (0, 0) at the lower-left, so image rows are
+``mapcore.grid``: int8, -1 unknown, 0 free, 100 occupied, cell (0, 0) at the lower-left, so image rows are
 flipped relative to grid rows.
 """
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from protocol.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 
 # map_saver's pixel values and thresholds.
 PIXEL_FREE = 254
@@ -127,7 +127,7 @@ def save_map(yaml_path, grid: np.ndarray, meta: GridMeta, image_name: str | None
     pix = grid_to_pixels(grid)
     h, w = pix.shape
     with open(img_path, "wb") as f:
-        f.write(b"P5\n# CREATOR: relaymap protocol.mapio %.3f m/pix\n%d %d\n255\n" % (meta.resolution, w, h))
+        f.write(b"P5\n# CREATOR: relaymap mapcore.mapio %.3f m/pix\n%d %d\n255\n" % (meta.resolution, w, h))
         f.write(pix.tobytes())
     lines = []
     if comment:

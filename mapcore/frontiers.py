@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from protocol.grid import FREE, UNKNOWN, nearest_true
+from mapcore.grid import FREE, UNKNOWN, nearest_true
 
 __all__ = ["Frontier", "extract", "extract_reference", "select_points", "frontier_mask"]
 
