@@ -8,8 +8,12 @@ from __future__ import annotations
 import json
 import logging
 import time
+from dataclasses import dataclass
+from pathlib import Path
 
 import zenoh
+
+from protocol.access import Credentials
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 log = logging.getLogger("protocol.session")
@@ -23,17 +27,36 @@ def _base(mode: str) -> zenoh.Config:
     return conf
 
 
-def router_config(listen: str = DEFAULT_ENDPOINT) -> zenoh.Config:
+@dataclass(frozen=True)
+class RouterSecurity:
+    """What the world's router enforces: the users it admits (a ``user:password`` dictionary file),
+    its own credentials, and the access-control section (protocol.access)."""
+
+    dictionary_file: Path
+    own: Credentials
+    access_control: dict
+
+
+def router_config(listen: str = DEFAULT_ENDPOINT, security: RouterSecurity | None = None) -> zenoh.Config:
     conf = _base("router")
     conf.insert_json5("listen/endpoints", json.dumps([listen]))
+    if security is not None:
+        conf.insert_json5("transport/auth/usrpwd", json.dumps({
+            "user": security.own.user, "password": security.own.password,
+            "dictionary_file": str(security.dictionary_file)}))
+        conf.insert_json5("access_control", json.dumps(security.access_control))
     return conf
 
 
-def client_config(connect: str = DEFAULT_ENDPOINT, lease_ms: int | None = None) -> zenoh.Config:
+def client_config(connect: str = DEFAULT_ENDPOINT, lease_ms: int | None = None,
+                  credentials: Credentials | None = None) -> zenoh.Config:
     conf = _base("client")
     conf.insert_json5("connect/endpoints", json.dumps([connect]))
     if lease_ms:
         conf.insert_json5("transport/link/tx/lease", json.dumps(int(lease_ms)))
+    if credentials is not None:
+        conf.insert_json5("transport/auth/usrpwd", json.dumps({"user": credentials.user,
+                                                                "password": credentials.password}))
     return conf
 
 
@@ -48,20 +71,24 @@ def validate_endpoint(endpoint: str) -> str:
     return endpoint
 
 
-def open_router(listen: str = DEFAULT_ENDPOINT) -> zenoh.Session:
-    return zenoh.open(router_config(listen))
+def open_router(listen: str = DEFAULT_ENDPOINT, security: RouterSecurity | None = None) -> zenoh.Session:
+    return zenoh.open(router_config(listen, security))
 
 
-def open_client(connect: str = DEFAULT_ENDPOINT, timeout_s: float = 30.0) -> zenoh.Session:
-    """Open a client session, retrying while the router is not up yet (a client fails at once otherwise)."""
+def open_client(connect: str = DEFAULT_ENDPOINT, timeout_s: float = 30.0,
+                credentials: Credentials | None = None) -> zenoh.Session:
+    """Open a client session, retrying while the router is not up yet (a client fails at once otherwise).
+
+    A router that refuses the credentials looks the same as one that is not up: both fail to connect."""
     deadline = time.monotonic() + timeout_s
     delay = 0.05
     while True:
         try:
-            return zenoh.open(client_config(connect))
+            return zenoh.open(client_config(connect, credentials=credentials))
         except Exception as e:  # zenoh raises ZError when the router is not reachable
             if time.monotonic() > deadline:
-                raise ConnectionError(f"no Zenoh router at {connect} after {timeout_s:.0f} s: {e}") from e
+                refused = f" that accepts user {credentials.user!r}" if credentials is not None else ""
+                raise ConnectionError(f"no Zenoh router{refused} at {connect} after {timeout_s:.0f} s: {e}") from e
             time.sleep(delay)
             delay = min(delay * 2, 0.5)
 

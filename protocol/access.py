@@ -1,0 +1,141 @@
+"""Who may connect and what each may do: per-run credentials and the router's access-control rules.
+
+Every process authenticates to the world's router with Zenoh's user/password authentication
+(``transport/auth/usrpwd``); the router holds a dictionary of every user, each process only its own
+credentials. The router's ``access_control`` denies by default and allows each user exactly what its
+role needs (docs/security.md):
+
+- robot k puts its radio transmissions, motor commands, its liveliness token and its own evaluator
+  outputs, and receives only the clock, its own sensors, its own radio deliveries, the shutdown and its
+  own configuration;
+- central (node 0) likewise for node 0, plus the end of the run and its evaluator outputs (merged maps,
+  iterations, placements);
+- the world is the router: its own session is local and needs no rule. Nobody else reads ``eval/**``.
+"""
+from __future__ import annotations
+
+import os
+import re
+import secrets
+from dataclasses import dataclass
+from pathlib import Path
+
+from protocol import keys
+
+CENTRAL = 0
+WORLD_USER = "world"
+# what a user name may look like: it is written into files and ACL rules
+_USER_RE = re.compile(r"^[a-z][a-z0-9_-]{0,31}$")
+CREDENTIALS_ENV = "RELAYMAP_CREDENTIALS"
+MAX_CREDENTIALS_BYTES = 4096
+
+
+class CredentialsError(ValueError):
+    """A credentials file that cannot be used, with the reason."""
+
+
+@dataclass(frozen=True)
+class Credentials:
+    user: str
+    password: str
+
+
+def user_for(node: int) -> str:
+    """The user name of lockstep node ``node``: central for 0, robotK for robot K."""
+    return "central" if node == CENTRAL else f"robot{int(node)}"
+
+
+def new_credentials(robots) -> dict[str, Credentials]:
+    """Fresh random credentials for one run: the world, central and every robot in ``robots``."""
+    users = [WORLD_USER, user_for(CENTRAL), *(user_for(r) for r in sorted(robots))]
+    return {u: Credentials(u, secrets.token_urlsafe(24)) for u in users}
+
+
+def _write_private(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` readable by its owner only (0600), never briefly world-readable."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.chmod(path, 0o600)  # an existing file keeps its old mode through O_CREAT
+
+
+def write_run_credentials(folder: Path, creds: dict[str, Credentials]) -> dict[str, Path]:
+    """The router's dictionary (``users.txt``) and one file per user (``<user>.cred``), all 0600 in
+    ``folder``; returns {user: path of its file}, and the dictionary under the key ``"dictionary"``."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    os.chmod(folder, 0o700)
+    paths = {}
+    for user, c in creds.items():
+        paths[user] = folder / f"{user}.cred"
+        _write_private(paths[user], f"{c.user}:{c.password}\n")
+    paths["dictionary"] = folder / "users.txt"
+    _write_private(paths["dictionary"], "".join(f"{c.user}:{c.password}\n" for c in creds.values()))
+    return paths
+
+
+def read_credentials(path: Path) -> Credentials:
+    """One ``user:password`` line from ``path``; CredentialsError names what is wrong."""
+    path = Path(path)
+    try:
+        if path.stat().st_size > MAX_CREDENTIALS_BYTES:
+            raise CredentialsError(f"{path}: larger than {MAX_CREDENTIALS_BYTES} bytes, not a credentials file")
+        text = path.read_text()
+    except OSError as e:
+        raise CredentialsError(f"{path}: cannot read: {e.strerror or e}") from None
+    lines = [ln for ln in text.splitlines() if ln.strip()]
+    if len(lines) != 1:
+        raise CredentialsError(f"{path}: expected one line user:password, found {len(lines)} lines")
+    user, sep, password = lines[0].partition(":")
+    if not sep or not _USER_RE.match(user) or not password:
+        raise CredentialsError(f"{path}: expected user:password with a user like robot3, got {user!r}")
+    return Credentials(user, password)
+
+
+def credentials_from(path: Path | None) -> Credentials | None:
+    """The credentials a process was given: ``path``, else the file named by $RELAYMAP_CREDENTIALS, else
+    None (an unauthenticated session, which a router with authentication refuses)."""
+    if path is None and os.environ.get(CREDENTIALS_ENV):
+        path = Path(os.environ[CREDENTIALS_ENV])
+    return None if path is None else read_credentials(path)
+
+
+def _rule(rule_id: str, messages, key_exprs, flows=("ingress",)) -> dict:
+    return {"id": rule_id, "permission": "allow", "flows": list(flows), "messages": list(messages),
+            "key_exprs": sorted(key_exprs)}
+
+
+def _node_rules(node: int) -> list[dict]:
+    """What lockstep node ``node`` may do, seen from the router: ingress is what it sends, egress what
+    the router forwards to it."""
+    u = user_for(node)
+    puts = {keys.radio_tx(node), keys.eval_stats(node)}
+    receives = {keys.CLOCK, keys.radio_rx(node), keys.CONTROL_SHUTDOWN}
+    if node == CENTRAL:
+        puts |= {keys.CONTROL_END, keys.EVAL_MAP, keys.EVAL_ITERATION, keys.EVAL_PLACEMENT}
+    else:
+        puts |= {keys.cmd(node), keys.eval_estimate(node)}
+        receives |= {keys.sensors(node)}
+    return [
+        _rule(f"{u}-put", ["put"], puts),
+        _rule(f"{u}-alive", ["liveliness_token"], [keys.alive(node)]),
+        _rule(f"{u}-subscribe", ["declare_subscriber"], receives),
+        _rule(f"{u}-receive", ["put"], receives, flows=("egress",)),
+        _rule(f"{u}-config", ["query"], [keys.config(node)]),
+        _rule(f"{u}-config-reply", ["reply"], [keys.config(node)], flows=("egress",)),
+    ]
+
+
+def access_control(robots) -> dict:
+    """The router's ``access_control`` section for a run of central and ``robots``: deny by default,
+    each node's user allowed its own keys only."""
+    rules, subjects, policies = [], [], []
+    for node in (CENTRAL, *sorted(robots)):
+        u = user_for(node)
+        node_rules = _node_rules(node)
+        rules += node_rules
+        subjects.append({"id": u, "usernames": [u]})
+        policies.append({"id": f"{u}-policy", "rules": [r["id"] for r in node_rules], "subjects": [u]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
+            "policies": policies}
