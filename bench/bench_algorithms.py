@@ -29,6 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from agents.mapping import LogOddsGrid  # noqa: E402
+from bench.common import doored_walls_grid, room_scan  # noqa: E402
 from agents.planner import plan  # noqa: E402
 from mapcore.geodesic import distance_field  # noqa: E402
 from mapcore.traversability import traversable  # noqa: E402
@@ -76,11 +77,7 @@ def measure(op, baseline, max_repeats: int = MAX_REPEATS, budget_s: float = CASE
 
 # ------------------------------------------------------------------ cases
 def case_distance_field():
-    rng = np.random.default_rng(0)
-    g = np.full((300, 400), FREE, np.int8)
-    g[rng.random(g.shape) < 0.02] = OCCUPIED
-    g[::50, :] = OCCUPIED
-    g[::50, 10:30] = FREE
+    g = doored_walls_grid()
     trav = traversable(g, 0.05, 0.0)
     f = distance_field(trav, (150, 200), 0.05)
     assert np.isfinite(f.dist).sum() > 0.8 * trav.sum()
@@ -96,23 +93,11 @@ def case_walls_from_grid():
             big.size, f"sort {big.size}")
 
 
-def room_scan(pose, half=3.0, n=360, range_max=3.5, noise=0.01, seed=2):
-    """Ranges from pose to the walls of the square room [-half, half]^2 (beam 0 ahead, CCW)."""
-    x, y, th = pose
-    a = th + np.arange(n) * (2 * math.pi / n)
-    c, s = np.cos(a), np.sin(a)
-    with np.errstate(divide="ignore"):
-        tx = np.where(c > 0, (half - x) / c, np.where(c < 0, (-half - x) / c, np.inf))
-        ty = np.where(s > 0, (half - y) / s, np.where(s < 0, (-half - y) / s, np.inf))
-    r = np.minimum(tx, ty) + np.random.default_rng(seed).normal(0.0, noise, n)
-    return np.where(r <= range_max, r, np.inf)
-
-
 def case_scan_update():
     m = LogOddsGrid()
     pose = (0.3, -0.2, 0.7)
     inc = 2 * math.pi / 360
-    scan = room_scan(pose)
+    scan = room_scan(pose, half=3.0, noise=0.01, rng=np.random.default_rng(2))
     m.update(pose, scan, inc)
     assert (m.to_grid() == OCCUPIED).any() and (m.to_grid() == FREE).any()
     # update() samples every beam at half-cell steps out to range_max: 360 x (ceil(3.5 / 0.025) + 1).

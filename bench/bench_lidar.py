@@ -1,46 +1,25 @@
 """Lidar throughput: numpy Lidar.scan against pymunk per-ray segment_query_first on the same walls.
 
-Run: python bench/bench_lidar.py [map_name]   (default aws_small_house, from the shared maps folder)
+Run: python bench/bench_lidar.py [map_name]   (default aws_small_house, from the shared maps folder:
+../shared/maps beside the checkout, or $RELAYMAP_SHARED/maps; see bench/common.py)
 """
 from __future__ import annotations
 
 import math
-import os
 import sys
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pymunk
-import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world  # noqa: E402
+from bench.common import load_shared_map  # noqa: E402
+from mapcore.grid import FREE, cell_to_world  # noqa: E402
 from world.geometry import boundary_segments, rect_edges, walls_from_grid  # noqa: E402
 from world.lidar import Lidar  # noqa: E402
 from world.physics import Physics  # noqa: E402
-
-
-def shared_dir() -> Path:
-    p = Path(__file__).resolve().parents[2] / "shared"
-    if p.is_dir():
-        return p
-    env = os.environ.get("RELAYMAP_SHARED")
-    if env:
-        return Path(env)
-    raise SystemExit("shared/ not found: set RELAYMAP_SHARED")
-
-
-def load_pgm_map(yaml_path: Path):
-    info = yaml.safe_load(yaml_path.read_text())
-    img = cv2.imread(str(yaml_path.parent / info["image"]), cv2.IMREAD_UNCHANGED)
-    img = np.flipud(img)
-    grid = np.full(img.shape, UNKNOWN, dtype=np.int8)
-    grid[img == 254] = FREE
-    grid[img == 0] = OCCUPIED
-    return grid, GridMeta(float(info["resolution"]), float(info["origin"][0]), float(info["origin"][1]))
 
 
 def random_free_poses(grid, meta, n, rng):
@@ -74,7 +53,7 @@ def time_pymunk(space, poses, n_beams, range_max):
 
 def main() -> None:
     name = sys.argv[1] if len(sys.argv) > 1 else "aws_small_house"
-    grid, meta = load_pgm_map(shared_dir() / "maps" / f"{name}.yaml")
+    grid, meta = load_shared_map(name)
     rects = walls_from_grid(grid, meta)
     edges = rect_edges(rects)
     bounds = boundary_segments(grid, meta)

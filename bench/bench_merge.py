@@ -9,70 +9,29 @@ or placed worse than 0.10 m / 2 degrees.
 """
 from __future__ import annotations
 
-import math
 import statistics
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.common import invert, quadrant_maps, transform_error  # noqa: E402
 from central.featuremerge import estimate_transforms  # noqa: E402
 from central.merge import merge_known  # noqa: E402
-from mapcore.grid import UNKNOWN, GridMeta  # noqa: E402
 from mapcore.mapio import load_map  # noqa: E402
-from mapcore.poses import compose, relative  # noqa: E402
+from mapcore.poses import compose  # noqa: E402
 
 # Start poses in the office's world frame; robot 1 is the anchor, so truth is inv(P1) * Pk.
 POSES = {1: (2.0, 3.0, 0.4), 2: (18.0, 2.5, -2.2), 3: (3.0, 11.0, 1.3), 4: (19.0, 12.0, 2.9)}
-# Quadrants as fractions of the known extent, overlapping by 30 %.
-BOXES = {1: (0, 0, 0.65, 0.65), 2: (0.35, 0, 1, 0.65), 3: (0, 0.35, 0.65, 1), 4: (0.35, 0.35, 1, 1)}
-
-
-def invert(a):
-    return relative(a, (0.0, 0.0, 0.0))
-
-
-def robot_map(wgrid, wmeta, box, pose, shift):
-    """The world cells in ``box`` (metres) as a robot that started at ``pose`` holds them: its own frame,
-    nearest-neighbour sampled, lower-left corner ``shift`` metres off the lattice."""
-    res = wmeta.resolution
-    x0, y0, x1, y1 = box
-    tx, ty, th = pose
-    c, s = math.cos(th), math.sin(th)
-    xs, ys = np.array([x0, x1, x0, x1]) - tx, np.array([y0, y0, y1, y1]) - ty
-    xr, yr = c * xs + s * ys, -s * xs + c * ys
-    ox = math.floor(xr.min() / res) * res - 2 * res + shift
-    oy = math.floor(yr.min() / res) * res - 2 * res - shift
-    w = int(math.ceil((xr.max() - ox) / res)) + 2
-    h = int(math.ceil((yr.max() - oy) / res)) + 2
-    cc, rr = np.meshgrid(np.arange(w), np.arange(h))
-    px, py = ox + (cc + 0.5) * res, oy + (rr + 0.5) * res
-    wx, wy = c * px - s * py + tx, s * px + c * py + ty
-    wc = np.floor((wx - wmeta.origin_x) / res).astype(int)
-    wr = np.floor((wy - wmeta.origin_y) / res).astype(int)
-    inside = ((wx >= x0) & (wx < x1) & (wy >= y0) & (wy < y1)
-              & (wr >= 0) & (wr < wgrid.shape[0]) & (wc >= 0) & (wc < wgrid.shape[1]))
-    g = np.full((h, w), UNKNOWN, np.int8)
-    g[inside] = wgrid[wr[inside], wc[inside]]
-    return g, GridMeta(res, ox, oy)
 
 
 def main() -> int:
     runs = int(sys.argv[1]) if len(sys.argv) > 1 else 7
     wgrid, wmeta = load_map(ROOT / "scenarios" / "office_map.yaml")
-    rr, cc = np.nonzero(wgrid != UNKNOWN)
-    r = wmeta.resolution
-    ex = (wmeta.origin_x + cc.min() * r, wmeta.origin_y + rr.min() * r,
-          wmeta.origin_x + (cc.max() + 1) * r, wmeta.origin_y + (rr.max() + 1) * r)
-    maps = {}
-    for rid, (f0, g0, f1, g1) in BOXES.items():
-        box = (ex[0] + f0 * (ex[2] - ex[0]), ex[1] + g0 * (ex[3] - ex[1]),
-               ex[0] + f1 * (ex[2] - ex[0]), ex[1] + g1 * (ex[3] - ex[1]))
-        maps[rid] = robot_map(wgrid, wmeta, box, POSES[rid], 0.013 * rid)
+    # Each quadrant in its robot's frame, its lower-left corner off the lattice by (0.013, -0.013) * id.
+    maps = quadrant_maps(wgrid, wmeta, POSES, origins={rid: (0.013 * rid, -0.013 * rid) for rid in POSES})
     truth = {rid: compose(invert(POSES[1]), POSES[rid]) for rid in POSES}
 
     def features_merge():
@@ -113,8 +72,7 @@ def main() -> int:
             print(f"robot {rid}: NOT PLACED")
             ok = False
             continue
-        d = math.hypot(T[rid][0] - truth[rid][0], T[rid][1] - truth[rid][1])
-        a = abs(math.degrees(math.atan2(math.sin(T[rid][2] - truth[rid][2]), math.cos(T[rid][2] - truth[rid][2]))))
+        d, a = transform_error(T[rid], truth[rid])
         ok &= d <= 0.10 and a <= 2.0
         print(f"robot {rid}: error {d:.3f} m {a:.3f} deg")
     return 0 if ok else 1

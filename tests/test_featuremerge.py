@@ -2,91 +2,32 @@
 rotated and shifted by a known start pose, must come back to within 0.10 m and 2 degrees; maps that do
 not overlap, or overlap only ambiguously, must not be merged."""
 import math
-import os
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+from bench.common import ROOT, frac_box, invert, quadrant_maps, robot_map
+from bench.common import transform_error as error
 from central.featuremerge import PairMatch, estimate_pair, estimate_transforms
 from central.merge import merge_known
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
-from mapcore.poses import compose, relative
+from mapcore.poses import compose
 from mapcore.mapio import load_map
-ROOT = Path(__file__).resolve().parents[1]
-MAPS = Path(os.environ.get("RELAYMAP_SHARED", ROOT.parent / "shared")) / "maps"
+
 TOL_M = 0.10
 TOL_DEG = 2.0
 
 
-def world(name):
-    path = ROOT / "scenarios" / f"{name}.yaml" if name.endswith("_map") else MAPS / f"{name}.yaml"
-    if not path.exists():
-        pytest.skip(f"map {path} missing")
-    return load_map(path)
-
-
-def invert(a):
-    return relative(a, (0.0, 0.0, 0.0))
-
-
-def error(T, truth):
-    """(metres, degrees) between two transforms."""
-    d = math.atan2(math.sin(T[2] - truth[2]), math.cos(T[2] - truth[2]))
-    return math.hypot(T[0] - truth[0], T[1] - truth[1]), abs(math.degrees(d))
-
-
-def known_box(grid, meta):
-    rr, cc = np.nonzero(grid != UNKNOWN)
-    r = meta.resolution
-    return (meta.origin_x + cc.min() * r, meta.origin_y + rr.min() * r,
-            meta.origin_x + (cc.max() + 1) * r, meta.origin_y + (rr.max() + 1) * r)
-
-
-def frac_box(grid, meta, fx0, fy0, fx1, fy1):
-    """A box given as fractions of the world map's known extent."""
-    x0, y0, x1, y1 = known_box(grid, meta)
-    return (x0 + fx0 * (x1 - x0), y0 + fy0 * (y1 - y0), x0 + fx1 * (x1 - x0), y0 + fy1 * (y1 - y0))
-
-
-def robot_map(wgrid, wmeta, box, pose, res=None, origin=(0.0, 0.0)):
-    """The map a robot that started at world ``pose`` holds of the world box (x0, y0, x1, y1): a grid in
-    its own frame at ``res``, its lower-left corner moved by ``origin`` metres off the lattice.
-
-    Each cell takes the world cell under its centre (nearest neighbour). A coarser cell looks at a few
-    points across it and is occupied if any is, else free if any is, as a robot mapping at that
-    resolution would mark a thin wall."""
-    res = wmeta.resolution if res is None else res
-    x0, y0, x1, y1 = box
-    tx, ty, th = pose
-    c, s = math.cos(th), math.sin(th)
-    xs, ys = np.array([x0, x1, x0, x1]) - tx, np.array([y0, y0, y1, y1]) - ty
-    xr, yr = c * xs + s * ys, -s * xs + c * ys                     # box corners in the robot frame
-    ox = math.floor(xr.min() / res) * res - 2 * res + origin[0]
-    oy = math.floor(yr.min() / res) * res - 2 * res + origin[1]
-    w = int(math.ceil((xr.max() - ox) / res)) + 2
-    h = int(math.ceil((yr.max() - oy) / res)) + 2
-    k = max(1, int(math.ceil(res / wmeta.resolution)))           # sample points per cell side
-    occ = np.zeros((h, w), bool)
-    free = np.zeros((h, w), bool)
-    cc, rr = np.meshgrid(np.arange(w), np.arange(h))
-    for fy in (np.arange(k) + 0.5) / k:
-        for fx in (np.arange(k) + 0.5) / k:
-            px, py = ox + (cc + fx) * res, oy + (rr + fy) * res
-            wx, wy = c * px - s * py + tx, s * px + c * py + ty     # sample points in the world
-            wc = np.floor((wx - wmeta.origin_x) / wmeta.resolution).astype(int)
-            wr = np.floor((wy - wmeta.origin_y) / wmeta.resolution).astype(int)
-            inside = ((wx >= x0) & (wx < x1) & (wy >= y0) & (wy < y1)
-                      & (wr >= 0) & (wr < wgrid.shape[0]) & (wc >= 0) & (wc < wgrid.shape[1]))
-            v = np.full((h, w), UNKNOWN, np.int8)
-            v[inside] = wgrid[wr[inside], wc[inside]]
-            occ |= v == OCCUPIED
-            free |= v == FREE
-    g = np.full((h, w), UNKNOWN, np.int8)
-    g[free] = FREE
-    g[occ] = OCCUPIED
-    return g, GridMeta(res, ox, oy)
+@pytest.fixture
+def world(request):
+    """load(name) -> (grid, meta): a built-in scenario map (name ends in _map), else a shared map through
+    conftest's ``shared_map``, which fails the test when the shared folder is missing."""
+    def load(name):
+        if name.endswith("_map"):
+            return load_map(ROOT / "scenarios" / f"{name}.yaml")
+        return request.getfixturevalue("shared_map")(name)
+    return load
 
 
 def pad(grid, meta, cells):
@@ -97,7 +38,7 @@ def pad(grid, meta, cells):
     return g, GridMeta(r, meta.origin_x - cells * r, meta.origin_y - cells * r)
 
 
-def check_pair(name, box_a, box_b, pose_a, pose_b, res_b=None, origin_b=(0.0, 0.0), pad_b=0):
+def check_pair(world, name, box_a, box_b, pose_a, pose_b, res_b=None, origin_b=(0.0, 0.0), pad_b=0):
     wg, wm = world(name)
     ga, ma = robot_map(wg, wm, frac_box(wg, wm, *box_a), pose_a, origin=(0.013, 0.031))
     gb, mb = pad(*robot_map(wg, wm, frac_box(wg, wm, *box_b), pose_b, res_b, origin_b), pad_b)
@@ -112,25 +53,25 @@ def check_pair(name, box_a, box_b, pose_a, pose_b, res_b=None, origin_b=(0.0, 0.
 # ----------------------------------------------------------------------------------------- pairs
 
 @pytest.mark.parametrize("name", ["aws_small_house", "aws_bookstore", "nav2_depot", "house_map", "office_map"])
-def test_pair_split_left_right(name):
-    check_pair(name, (0, 0, 0.62, 1), (0.38, 0, 1, 1), (1.0, -2.0, 0.4), (-3.0, 1.5, 2.9))
+def test_pair_split_left_right(world, name):
+    check_pair(world, name, (0, 0, 0.62, 1), (0.38, 0, 1, 1), (1.0, -2.0, 0.4), (-3.0, 1.5, 2.9))
 
 
 @pytest.mark.parametrize("name", ["aws_small_house", "aws_bookstore", "nav2_depot", "house_map", "office_map"])
-def test_pair_split_bottom_top(name):
+def test_pair_split_bottom_top(world, name):
     # 30 % overlap: the office's middle fifth is its corridor alone, too bare to place a map by.
-    check_pair(name, (0, 0, 1, 0.65), (0, 0.35, 1, 1), (-2.0, 0.5, -1.2), (4.0, 3.0, 1.7))
+    check_pair(world, name, (0, 0, 1, 0.65), (0, 0.35, 1, 1), (-2.0, 0.5, -1.2), (4.0, 3.0, 1.7))
 
 
-def test_pair_different_resolution_and_origin():
+def test_pair_different_resolution_and_origin(world):
     # b at 0.1 m with its origin far off and off the lattice: metres must not pass for cells anywhere.
-    check_pair("aws_small_house", (0, 0, 0.65, 1), (0.35, 0, 1, 1), (0.5, 0.5, 0.0), (30.0, -20.0, -2.2),
-               res_b=0.1, origin_b=(0.033, 0.071), pad_b=300)
-    check_pair("office_map", (0, 0, 0.62, 1), (0.38, 0, 1, 1), (2.0, 3.0, 1.0), (-5.0, 8.0, 0.3),
+    check_pair(world, "aws_small_house", (0, 0, 0.65, 1), (0.35, 0, 1, 1), (0.5, 0.5, 0.0),
+               (30.0, -20.0, -2.2), res_b=0.1, origin_b=(0.033, 0.071), pad_b=300)
+    check_pair(world, "office_map", (0, 0, 0.62, 1), (0.38, 0, 1, 1), (2.0, 3.0, 1.0), (-5.0, 8.0, 0.3),
                res_b=0.1, origin_b=(0.061, 0.017), pad_b=150)
 
 
-def test_pair_both_directions_agree():
+def test_pair_both_directions_agree(world):
     wg, wm = world("aws_bookstore")
     pa, pb = (1.0, 2.0, 0.3), (-2.0, 0.0, -1.9)
     ga, ma = robot_map(wg, wm, frac_box(wg, wm, 0, 0, 0.6, 1), pa)
@@ -143,7 +84,7 @@ def test_pair_both_directions_agree():
 
 # ------------------------------------------------------------------------------------- no merge
 
-def test_no_overlap_is_not_merged():
+def test_no_overlap_is_not_merged(world):
     wg, wm = world("aws_small_house")
     ga, ma = robot_map(wg, wm, frac_box(wg, wm, 0, 0, 0.45, 1), (0.0, 0.0, 0.0))
     gb, mb = robot_map(wg, wm, frac_box(wg, wm, 0.55, 0, 1, 1), (2.0, 1.0, 1.0))
@@ -152,7 +93,7 @@ def test_no_overlap_is_not_merged():
     assert set(estimate_transforms({1: (ga, ma), 2: (gb, mb)})) == {1}
 
 
-def test_different_buildings_are_not_merged():
+def test_different_buildings_are_not_merged(world):
     names = ["aws_small_house", "aws_bookstore", "nav2_depot", "house_map", "office_map"]
     crops = []
     for k, name in enumerate(names):
@@ -194,7 +135,7 @@ def test_identical_rooms_never_merge_wrongly():
                 assert e[0] <= TOL_M and e[1] <= TOL_DEG, f"wrong merge {m}"
 
 
-def test_symmetric_world_never_merges_wrongly():
+def test_symmetric_world_never_merges_wrongly(world):
     # The TurtleBot3 sandbox is a hexagon with a 3x3 pillar grid: nearly symmetric under a half turn.
     wg, wm = world("tb3_sandbox")
     rng = np.random.default_rng(3)
@@ -214,22 +155,19 @@ def test_symmetric_world_never_merges_wrongly():
 
 # -------------------------------------------------------------------------------------- all maps
 
-def four_robots(name, poses, res=(None, None, 0.1, None)):
+def four_robots(world, name, poses, res=(None, None, 0.1, None)):
     """Four overlapping quadrant crops of a world map, one per robot, robot 3 at 0.1 m."""
     wg, wm = world(name)
-    boxes = [(0, 0, 0.65, 0.65), (0.35, 0, 1, 0.65), (0, 0.35, 0.65, 1), (0.35, 0.35, 1, 1)]
-    maps = {}
-    for rid, (box, pose, r) in enumerate(zip(boxes, poses, res), start=1):
-        maps[rid] = robot_map(wg, wm, frac_box(wg, wm, *box), pose, r, origin=(0.017 * rid, -0.029 * rid))
-    return maps
+    return quadrant_maps(wg, wm, dict(enumerate(poses, 1)), dict(enumerate(res, 1)),
+                         {rid: (0.017 * rid, -0.029 * rid) for rid in (1, 2, 3, 4)})
 
 
 POSES = [(1.0, -1.0, 0.3), (5.0, 2.0, -2.5), (-4.0, 6.0, 1.6), (8.0, 8.0, 3.1)]
 
 
 @pytest.mark.parametrize("name", ["aws_small_house", "office_map", "nav2_depot"])
-def test_four_maps_placed_in_anchor_frame(name):
-    maps = four_robots(name, POSES)
+def test_four_maps_placed_in_anchor_frame(world, name):
+    maps = four_robots(world, name, POSES)
     T = estimate_transforms(maps)
     assert set(T) == {1, 2, 3, 4}
     assert T[1] == (0.0, 0.0, 0.0)
@@ -238,10 +176,10 @@ def test_four_maps_placed_in_anchor_frame(name):
         assert e[0] <= TOL_M and e[1] <= TOL_DEG, f"{name} robot {rid}: {e[0]:.3f} m {e[1]:.2f} deg"
 
 
-def test_merged_map_matches_world():
+def test_merged_map_matches_world(world):
     name = "aws_small_house"
     wg, wm = world(name)
-    maps = four_robots(name, POSES, res=(None,) * 4)
+    maps = four_robots(world, name, POSES, res=(None,) * 4)
     T = estimate_transforms(maps)
     merged, mm = merge_known([(g, m, T[i]) for i, (g, m) in maps.items()])
     # Back into the world frame through robot 1's start pose; most occupied cells land on world walls.
@@ -257,7 +195,7 @@ def test_merged_map_matches_world():
     assert np.mean(near[r, c]) > 0.97
 
 
-def test_unmatched_map_kept_aside_then_placed_when_it_grows():
+def test_unmatched_map_kept_aside_then_placed_when_it_grows(world):
     wg, wm = world("aws_small_house")
     poses = {1: (0.0, 0.0, 0.0), 2: (1.0, 2.0, 2.0), 3: (-3.0, 1.0, -1.0)}
     maps = {1: robot_map(wg, wm, frac_box(wg, wm, 0, 0, 0.45, 1), poses[1]),
@@ -279,8 +217,8 @@ def test_unmatched_map_kept_aside_then_placed_when_it_grows():
         assert e[0] <= 0.02 and e[1] <= 0.5
 
 
-def test_anchor_is_lowest_robot_with_a_map():
-    maps = four_robots("office_map", POSES)
+def test_anchor_is_lowest_robot_with_a_map(world):
+    maps = four_robots(world, "office_map", POSES)
     empty = (np.full((10, 10), UNKNOWN, np.int8), GridMeta(0.05, 0.0, 0.0))
     maps[1] = empty
     T = estimate_transforms(maps)
@@ -288,7 +226,7 @@ def test_anchor_is_lowest_robot_with_a_map():
     for rid in (3, 4):
         e = error(T[rid], compose(invert(POSES[1]), POSES[rid - 1]))
         assert e[0] <= TOL_M and e[1] <= TOL_DEG
-    T = estimate_transforms(four_robots("office_map", POSES), anchor=3)
+    T = estimate_transforms(four_robots(world, "office_map", POSES), anchor=3)
     assert T[3] == (0.0, 0.0, 0.0)
     e = error(T[1], compose(invert(POSES[2]), POSES[0]))
     assert e[0] <= TOL_M and e[1] <= TOL_DEG

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 
+from bench.common import doored_walls_grid
 from mapcore.geodesic import DistanceField, coarse_path, distance_field
 from mapcore.traversability import traversable
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world
@@ -134,11 +135,7 @@ def test_path_to_source_of_source_is_itself():
 
 def test_400x300_field_reaches_most_cells():
     # Timing of this case lives in bench/bench_algorithms.py.
-    rng = np.random.default_rng(0)
-    g = np.full((300, 400), FREE, np.int8)
-    g[rng.random(g.shape) < 0.02] = OCCUPIED
-    g[::50, :] = OCCUPIED
-    g[::50, 10:30] = FREE
+    g = doored_walls_grid()
     trav = traversable(g, 0.05, 0.0)
     f = distance_field(trav, (150, 200), 0.05)
     assert np.isfinite(f.dist).sum() > 0.8 * trav.sum()

@@ -2,17 +2,8 @@
 import numpy as np
 import pytest
 
-from conftest import shared_dir
-from mapcore.mapio import load_map as load_map_file
-
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 from world.geometry import boundary_segments, rect_edges, solid_mask, walls_from_grid
-
-MAPS = shared_dir() / "maps"
-
-
-def load_map(name):
-    return load_map_file(MAPS / f"{name}.yaml")
 
 
 def rasterise(rects, meta, shape):
@@ -84,9 +75,9 @@ def test_random_grids_exact_cover():
         assert_exact_cover(g, META, False)
 
 
-def test_real_map_cover():
+def test_real_map_cover(shared_map):
     # Timing of walls_from_grid on a 600 x 600 grid lives in bench/bench_algorithms.py.
-    g, meta = load_map("aws_small_house")
+    g, meta = shared_map("aws_small_house")
     rects = assert_exact_cover(g, meta)
     assert len(rects) < 1000
 

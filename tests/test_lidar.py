@@ -4,18 +4,9 @@ import numpy as np
 import pymunk
 import pytest
 
-from conftest import shared_dir
-from mapcore.mapio import load_map as load_map_file
-
 from mapcore.grid import FREE, cell_to_world
 from world.geometry import boundary_segments, rect_edges, walls_from_grid
 from world.lidar import Lidar
-
-MAPS = shared_dir() / "maps"
-
-
-def load_map(name):
-    return load_map_file(MAPS / f"{name}.yaml")
 
 
 def box_space(rects, circles=()):
@@ -62,8 +53,8 @@ def free_poses(grid, meta, n, seed):
 
 
 @pytest.fixture(scope="module")
-def house():
-    grid, meta = load_map("aws_small_house")
+def house(shared_map):
+    grid, meta = shared_map("aws_small_house")
     rects = walls_from_grid(grid, meta)
     return grid, meta, rects, box_space(rects)
 
@@ -104,8 +95,8 @@ def test_agrees_with_pymunk_on_real_map(house):
     assert checked > 20000
 
 
-def test_sandbox_map_and_other_robots_agree_with_pymunk():
-    grid, meta = load_map("tb3_sandbox")
+def test_sandbox_map_and_other_robots_agree_with_pymunk(shared_map):
+    grid, meta = shared_map("tb3_sandbox")
     rects = walls_from_grid(grid, meta)
     lid = Lidar(boundary_segments(grid, meta), sigma=0.0, one_sided=True)
     rng = np.random.default_rng(11)

@@ -1,4 +1,3 @@
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -6,9 +5,6 @@ import pytest
 
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 from mapcore.mapio import MapFormatError, load_map, save_map
-
-SHARED = Path("/work/shared/maps")
-
 
 def _grid(seed=0, shape=(23, 37)):
     rng = np.random.default_rng(seed)
@@ -87,23 +83,21 @@ def test_not_a_mapping(tmp_path):
         load_map(tmp_path / "x.yaml")
 
 
-@pytest.mark.skipif(not SHARED.is_dir(), reason="shared maps not present")
 @pytest.mark.parametrize("name, shape", [("aws_small_house", (500, 500)), ("aws_bookstore", (384, 384)),
                                          ("nav2_depot", (307, 604)), ("tb3_sandbox", (384, 384))])
-def test_public_maps(name, shape):
-    grid, meta = load_map(SHARED / f"{name}.yaml")
+def test_public_maps(shared_maps, name, shape):
+    grid, meta = load_map(shared_maps / f"{name}.yaml")
     assert grid.shape == shape
     assert meta.resolution == pytest.approx(0.05)
     assert set(np.unique(grid)) <= {UNKNOWN, FREE, OCCUPIED}
     assert (grid == FREE).sum() > 1000 and (grid == OCCUPIED).sum() > 100
     # The image's bottom row is grid row 0.
-    pix = cv2.imread(str(SHARED / f"{name}.pgm"), cv2.IMREAD_UNCHANGED)
+    pix = cv2.imread(str(shared_maps / f"{name}.pgm"), cv2.IMREAD_UNCHANGED)
     assert (grid[0] == OCCUPIED).tolist() == (pix[-1] == 0).tolist()
 
 
-@pytest.mark.skipif(not SHARED.is_dir(), reason="shared maps not present")
-def test_aws_small_house_known_extent():
-    grid, meta = load_map(SHARED / "aws_small_house.yaml")
+def test_aws_small_house_known_extent(shared_maps):
+    grid, meta = load_map(shared_maps / "aws_small_house.yaml")
     rows, cols = np.nonzero(grid != UNKNOWN)
     w = (cols.max() - cols.min() + 1) * meta.resolution
     h = (rows.max() - rows.min() + 1) * meta.resolution

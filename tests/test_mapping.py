@@ -6,24 +6,11 @@ import math
 import numpy as np
 
 from agents.mapping import LogOddsGrid
+from bench.common import room_scan
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, cell_to_world, world_to_cell
 
 HALF = 2.02  # room walls at x, y = +-HALF (off the cell boundaries of a 0.05 m grid)
 INC = 2 * math.pi / 360
-
-
-def room_scan(pose, half=HALF, n=360, range_max=3.5, noise=0.0, rng=None):
-    """Ranges from pose to the walls of the square room [-half, half]^2 (beam 0 ahead, CCW)."""
-    x, y, th = pose
-    a = th + np.arange(n) * (2 * math.pi / n)
-    c, s = np.cos(a), np.sin(a)
-    with np.errstate(divide="ignore"):
-        tx = np.where(c > 0, (half - x) / c, np.where(c < 0, (-half - x) / c, np.inf))
-        ty = np.where(s > 0, (half - y) / s, np.where(s < 0, (-half - y) / s, np.inf))
-    d = np.minimum(tx, ty)
-    if noise:
-        d = d + rng.normal(0, noise, n)
-    return np.where(d <= range_max, d, np.inf)
 
 
 def cell_value(grid, meta, x, y):
@@ -46,7 +33,7 @@ def test_square_room_walls_occupied_inside_free():
     m = LogOddsGrid()
     for pose in [(0.0, 0.0, 0.0), (0.5, -0.4, 1.0), (-0.6, 0.5, 2.5), (0.3, 0.7, -1.2)]:
         for _ in range(3):
-            m.update(pose, room_scan(pose, noise=0.01, rng=rng), INC)
+            m.update(pose, room_scan(pose, HALF, noise=0.01, rng=rng), INC)
     grid = m.to_grid()
     meta = m.meta
     ts = np.linspace(-1.8, 1.8, 37)
@@ -67,7 +54,7 @@ def test_square_room_walls_occupied_inside_free():
 def test_crop_known_keeps_world_positions():
     m = LogOddsGrid()
     pose = (0.2, 0.1, 0.3)
-    m.update(pose, room_scan(pose), INC)
+    m.update(pose, room_scan(pose, HALF), INC)
     full = m.to_grid()
     crop, cmeta = m.crop_known(margin=3)
     r0, r1, c0, c1 = m.known_bbox()

@@ -1,30 +1,11 @@
 """Map merging with known start poses: votes, extents, and round trips through robot frames."""
 import math
-import os
 
-import cv2
 import numpy as np
 import pytest
-import yaml
 
 from central.merge import merge_known
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
-
-MAP = "/work/shared/maps/aws_small_house"
-
-
-def load_house():
-    with open(MAP + ".yaml") as fh:
-        info = yaml.safe_load(fh)
-    img = cv2.imread(MAP + ".pgm", cv2.IMREAD_UNCHANGED)
-    img = np.flipud(img)                       # PGM rows run top-down, grid rows bottom-up
-    grid = np.full(img.shape, UNKNOWN, np.int8)
-    grid[img == 254] = FREE
-    grid[img == 0] = OCCUPIED
-    return grid, GridMeta(float(info["resolution"]), float(info["origin"][0]), float(info["origin"][1]))
-
-
-pytestmark = pytest.mark.skipif(not os.path.exists(MAP + ".pgm"), reason="shared map missing")
 
 
 def robot_map(world, wmeta, crop, pose, res, origin_shift=(0.0, 0.0)):
@@ -81,8 +62,8 @@ def known_crop_mask(shape, *crops):
     return m
 
 
-def test_two_rotated_crops_reproduce_the_house_exactly():
-    world, wmeta = load_house()
+def test_two_rotated_crops_reproduce_the_house_exactly(shared_map):
+    world, wmeta = shared_map("aws_small_house")
     rows = np.flatnonzero((world != UNKNOWN).any(1))
     cols = np.flatnonzero((world != UNKNOWN).any(0))
     rm, cm = (rows[0] + rows[-1]) // 2, (cols[0] + cols[-1]) // 2
@@ -109,8 +90,8 @@ def test_two_rotated_crops_reproduce_the_house_exactly():
     assert kc[0] <= 4 and merged.shape[1] - 1 - kc[-1] <= 4
 
 
-def test_same_resolution_generic_rotation_within_boundary_tolerance():
-    world, wmeta = load_house()
+def test_same_resolution_generic_rotation_within_boundary_tolerance(shared_map):
+    world, wmeta = shared_map("aws_small_house")
     crop = (150, 330, 140, 360)
     pose = (0.37, -1.21, -2.3)
     g, m = robot_map(world, wmeta, crop, pose, 0.05, origin_shift=(0.5, 0.1))
@@ -130,8 +111,8 @@ def test_same_resolution_generic_rotation_within_boundary_tolerance():
     assert (back[outer] == UNKNOWN).all()
 
 
-def test_coarse_map_with_own_origin_upsampled():
-    world, wmeta = load_house()
+def test_coarse_map_with_own_origin_upsampled(shared_map):
+    world, wmeta = shared_map("aws_small_house")
     # A robot map at 0.1 m, made by taking every other world cell, in a frame shifted by whole
     # world cells and a half turn. Merged at 0.05 m, each output cell must show its coarse cell.
     coarse = world[200:300:2, 180:320:2].copy()

@@ -12,7 +12,6 @@ from mapcore.traversability import clearance_m, reachable_free
 from world.scenario import Scenario, ScenarioError, load_scenario, place_robots
 
 SCEN = Path(__file__).resolve().parent.parent / "scenarios"
-HOUSE_CSV = Path("/work/shared/maps/turtlebot3_house_walls.csv")
 
 BASE = """\
 name: t
@@ -209,11 +208,10 @@ def test_house_map():
     assert (grid[0] == UNKNOWN).all() and (grid[:, -1] == UNKNOWN).all()  # margin
 
 
-@pytest.mark.skipif(not HOUSE_CSV.is_file(), reason="house wall list not present")
-def test_house_map_matches_builder():
+def test_house_map_matches_builder(shared_maps):
     from scenarios import build_house
 
-    grid, meta, notes = build_house.build(HOUSE_CSV)
+    grid, meta, notes = build_house.build(shared_maps / "turtlebot3_house_walls.csv")
     g2, m2 = load_map(SCEN / "house_map.yaml")
     assert np.array_equal(grid, g2) and meta == m2
     assert any("sealed outer opening" in n for n in notes)
