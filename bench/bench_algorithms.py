@@ -77,10 +77,9 @@ def measure(op, baseline, max_repeats: int = MAX_REPEATS, budget_s: float = CASE
 
 # ------------------------------------------------------------------ cases
 def case_distance_field():
+    # tests/test_geodesic.py::test_400x300_field_reaches_most_cells checks this field reaches the grid.
     g = doored_walls_grid()
     trav = traversable(g, 0.05, 0.0)
-    f = distance_field(trav, (150, 200), 0.05)
-    assert np.isfinite(f.dist).sum() > 0.8 * trav.sum()
     return ("geodesic.distance_field 400x300", lambda: distance_field(trav, (150, 200), 0.05),
             g.size, f"sort {g.size}")
 
