@@ -1,21 +1,19 @@
 """A goal's life: plan with A*, follow, replan as the map grows, and give up after a sim-time timeout.
 
 Keeps planner (agents.planner) and controller (agents.controller) apart, as Nav2 does; this module only
-sequences them. A stuck or unreachable goal ends as "failed", so an iteration never hangs.
+sequences them. A stuck or unreachable goal ends as "failed", so an iteration never hangs; the bounds
+(deadline, failed plans, forced replans) are in agents/deadlines.py.
 """
 from __future__ import annotations
 
 import math
 
+from agents import deadlines
 from agents.controller import PathFollower
 from agents.planner import plan
 
 
 class Navigator:
-    REPLAN_S = 3.0
-    MAX_PLAN_FAILURES = 4
-    MAX_BLOCKED = 20  # replans forced by an obstacle the map does not show before the goal fails
-
     def __init__(self, cfg):
         self.cfg = cfg
         self.follower = PathFollower(max_v=cfg.max_v, max_w=cfg.max_w, robot_radius=cfg.radius)
@@ -45,18 +43,18 @@ class Navigator:
             return 0.0, 0.0, "idle"
         if self.deadline is None:
             d = math.hypot(self.goal[0] - pose[0], self.goal[1] - pose[1])
-            self.deadline = t + max(60.0, 4.0 * d / self.cfg.max_v + 30.0)
+            self.deadline = deadlines.drive_deadline(t, d, self.cfg.max_v)
         if t > self.deadline:
             return 0.0, 0.0, "failed"
         if self.path is None or t >= self.next_plan:
             path = plan(grid.to_grid(), grid.meta, (pose[0], pose[1]), self.goal, self.cfg.radius)
-            self.next_plan = t + self.REPLAN_S
+            self.next_plan = t + deadlines.REPLAN_S
             if path is None:
                 self.plan_failures += 1
                 self.path = None
-                if self.plan_failures >= self.MAX_PLAN_FAILURES:
+                if self.plan_failures >= deadlines.MAX_PLAN_FAILURES:
                     return 0.0, 0.0, "failed"
-                self.next_plan = t + 1.0
+                self.next_plan = t + deadlines.PLAN_RETRY_S
                 return 0.0, 0.0, "planning"
             self.plan_failures = 0
             self.path = path
@@ -68,7 +66,7 @@ class Navigator:
             return 0.0, 0.0, "arrived"
         if status == "blocked":
             self.blocked += 1
-            if self.blocked >= self.MAX_BLOCKED:
+            if self.blocked >= deadlines.MAX_BLOCKED:
                 return 0.0, 0.0, "failed"
             self.next_plan = t  # replan around whatever blocks us
         return v, w, "following"

@@ -12,12 +12,14 @@ import zlib
 
 import numpy as np
 
+from agents import deadlines
 from agents.choice import FrontierPoint, choose
 from agents.mapping import LogOddsGrid
 from agents.matefix import MateFixParams, carried_forward, carried_var, fit_disc, fix_along, fix_tracked
 from agents.local_explore import pick_local_goal
+from agents.modes import Act, Mode, Modes, Tick
 from agents.navigator import Navigator
-from agents.slam import PoseTracker, compose, relative
+from agents.slam import PoseTracker, SlamConfig, compose, relative
 from agents.yielding import Mate, in_the_way, refuge, upcoming
 from protocol import keys
 from protocol.codec import RejectLog, encode
@@ -29,19 +31,6 @@ from protocol.routing import Router
 
 log = logging.getLogger("agents")
 CENTRAL = 0
-
-
-def new_tracker(grid: LogOddsGrid, range_max: float, radius: float, **overrides) -> PoseTracker:
-    """The robot's SLAM tracker on ``grid`` (also used by bench/bench_slam_team.py to replay a run).
-
-    Motion is commanded without acceleration limits, so a step may jump from 0 to full speed: only a step
-    beyond top speed (or sideways) says "slip". ``overrides`` are PoseTracker arguments (bench variants).
-    """
-    kw = dict(range_max=range_max, max_jump_m=1.0, max_lateral_m=0.03, mate_fix=True)
-    kw.update(overrides)
-    tracker = PoseTracker(grid, **kw)
-    tracker.clear_radius = radius
-    return tracker
 
 
 def to_frame(T, x, y):
@@ -83,9 +72,6 @@ class Robot:
     TEAMMATE_MASK_M = 0.45  # lidar hits this close to a teammate's beaconed position are the teammate
     TEAMMATE_FRESH_S = 1.5
     MATE_FIX = MateFixParams()
-    STRANDED_S = 45.0  # idle this long without a route to central (the relay chain never formed): drive back
-    MAP_AFTER_S = 1.0  # teammates' beacons (to mask them from the map) are in by then
-    YIELD_WAIT_S = 4.0  # after yielding, the way must stay clear this long before going back
 
     def __init__(self, cfg: RobotConfig):
         self.id = cfg.robot
@@ -93,11 +79,12 @@ class Robot:
         self.rejects = RejectLog(f"robot {self.id}")
         self.router = Router(self.id)
         self.grid = LogOddsGrid()
-        self.tracker = new_tracker(self.grid, cfg.lidar_range_max, cfg.radius)
+        # SLAM as every robot runs it (SlamConfig's defaults), with what the scenario sets
+        self.tracker = PoseTracker(self.grid, SlamConfig(range_max=cfg.lidar_range_max, mate_fix=bool(cfg.teammate_fixes)))
         self.odom_at_estimate = None  # odometry reading at the tracker's last update
         self._mate_tracks: dict = {}  # teammate id -> agents.matefix.MateTrack (teammate fixes, tracked)
-        # fixes from teammates in view (agents/matefix.py): the scenario's slam.teammate_fixes and the tracker's
-        self.teammate_fixes = bool(cfg.teammate_fixes) and self.tracker.mate_fix
+        # fixes from teammates in view (agents/matefix.py), as the scenario's slam.teammate_fixes says
+        self.teammate_fixes = self.tracker.config.mate_fix
         self.last_cmd = (0.0, 0.0)
         self.nav = Navigator(cfg)
         self.pose = (0.0, 0.0, 0.0)
@@ -111,14 +98,7 @@ class Robot:
         self.goal_common = (0.0, 0.0)
         self.transform = None
         self.last_choice = None
-        self.no_route_since = None
-        self.mode = None  # between goals: None | regroup | yield | wait | return | local
-        self.home = (0.0, 0.0)  # where this robot completed its last goal (its post)
-        self.clear_since = 0.0
-        self.goal_local = (0.0, 0.0)
-        self.goal_deadline = 0.0
-        self.last_linked = (0.0, 0.0)  # where this robot last had a route to central
-        self.next_local_t = 0.0
+        self.modes = Modes()  # what it drives to around and between goals (agents/modes.py)
 
     # ------------------------------------------------------------------ tick
 
@@ -139,7 +119,7 @@ class Robot:
             self.nav.on_scan(inp.scan)
             # map from 1 s on, when teammates' beacons are in (masking them needs our transform, which
             # with known start poses arrives well before; with feature merging it follows the map)
-            if odom is not None and t >= self.MAP_AFTER_S:
+            if odom is not None and t >= deadlines.MAP_AFTER_S:
                 changes = self.tracker.map_changes
                 mates = self.teammates(t)
                 ends = self._beam_ends(inp.scan) if mates else None  # for the fixes and the mask alike
@@ -280,75 +260,42 @@ class Robot:
 
     def _drive(self, t: float):
         """What to drive to this tick: the hierarchy goal, a refuge out of a teammate's way, back to the
-        post after yielding, or back toward the start when cut off from central. Returns (v, w)."""
+        post after yielding, back toward the start when cut off from central, or a frontier of its own map
+        while unplaced. agents/modes.py decides from this tick's facts; this gathers them, finds a refuge or
+        a local frontier when asked, steps the navigator, and completes the goal. Returns (v, w)."""
         x, y = self.pose[0], self.pose[1]
-        has_goal = self.goal_iteration is not None
-        if self.router.next_hop(CENTRAL, t) is not None:
-            self.no_route_since = None
-            self.last_linked = (x, y)
-        elif self.no_route_since is None:
-            self.no_route_since = t
+        linked = self.router.next_hop(CENTRAL, t) is not None
         mates = self.teammates(t)
-        if has_goal:
+        if self.modes.has_goal:
             # on the way to a goal, give way only to a higher-ranked robot that is close
             movers = [m for m in mates if m.moving and m.id < self.id and math.hypot(m.x - x, m.y - y) < 1.0]
         else:
             movers = [m for m in mates if m.moving]
-        blocking = in_the_way(self.pose, movers)
-        if blocking and self.mode in (None, "return", "wait"):
-            spot = refuge(self.grid.to_grid(), self.grid.meta, self.pose, mates, self.cfg.radius)
-            if spot is not None:
-                self._set_mode("yield", spot, t)
-        elif self.mode == "wait" and t - self.clear_since > self.YIELD_WAIT_S:
-            self._resume(t)
-        elif (self.mode is None and not has_goal and self.no_route_since is not None
-              and t - self.no_route_since > self.STRANDED_S):
+        facts = Tick(t, (x, y), linked, in_the_way(self.pose, movers), self.transform is not None)
+        was = self.modes.mode
+        decision = self.modes.before_nav(
+            facts, lambda: refuge(self.grid.to_grid(), self.grid.meta, self.pose, mates, self.cfg.radius),
+            lambda anchor: pick_local_goal(self.grid.to_grid(), self.grid.meta, self.pose, anchor, self.cfg.radius))
+        if decision.mode is Mode.REGROUP and was is not Mode.REGROUP:
             log.info("robot %d has had no route to central for %.0f s: driving back toward its start", self.id,
-                     t - self.no_route_since)
-            self._set_mode("regroup", (0.0, 0.0), t)
-        elif (self.mode is None and not has_goal and self.transform is None and self.no_route_since is None
-              and t >= self.next_local_t and t >= self.MAP_AFTER_S + 1.0):
-            # not placed by central yet: grow the map (so that it matches) near the radio link
-            self.next_local_t = t + 10.0
-            goal = pick_local_goal(self.grid.to_grid(), self.grid.meta, self.pose, self.last_linked,
-                                   self.cfg.radius)
-            if goal is not None:
-                self._set_mode("local", goal, t)
-        if self.mode == "local" and self.no_route_since is not None and t - self.no_route_since > 3.0:
-            self._set_mode("return", self.last_linked, t)  # back inside the link
-        if self.mode == "regroup" and self.no_route_since is None:
-            self._set_mode(None)
-        if has_goal and self.mode is None and t > self.goal_deadline:
-            self._complete("failed", t)
-            return (0.0, 0.0)
-        if self.mode == "wait" or (self.mode is None and not has_goal):
-            if blocking:
-                self.clear_since = t
+                     self.modes.unlinked_for(t))
+        self._apply(decision, t)
+        if decision.act is not Act.NAVIGATE:
             return (0.0, 0.0)
         v, w, status = self.nav.step(self.pose, self.grid, t)
-        if status in ("arrived", "failed"):
-            if self.mode == "yield":
-                self._set_mode("wait")
-                self.clear_since = t
-            elif self.mode in ("return", "regroup", "local"):
-                self._set_mode(None)
+        decision = self.modes.after_nav(status, t, (x, y))
+        self._apply(decision, t)
+        return (v, w) if decision.act is Act.DRIVE else (0.0, 0.0)
+
+    def _apply(self, decision, t: float) -> None:
+        """Carry out a mode decision: the navigator's new drive, and the goal's completion."""
+        if decision.retarget:
+            if decision.goal is None:
+                self.nav.clear()
             else:
-                self._complete(status, t)
-            return (0.0, 0.0)
-        return (v, w)
-
-    def _resume(self, t: float) -> None:
-        """After yielding: back to the goal, or back to the post."""
-        if self.goal_iteration is not None:
-            self._set_mode(None, self.goal_local, t)
-        else:
-            self._set_mode("return", self.home, t)
-
-    def _set_mode(self, mode, goal=None, t: float = 0.0) -> None:
-        self.mode = mode
-        self.nav.clear()
-        if goal is not None:
-            self.nav.set_goal(goal, t)
+                self.nav.set_goal(decision.goal, t)
+        if decision.act in (Act.ARRIVED, Act.FAILED):
+            self._complete(decision.act.value, t)
 
     # ------------------------------------------------------------------ radio payloads
 
@@ -399,19 +346,18 @@ class Robot:
         self.goal_iteration = it
         self.goal_kind = choice.kind
         self.goal_common = tuple(choice.pose)
-        self.goal_local = to_frame(self.transform, *choice.pose)
-        d = math.hypot(self.goal_local[0] - self.pose[0], self.goal_local[1] - self.pose[1])
-        self.goal_deadline = t + max(120.0, 4.0 * d / self.cfg.max_v + 60.0)
-        self._set_mode(None, self.goal_local, t)
+        goal = to_frame(self.transform, *choice.pose)
+        d = math.hypot(goal[0] - self.pose[0], goal[1] - self.pose[1])
+        self.modes.assign(goal, deadlines.goal_deadline(t, d, self.cfg.max_v))
+        self.nav.set_goal(goal, t)
 
     def _complete(self, status: str, t: float) -> None:
+        """Tell central the goal completed (``status``: arrived | failed), with the map as it is now."""
         self._send_map(t)
         msg = Completion(self.goal_iteration, self.id, status, self.goal_kind, self.map_version, self.goal_common)
         self.router.send(CENTRAL, "completion", encode(msg))
         log.info("robot %d iteration %d: %s (%s)", self.id, self.goal_iteration, status, self.goal_kind)
         self.goal_iteration = None
-        self.home = (self.pose[0], self.pose[1])
-        self._set_mode(None)
 
     def _send_map(self, t: float) -> None:
         grid, meta = self.grid.crop_known(margin=1)
