@@ -3,7 +3,7 @@
 The thesis robots ran gmapping, which keeps a per-cell occupancy probability and publishes a ternary
 ROS OccupancyGrid. This grid does the mapping half of that (the pose comes from the robot's own
 estimate): every scan adds inverse-sensor-model log-odds along each beam, and ``to_grid`` turns the
-belief into the ternary int8 grid of docs/design.md that is sent to central.
+belief into the ternary int8 grid of docs/architecture.md that is sent to central.
 """
 from __future__ import annotations
 
@@ -50,7 +50,7 @@ class LogOddsGrid:
         self.occ_threshold = float(occ_threshold)
         self.free_threshold = float(free_threshold)
         # Write protection (None: off): a free cell whose log-odds has reached -l_freeze, and an occupied
-        # one at +l_freeze_occ (default: the same level), keeps its belief (docs/slam.md, session 5).
+        # one at +l_freeze_occ (default: the same level), keeps its belief (docs/slam.md, "Measured and not taken").
         self.l_freeze = None if l_freeze is None else float(l_freeze)
         occ = l_freeze if l_freeze_occ is None else l_freeze_occ
         self.l_freeze_occ = None if occ is None else float(occ)

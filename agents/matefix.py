@@ -1,7 +1,7 @@
-"""Teammates as landmarks (docs/slam.md, "Teammate fixes", sessions 8 and 9; on by default).
+"""Teammates as landmarks (docs/slam.md, "Method", step 7; on by default).
 
 In a corridor the scan matcher cannot see where along it the robot is, and that position is the
-odometry's random walk (docs/slam.md, sessions 4 to 8). A teammate in view is a landmark whose position
+odometry's random walk (docs/slam.md, "Where the error is"). A teammate in view is a landmark whose position
 the team already knows: its beacon carries its estimate in the common frame. This robot sees the
 teammate's disc in its own scan, so the disc's centre relative to the robot, turned by the robot's
 heading, says where the robot is, along the corridor too. ``fit_disc`` measures the centre from the
@@ -33,7 +33,7 @@ class MateFixParams:
     still_speed: float = 0.02      # m/s: the teammate's beaconed speed below which it is a landmark
     odom_sigma_m: float = 0.015    # the odometry's along-track random walk, per sqrt(m) unconstrained
     # Floor of the teammate's own position error. 0.05 m, not the 0.02 m a well-localised robot has: a
-    # teammate that re-localised onto its own displaced map claims no drift (docs/slam.md, session 8:
+    # teammate that re-localised onto its own displaced map claims no drift (docs/slam.md, "Measured and not taken":
     # 0.02 m pulled good robots onto bad teammates, 0.05 m kept the corridor fixes and not that).
     mate_sigma_m: float = 0.05
     mate_drift_sigma_m: float = 0.015  # its error's growth per sqrt(m) of its unconstrained travel
@@ -143,7 +143,7 @@ def carried_var(mate, t: float, p: MateFixParams) -> float:
 
 def fix_tracked(track: MateTrack | None, pose, weak_dir, travel_m: float, mate_xy, centre_body,
                  mate_travel_m: float, p: MateFixParams | None = None, extra_var: float = 0.0):
-    """``fix_along`` for a teammate seen at many scans (docs/slam.md, session 9): a Kalman filter over
+    """``fix_along`` for a teammate seen at many scans (docs/slam.md, "Method", step 7): a Kalman filter over
     this robot's error (a random walk along the weak direction, growing with its unconstrained travel)
     and the teammate's beacon error (constant while it stands still, walking with its odometry while it
     drives). Fusing each sighting as new evidence, as ``fix_along`` would, pulls the robot onto the

@@ -1,7 +1,7 @@
 """The robot's behaviour modes as a state machine: what it drives to around and between hierarchy goals.
 
 The hierarchy (thesis Algorithms 6 and 7) gives a robot a goal; a real team must also share corridors,
-lose and regain links, and give up on goals it cannot reach (docs/behaviour.md). Each tick the robot
+lose and regain links, and give up on goals it cannot reach (docs/algorithms.md). Each tick the robot
 gathers the facts (``Tick``) and asks ``Modes.before_nav``: the mode to be in, where the navigator should
 drive (``Decision.retarget``) and what to do (``Act``). When that is "navigate", it steps the navigator
 and hands its status to ``Modes.after_nav``, which ends the drive. This module reads no map and no radio:
@@ -19,7 +19,7 @@ Transitions, in the order ``before_nav`` checks them (at most one fires per tick
 6. REGROUP and a route to central again: IDLE, where it stands.
 
 Then a GOAL past its deadline completes as failed, so that the iteration ends and central can drop the
-goal's frontier (docs/behaviour.md "Goals that do not resolve"). ``after_nav``, when the navigator's drive ends
+goal's frontier (docs/algorithms.md "Goals, and what a robot does between them"). ``after_nav``, when the navigator's drive ends
 (arrived or failed): YIELD becomes WAIT, RETURN, REGROUP and LOCAL become IDLE, and GOAL completes as
 arrived or failed and becomes IDLE at the post (where it completed). A new goal from the hierarchy
 (``assign``) puts the robot in GOAL from any mode. Time is sim time; the bounds are agents/deadlines.py.

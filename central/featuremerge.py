@@ -15,7 +15,7 @@ spanning tree of accepted pairs and refined (each map re-aligned by ICP on the o
 - a map connected to the anchor by no accepted pair is left out, never placed by a guess.
 
 A transform ``(x, y, theta)`` maps a robot frame to the common frame, ``p_common = R(theta) p + (x, y)``
-(docs/design.md "Poses and frames"); the common frame is the anchor robot's frame.
+(docs/architecture.md "Conventions"); the common frame is the anchor robot's frame.
 """
 from __future__ import annotations
 

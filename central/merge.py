@@ -1,4 +1,4 @@
-"""Map merging at central with known start poses (``merge: known``, docs/design.md "Poses and frames").
+"""Map merging at central with known start poses (``merge: known``, docs/architecture.md "Conventions").
 
 Each robot's map is in its own odometry frame; its transform ``(x, y, theta)`` maps that frame to the
 common frame: ``p_common = R(theta) @ p_robot + (x, y)``. The merged map is what central runs frontier

@@ -1,6 +1,6 @@
 """Occupancy grids: cell values, metadata and world/cell conversions.
 
-Conventions (docs/design.md): ``grid[row, col]`` is int8, row = y index, cell (0, 0) is the lower-left
+Conventions (docs/architecture.md): ``grid[row, col]`` is int8, row = y index, cell (0, 0) is the lower-left
 cell, values -1 unknown, 0 free, 100 occupied (ROS OccupancyGrid).
 """
 from __future__ import annotations

@@ -261,7 +261,7 @@ class Shutdown:
          lidar_range_max=FINITE, dt=FINITE, teammate_fixes=BOOL)
 class RobotConfig:
     """What a robot's own hardware description would say: footprint, speed limits, lidar; and whether its
-    SLAM may take position fixes from teammates it sees (docs/slam.md, "Teammate fixes")."""
+    SLAM may take position fixes from teammates it sees (docs/slam.md, "Method", step 7)."""
 
     robot: int
     radius: float

@@ -93,7 +93,7 @@ def test_one_update_per_cell_per_beam_and_clamping():
 def test_frozen_cells_keep_their_belief():
     """With l_freeze, a wall cell that has reached the level stays occupied when later beams from a
     displaced pose pass through it, and a free cell at the level stays free when later beams end in it
-    (docs/slam.md, session 5). Without it the same scans turn both."""
+    (docs/slam.md, "Measured and not taken"). Without it the same scans turn both."""
     def beam(r):
         ranges = np.full(360, np.nan)
         ranges[0] = r  # one beam along +x

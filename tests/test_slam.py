@@ -146,7 +146,7 @@ def test_map_is_held_along_an_unconstrained_corridor():
 def test_write_protection_skips_explained_scans_and_freezes_the_grid():
     """known_skip: on the way back through a room it has mapped, the tracker does not insert the scans
     the map already explains; map_freeze sets the grid's write protection, match_freeze gives the matcher
-    a write-protected grid of its own with the same insertions (docs/slam.md, session 5)."""
+    a write-protected grid of its own with the same insertions (docs/slam.md, "Measured and not taken")."""
     path = [(-1.0 + 0.05 * k, 0.3, 0.0) for k in range(41)]
     path += path[::-1]
     counts = {}
@@ -202,7 +202,7 @@ def test_a_refused_jump_is_counted_and_waits_before_it_is_mapped(monkeypatch):
 
 def test_back_propagation_redraws_what_came_after_the_reference():
     """backprop: a correction onto cells drawn long ago (in drift-prone travel) takes back the scans
-    inserted since and redraws them moved by their share of the drift (docs/slam.md, session 6)."""
+    inserted since and redraws them moved by their share of the drift (docs/slam.md, "Measured and not taken")."""
     truth = [(-0.6 + 0.1 * k, 0.2, 0.0) for k in range(8)]
     drifted = [(p[0] + 0.01 * k, p[1], p[2]) for k, p in enumerate(truth)]  # 1 cm more per scan
 
