@@ -10,6 +10,10 @@ import sys
 import time
 from pathlib import Path
 
+from relaymap.outcome import EXIT_ABNORMAL, EXIT_INTERRUPTED, EXIT_NO_RESULT, EXIT_OK, judge
+
+CAP_FLAGS = ("--max-sim-time", "--max-iterations")
+
 
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
@@ -91,7 +95,7 @@ class Launcher:
             if not wait_port(self.port, world, 60.0):
                 self.print(f"relaymap: the world did not start; see {self.out / 'logs' / 'world.log'}")
                 self._echo_world(world)
-                return 1
+                return EXIT_NO_RESULT
             self._spawn("central", "central", ["--connect", endpoint, "--out", str(self.out)])
             for i in range(1, self.robots + 1):
                 self._spawn(f"robot{i}", "agents", ["--id", str(i), "--connect", endpoint])
@@ -104,14 +108,14 @@ class Launcher:
             deadline = time.monotonic() + 10.0
             while time.monotonic() < deadline and any(p.poll() is None for p in self.procs.values()):
                 time.sleep(0.1)
-            crashed = [n for n, p in self.procs.items() if p.poll() not in (None, 0)]
-            if crashed:
-                self.print(f"relaymap: these processes failed during the run: {', '.join(crashed)} "
+            failed = {n: p.returncode for n, p in self.procs.items() if p.poll() not in (None, 0)}
+            if failed:
+                self.print(f"relaymap: these processes failed during the run: {', '.join(sorted(failed))} "
                            f"(logs in {self.out / 'logs'})")
-            return self._summary(time.monotonic() - t0)
+            return self._summary(failed)
         except KeyboardInterrupt:
             self.print("relaymap: interrupted, stopping every process")
-            return 130
+            return EXIT_INTERRUPTED
         finally:
             self.stop_all()
             for s, h in old.items():
@@ -123,12 +127,19 @@ class Launcher:
         for line in world.stdout:
             self.print(line.rstrip())
 
-    def _summary(self, wall: float) -> int:
+    def _summary(self, failed: dict[str, int]) -> int:
+        """Print the run's figures, and judge whether they are a result (relaymap.outcome): the verdict
+        goes into result.json as ``outcome`` and decides the exit code."""
         path = self.out / "result.json"
         if not path.exists():
             self.print(f"relaymap: no result was written; see {self.out / 'logs'}")
-            return 1
+            return EXIT_NO_RESULT
         r = json.loads(path.read_text())
+        outcome = judge(r.get("end_reason"), failed, {f for f in CAP_FLAGS if f in self.world_args})
+        r["outcome"] = outcome.to_dict()
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(r, indent=2) + "\n")
+        os.replace(tmp, path)
         radio = r["radio"]
         self.print("")
         self.print(f"relaymap: {r['scenario']}, {r['robots']} robots, range {r['range_m']} m, seed {r['seed']}: "
@@ -138,4 +149,8 @@ class Launcher:
         self.print(f"  radio: {radio['sent']} frames sent, {radio['delivered']} delivered, "
                    f"{radio['dropped_range']} dropped for range, {radio['relayed']} relayed, max hops {radio['max_hops']}")
         self.print(f"  results: {path}, {self.out / 'map.yaml'}, {self.out / 'final.png'}")
-        return 0
+        if not outcome.ok:
+            for problem in outcome.problems:
+                self.print(f"relaymap: not a valid result: {problem}")
+            return EXIT_ABNORMAL
+        return EXIT_OK

@@ -36,7 +36,7 @@ class Run:
 
 
 # summary.csv, in this order: the run, then what its result.json says
-COLUMNS = ["robots", "range_m", "seed", "end_reason", "iterations", "completion_pct", "sim_time_s", "wall_time_s",
+COLUMNS = ["robots", "range_m", "seed", "status", "problems", "end_reason", "iterations", "completion_pct", "sim_time_s", "wall_time_s",
            "occupied_precision", "free_precision", "worst_ate_rmse_m", "worst_ate_max_m", "radio_max_hops",
            "radio_dropped_range", "radio_relayed", "rejected_frames"]
 
@@ -62,13 +62,20 @@ def plan(robots: list[int], ranges: list[float], seeds: list[int]) -> list[Run]:
     return [Run(n, r, s) for n, r, s in itertools.product(robots, ranges, seeds)]
 
 
-def row(run: Run, result: dict) -> dict:
-    """One summary.csv row from a run's result.json."""
+def row(run: Run, result: dict, exit_code: int = 0) -> dict:
+    """One summary.csv row from a run's result.json and its exit code: ``status`` is ok only for a run
+    that ``relaymap run`` judged a valid result (relaymap.outcome)."""
+    outcome = result.get("outcome") or {"ok": exit_code == 0, "problems": []}
+    problems = list(outcome.get("problems") or [])
+    if exit_code != 0 and not problems:
+        problems.append(f"relaymap run exited with code {exit_code}")
+    ok = bool(outcome.get("ok")) and exit_code == 0
     ate = [a for a in (result.get("ate") or {}).values() if a.get("rmse_m") is not None]
     mq = result.get("map_quality") or {}
     radio = result.get("radio") or {}
     return {
         "robots": run.robots, "range_m": run.range_m, "seed": run.seed,
+        "status": "ok" if ok else "failed", "problems": "; ".join(problems),
         "end_reason": result.get("end_reason"), "iterations": result.get("iterations"),
         "completion_pct": result.get("completion_pct"), "sim_time_s": result.get("sim_time_s"),
         "wall_time_s": result.get("wall_time_s"),
@@ -98,6 +105,14 @@ def summarize(rows: list[dict]) -> list[dict]:
     return out
 
 
+def _valid_result(path: Path) -> bool:
+    """A result.json that ``relaymap run`` judged valid (--resume keeps it; a failed run is run again)."""
+    if not path.exists():
+        return False
+    outcome = json.loads(path.read_text()).get("outcome")
+    return outcome is None or bool(outcome.get("ok"))
+
+
 def _command(scenario: str, run: Run, out: Path, extra: list[str]) -> list[str]:
     return [sys.executable, "-m", "relaymap.cli", "run", "--scenario", scenario, "--robots", str(run.robots),
             "--range", f"{run.range_m:g}", "--seed", str(run.seed), "--out", str(out),
@@ -107,12 +122,14 @@ def _command(scenario: str, run: Run, out: Path, extra: list[str]) -> list[str]:
 def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[str] | None = None,
           resume: bool = False, print_fn=print) -> int:
     """Run ``runs`` (each ``relaymap run`` in ``out/<run.name>``), at most ``jobs`` at a time; write
-    ``out/summary.csv`` and print the per-configuration table. With ``resume``, a run whose folder
-    already holds a result.json is read, not run again. Returns 0 if every run wrote a result, else 1."""
+    ``out/summary.csv`` and print the per-configuration table of the valid runs. With ``resume``, a run
+    whose folder already holds a valid result.json is read, not run again. Returns 0 if every run gave a
+    valid result, else 1."""
     extra = list(extra or [])
     out.mkdir(parents=True, exist_ok=True)
-    todo = [r for r in runs if not (resume and (out / r.name / "result.json").exists())]
+    todo = [r for r in runs if not (resume and _valid_result(out / r.name / "result.json"))]
     results: dict[Run, dict] = {}  # every run that wrote its result.json, read once
+    exit_codes: dict[Run, int] = {}
     for r in runs:
         if r not in todo:
             results[r] = json.loads((out / r.name / "result.json").read_text())
@@ -141,9 +158,12 @@ def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[
                 log.close()
                 del running[r]
                 res = out / r.name / "result.json"
-                if p.returncode != 0 or not res.exists():
+                exit_codes[r] = p.returncode
+                if p.returncode != 0:
                     failed.append(r)
                     print_fn(f"sweep: {r.name}: failed (exit {p.returncode}); see {out / r.name / 'run.log'}")
+                    if res.exists():  # a result, but not a valid one: kept in summary.csv, marked failed
+                        results[r] = json.loads(res.read_text())
                     continue
                 d = results[r] = json.loads(res.read_text())
                 print_fn(f"sweep: {r.name}: completion {d['completion_pct']} % in {d['iterations']} iterations, "
@@ -163,20 +183,24 @@ def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[
                 p.kill()
             log.close()
         signal.signal(signal.SIGTERM, old_term)
-    rows = [row(r, results[r]) for r in runs if r in results]
+    rows = [row(r, results[r], exit_codes.get(r, 0)) for r in runs if r in results]
+    good = [x for x in rows if x["status"] == "ok"]
     with open(out / "summary.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS)
         w.writeheader()
         w.writerows(rows)
     print_fn("")
-    print_fn(f"sweep: {scenario}, {len(rows)} of {len(runs)} runs; per team size and range, mean (worst) over seeds:")
-    for s in summarize(rows):
+    print_fn(f"sweep: {scenario}, {len(good)} of {len(runs)} runs valid; per team size and range, mean (worst) over "
+             f"the valid runs' seeds:")
+    for s in summarize(good):
         print_fn(f"  {s['robots']} robots, {s['range_m']:g} m, {s['runs']} runs: completion "
                  f"{s['completion_pct_mean']} % ({s['completion_pct_worst']}), iterations {s['iterations_mean']} "
                  f"({s['iterations_worst']}), occupied precision {s['occupied_precision_mean']} "
                  f"({s['occupied_precision_worst']}), worst robot ATE {s['worst_ate_rmse_m_mean']} m "
                  f"({s['worst_ate_rmse_m_worst']}), max hops {s['radio_max_hops_worst']}")
+    for r in failed:
+        print_fn(f"sweep: FAILED {r.name}: {row(r, results[r], exit_codes[r])['problems'] if r in results else 'no result'}")
     print_fn(f"sweep: every run in {out}/<run>/, one row per run in {out / 'summary.csv'}")
     if interrupted:
         return 130
-    return 0 if not failed and len(rows) == len(runs) else 1
+    return 0 if not failed and len(good) == len(runs) else 1

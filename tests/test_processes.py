@@ -66,10 +66,30 @@ def test_a_crashed_robot_does_not_stop_the_run(tmp_path):
     for pid in victims:
         os.kill(pid, signal.SIGKILL)
     out, _ = proc.communicate(timeout=600)
-    assert proc.returncode == 0, out
+    assert proc.returncode == 3, out  # the run went on, but its figures are not a clean run's
     assert "robot2" in out  # the launcher names the failed process
     result = json.loads((tmp_path / "out" / "result.json").read_text())
     assert result["iterations"] >= 1
+    assert result["outcome"] == {"ok": False, "problems": ["robot2 exited with code -9"]}
+    assert _pids(f"127.0.0.1:{port}") == []
+
+
+def test_a_killed_central_makes_the_run_fail(tmp_path):
+    port = free_port()
+    proc = _start(tmp_path, port, "--rtf", "4", "--max-sim-time", "120")
+    _wait_for(proc, "world: waiting for central")
+    time.sleep(4.0)
+    victims = _pids(f"central --connect tcp/127.0.0.1:{port}")
+    assert victims
+    for pid in victims:
+        os.kill(pid, signal.SIGKILL)
+    out, _ = proc.communicate(timeout=300)
+    assert proc.returncode == 3, out
+    result = json.loads((tmp_path / "out" / "result.json").read_text())
+    assert result["end_reason"] == "central is gone"
+    assert result["outcome"]["ok"] is False
+    assert "central exited with code -9" in result["outcome"]["problems"]
+    assert "not a valid result" in out
     assert _pids(f"127.0.0.1:{port}") == []
 
 

@@ -107,3 +107,23 @@ def test_a_stopped_sweep_stops_its_runs_and_leaves_no_process(tmp_path):
     while time.monotonic() < deadline and children():
         time.sleep(0.5)
     assert not children(), "processes of the stopped sweep are still running"
+
+
+def test_a_run_that_does_not_end_normally_is_marked_failed(tmp_path):
+    """A run that hits the scenario's own sim-time cap (no --max-sim-time given) did not finish: relaymap
+    run exits 3, and the sweep keeps its row marked failed and leaves it out of the summary."""
+    import yaml
+
+    scenario = corridor_scenario(tmp_path)
+    doc = yaml.safe_load(scenario.read_text())
+    doc["limits"]["max_sim_time_s"] = 15
+    scenario.write_text(yaml.safe_dump(doc))
+    out = tmp_path / "sweep"
+    p = subprocess.run([sys.executable, "-m", "relaymap.cli", "sweep", "--scenario", str(scenario), "--robots", "2",
+                        "--range", "3", "--seeds", "1", "--teammate-fixes", "off", "--out", str(out)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 1, p.stdout + p.stderr
+    (r,) = list(csv.DictReader(open(out / "summary.csv")))
+    assert r["status"] == "failed" and "sim time cap 15 s" in r["problems"]
+    assert "0 of 1 runs valid" in p.stdout and "FAILED n2_r3_s1" in p.stdout
+    assert json.loads((out / "n2_r3_s1" / "result.json").read_text())["outcome"]["ok"] is False
