@@ -10,9 +10,11 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import zlib
 from typing import Any, Callable
 
 import msgpack
+import numpy as np
 
 VERSION = 1
 MAX_MESSAGE_BYTES = 4 * 1024 * 1024
@@ -177,6 +179,33 @@ def decode(data: bytes, *expected: type):
             raise FrameError(f"missing field {name}")
         values[name] = check(body[name], name)
     return cls(**values)
+
+
+def deflate_cells(grid: np.ndarray) -> bytes:
+    """An occupancy grid's cells as they travel: zlib of the int8 cells, row-major."""
+    return zlib.compress(np.ascontiguousarray(grid, dtype=np.int8).tobytes(), 6)
+
+
+def inflate_cells(cells: bytes, rows: int, cols: int, max_cells: int) -> np.ndarray:
+    """The (rows, cols) int8 grid of ``deflate_cells``; FrameError unless the declared shape is at most
+    ``max_cells`` and the data inflates to exactly that many cells.
+
+    Bounded before it allocates: a small message that would inflate to gigabytes (a zip bomb) stops at
+    rows * cols + 1 bytes.
+    """
+    if rows < 0 or cols < 0:
+        raise FrameError("map shape negative")
+    n = rows * cols
+    if n > max_cells:
+        raise FrameError("map larger than the mission allows")
+    inflater = zlib.decompressobj()
+    try:
+        raw = inflater.decompress(cells, n + 1)
+    except zlib.error:
+        raise FrameError("map cells do not inflate") from None
+    if len(raw) != n or not inflater.eof or inflater.unconsumed_tail or inflater.unused_data:
+        raise FrameError("map cells do not match the declared shape")
+    return np.frombuffer(raw, dtype=np.int8).reshape(rows, cols)
 
 
 class RejectLog:

@@ -66,3 +66,27 @@ def test_reject_log_counts_and_logs_once_per_reason(caplog):
         assert log.decode("k", encode(Cmd(1, 0.0, 0.0)), Cmd) == Cmd(1, 0.0, 0.0)
     assert log.total == 5 and log.by_reason == {"bad msgpack": 5}
     assert len([r for r in caplog.records if "rejected" in r.getMessage()]) == 1
+
+
+def test_map_cells_round_trip_and_a_bomb_is_refused_before_it_inflates():
+    import resource
+    import zlib
+
+    import numpy as np
+
+    from protocol.codec import deflate_cells, inflate_cells
+
+    g = (np.arange(20 * 30).reshape(20, 30) % 3 * 50 - 1).astype(np.int8)
+    assert np.array_equal(inflate_cells(deflate_cells(g), 20, 30, max_cells=600), g)
+    # 64 MiB of zeros deflate to about 64 KiB; declared as a small map it must stop at the declared size
+    bomb = zlib.compress(bytes(64 << 20), 9)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    for rows, cols, reason in ((20, 30, "do not match the declared shape"),
+                               (8192, 8192, "larger than the mission allows")):
+        with pytest.raises(FrameError, match=reason):
+            inflate_cells(bomb, rows, cols, max_cells=1_000_000)
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 16 * 1024  # KiB: no 64 MiB spike
+    with pytest.raises(FrameError, match="do not inflate"):
+        inflate_cells(b"not zlib", 2, 2, max_cells=10)
+    with pytest.raises(FrameError, match="declared shape"):
+        inflate_cells(deflate_cells(g) + b"tail", 20, 30, max_cells=600)
