@@ -2,7 +2,7 @@
 
 A replay (bench_slam_team.py) compares variants on one recorded path; in a run a variant drives its own
 path, and which drift events that path meets can decide more than the variant (docs/slam.md, session 4).
-This bench runs the scenario to the end for every seed and variant, in process (tests/harness.py: the
+This bench runs the scenario to the end for every seed and variant, in process (relaymap/inprocess.py: the
 same World, Station and Robot logic as ``relaymap run``, which gives the same figures), with the robots'
 trackers built with the variant's arguments, and prints per run the merged map's occupied / free
 precision, the completion and the worst robot's ATE; then per variant the mean and the minimum of the
@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-for p in (ROOT, ROOT / "bench", ROOT / "tests"):
+for p in (ROOT, ROOT / "bench"):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
@@ -34,14 +34,14 @@ from bench_slam_team import _parse_variant, tracker_arguments  # noqa: E402
 def run_one(scenario: str, robots: int, range_m: float, seed: int, variant: dict, until_s: float | None) -> dict:
     """One in-process run with every robot's tracker built with ``variant``; the evaluator's result."""
     import agents.robot
-    import harness
+    from relaymap.inprocess import run_in_process
     from world.scenario import load_scenario
 
     original = agents.robot.new_tracker
     agents.robot.new_tracker = functools.partial(original, **tracker_arguments(variant))
     try:
         sc = load_scenario(scenario, robots=robots, range_m=range_m, seed=seed)
-        _, res = harness.run_evaluated(sc, seed, until_s=until_s)
+        res = run_in_process(sc, seed, until_s=until_s)
     finally:
         agents.robot.new_tracker = original  # a pool worker runs the next variant with a clean tracker
     worst = max(res["ate"].values(), key=lambda a: a["rmse_m"] or 0.0)

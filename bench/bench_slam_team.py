@@ -3,7 +3,7 @@
 The single-robot bench (bench_slam.py) drives one scripted route through the house. The office's map
 quality, though, is decided by long multi-robot explorations: hundreds of metres per robot, teammates in
 the scans, rooms entered once through a door. This bench records such a run in process (the same World,
-Station and Robot logic as ``relaymap run``, stepped without Zenoh, tests/harness.py) and stores, for each
+Station and Robot logic as ``relaymap run``, stepped without Zenoh, relaymap/inprocess.py) and stores, for each
 robot, what its tracker was given at every scan (odometry pose and the scan with teammates masked) and,
 for the evaluation only, the true pose in the robot's frame.
 
@@ -36,9 +36,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-for p in (ROOT, ROOT / "tests"):
-    if str(p) not in sys.path:
-        sys.path.insert(0, str(p))
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
 
 from agents.mapping import LogOddsGrid  # noqa: E402
 from bench_slam import ate  # noqa: E402
@@ -54,10 +53,10 @@ from world.scenario import load_scenario  # noqa: E402
 
 def record(path: Path, scenario: str, robots: int, range_m: float, seed: int, until_s: float | None) -> Path:
     """Run the scenario in process and store every robot's tracker inputs and true poses in ``path``."""
-    import harness
+    from relaymap.inprocess import InProcessRun
 
     sc = load_scenario(scenario, robots=robots, range_m=range_m, seed=seed)
-    h = harness.InProcess(sc, seed)
+    h = InProcessRun(sc, seed)
     start = {i: r.pose for i, r in h.world.robots.items()}
     rec = {i: {"odom": [], "ranges": [], "truth": [], "t": [], "est": [], "fixes": []} for i in h.robots}
     for i, robot in h.robots.items():
@@ -77,9 +76,7 @@ def record(path: Path, scenario: str, robots: int, range_m: float, seed: int, un
             r["est"].append(tuple(est))
             return est
         robot.tracker.update = update
-    limit = until_s or sc.limits.max_sim_time_s
-    while h.world.t < limit and h.station.ended is None:
-        h.step()
+    h.run(until_s)
     arrays = {"scenario": scenario, "seed": seed, "range_m": range_m, "range_max": sc.lidar.range_max,
               "radius": sc.robot.radius, "ids": np.array(sorted(rec))}
     for i, r in rec.items():

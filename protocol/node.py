@@ -4,7 +4,9 @@ A node's logic is a *handler*: a plain object with ``step(TickInput) -> TickOutp
 ``rejects`` RejectLog. It never sees Zenoh, so it can be tested on its own. ``LockstepNode`` does the
 Zenoh part: it collects the world's inputs for each tick (clock, radio batch, and for robots the
 sensors), calls the handler once the tick is complete, then publishes the motor command and the radio
-batch (which also tells the world the node is done with the tick).
+batch (which also tells the world the node is done with the tick). Turning the world's messages into a
+``TickInput`` and a ``TickOutput`` into the messages sent are plain functions (``tick_input``,
+``tick_replies``), which the in-process runner calls too.
 
 Zenoh callbacks only decode and enqueue; all work happens on the node's own loop (REFERENCE.md:
 never block in, or call Zenoh from, a callback).
@@ -122,52 +124,83 @@ class LockstepNode:
         for old in [t for t in self._pending if t <= k]:
             del self._pending[old]
         self._last_tick = k
-        frames = []
-        for raw in p.rx.frames:
-            f = self.rejects.decode(keys.radio_rx(self.id), raw, Frame)
-            if f is not None:
-                frames.append(f)
-        inp = TickInput(k, p.tick.t, frames)
-        if self.robot:
-            inp.odom = p.sensors.odom
-            if p.sensors.scan is not None:
-                inp.scan = np.frombuffer(p.sensors.scan, dtype=np.float32)
-        out: TickOutput = self.handler.step(inp)
-        for key, data in out.publish:
-            self.session.put(key, data, congestion_control=zenoh.CongestionControl.BLOCK)
-        if self.robot:
-            v, w = out.cmd if out.cmd is not None else (0.0, 0.0)
-            self._cmd.put(encode(Cmd(k, float(v), float(w))))
-        raws = []
-        for f in out.frames:
-            raw = encode(f)
-            if len(raw) > MAX_FRAME_BYTES:
-                log.warning("node %d dropped an outgoing %s frame of %d bytes (limit %d)", self.id, f.ptype,
-                            len(raw), MAX_FRAME_BYTES)
-                continue
-            raws.append(raw)
-        self._tx.put(encode(TxBatch(k, raws)))
+        inp = tick_input(self.id, self.rejects, p.tick, p.rx, p.sensors if self.robot else None)
+        own = {keys.cmd(self.id): self._cmd, keys.radio_tx(self.id): self._tx}
+        for key, data in tick_replies(self.id, k, self.handler.step(inp), self.robot):
+            if key in own:
+                own[key].put(data)
+            else:
+                self.session.put(key, data, congestion_control=zenoh.CongestionControl.BLOCK)
 
     def _publish_final(self) -> None:
         """What the handler has to say once the world has ended the run (central: its final merged map),
         published before the stats, which the world waits for."""
-        final = getattr(self.handler, "on_shutdown", None)
-        if final is None:
-            return
         try:
-            for key, data in final():
+            for key, data in final_output(self.handler):
                 self.session.put(key, data, congestion_control=zenoh.CongestionControl.BLOCK)
         except Exception as e:  # the world may be gone already
             log.warning("node %d could not publish its final output: %s", self.id, e)
 
     def _publish_stats(self) -> None:
-        st = self.handler.stats()
+        key, data = stats_message(self.id, self.handler)
         try:
-            self.session.put(keys.eval_stats(self.id), encode(EvalStats(
-                self.id, dict(self.rejects.by_reason), int(st.get("max_hops", 0)), int(st.get("delivered", 0)),
-                {k: float(v) for k, v in st.items() if k not in ("max_hops", "delivered")})))
+            self.session.put(key, data)
         except Exception as e:  # the world may be gone already
             log.warning("node %d could not publish its stats: %s", self.id, e)
+
+
+# ---------------------------------------------------------------- the node's side of a tick, transport-free
+# LockstepNode and the in-process runner (relaymap/inprocess.py) both go through these, so a handler sees
+# and sends exactly what goes over the wire.
+
+def tick_input(node_id: int, rejects: RejectLog, tick: Tick, rx: RxBatch, sensors: Sensors | None) -> TickInput:
+    """The handler's input for one tick from the world's messages: the radio frames that decode (the
+    others are counted in ``rejects``), and for robots the odometry and the scan as float32 ranges."""
+    frames = []
+    for raw in rx.frames:
+        f = rejects.decode(keys.radio_rx(node_id), raw, Frame)
+        if f is not None:
+            frames.append(f)
+    inp = TickInput(tick.tick, tick.t, frames)
+    if sensors is not None:
+        inp.odom = sensors.odom
+        if sensors.scan is not None:
+            inp.scan = np.frombuffer(sensors.scan, dtype=np.float32)
+    return inp
+
+
+def tick_replies(node_id: int, tick: int, out: TickOutput, robot: bool) -> list[tuple[str, bytes]]:
+    """What a node sends for tick ``tick``, as (key, bytes) in sending order: the handler's eval/control
+    publications, the robot's motor command, then the radio batch, which tells the world the node is done
+    with the tick. Frames over MAX_FRAME_BYTES are dropped (and logged), never sent."""
+    replies = list(out.publish)
+    if robot:
+        v, w = out.cmd if out.cmd is not None else (0.0, 0.0)
+        replies.append((keys.cmd(node_id), encode(Cmd(tick, float(v), float(w)))))
+    raws = []
+    for f in out.frames:
+        raw = encode(f)
+        if len(raw) > MAX_FRAME_BYTES:
+            log.warning("node %d dropped an outgoing %s frame of %d bytes (limit %d)", node_id, f.ptype,
+                        len(raw), MAX_FRAME_BYTES)
+            continue
+        raws.append(raw)
+    replies.append((keys.radio_tx(node_id), encode(TxBatch(tick, raws))))
+    return replies
+
+
+def final_output(handler) -> list[tuple[str, bytes]]:
+    """What the handler publishes once the world has ended the run (its ``on_shutdown``, if it has one)."""
+    final = getattr(handler, "on_shutdown", None)
+    return [] if final is None else list(final())
+
+
+def stats_message(node_id: int, handler) -> tuple[str, bytes]:
+    """The node's final counters for the evaluator: its rejected frames by reason and the handler's stats."""
+    st = handler.stats()
+    return keys.eval_stats(node_id), encode(EvalStats(
+        node_id, dict(handler.rejects.by_reason), int(st.get("max_hops", 0)), int(st.get("delivered", 0)),
+        {k: float(v) for k, v in st.items() if k not in ("max_hops", "delivered")}))
 
 
 def serve(prog: str, connect: str, node_id: int, config_type, make_handler, robot: bool,

@@ -39,6 +39,24 @@ def _override_args(args) -> list[str]:
     return out
 
 
+def _in_process(scenario, args) -> int:
+    """``relaymap inprocess``: the run in this process; prints how it ended and the evaluation."""
+    import json
+
+    from relaymap.inprocess import run_in_process
+    from world.configs import with_overrides
+
+    res = run_in_process(with_overrides(scenario, args), args.seed, out_dir=args.out)
+    print(f"relaymap inprocess: {res['scenario']}, {res['robots']} robots, range {res['range_m']} m, seed {res['seed']}:"
+          f" {res['iterations']} iterations, completion {res['completion_pct']:.1f} %; ended: {res['end_reason']};"
+          f" sim {res['sim_time_s']:.1f} s in {res['wall_time_s']:.0f} s wall")
+    for key in ("radio", "ate", "ate_odometry", "map_quality", "merge"):
+        print(key, json.dumps(res[key]))
+    if args.out is not None:
+        print(f"  results: {args.out / 'result.json'}")
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="relaymap", description="Communication-constrained multi-robot exploration")
     sub = p.add_subparsers(dest="command", required=True)
@@ -63,6 +81,13 @@ def main(argv=None) -> int:
                     help="runs at a time (default 1; each run is 2 + N processes, and its figures do not depend on it)")
     sw.add_argument("--out", type=Path, default=None, help="sweep folder (default runs/sweep-<scenario>-<time>)")
     sw.add_argument("--resume", action="store_true", help="keep the runs of OUT that already have a result.json")
+    ip = sub.add_parser("inprocess", help="run one exploration in one process, without Zenoh (debugging; the"
+                                          " same figures as run)")
+    _scenario_flags(ip)
+    ip.add_argument("--robots", type=positive_int, default=None, help="number of robots (default: the scenario's)")
+    ip.add_argument("--range", dest="range_m", type=positive_float, default=None, help="radio range in metres")
+    ip.add_argument("--seed", type=non_negative_int, default=1, help="random seed (default 1)")
+    ip.add_argument("--out", type=Path, default=None, help="write result.json, final.png and map.yaml here")
     args = p.parse_args(argv)
 
     from world.scenario import ScenarioError, load_scenario
@@ -103,6 +128,8 @@ def main(argv=None) -> int:
     except ScenarioError as e:
         print(f"relaymap: error: {e}", file=sys.stderr)
         return 2
+    if args.command == "inprocess":
+        return _in_process(scenario, args)
     out = args.out or Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     world_args = ["--scenario", args.scenario, "--seed", str(args.seed), "--robots", str(len(scenario.start_poses))]
     if args.range_m is not None:

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import signal
 import sys
 from pathlib import Path
@@ -10,44 +9,13 @@ from pathlib import Path
 from protocol import keys
 from protocol.cli import add_common, non_negative_int, point, positive_float, positive_int, setup_logging
 from protocol.codec import encode
-from protocol.messages import MissionConfig, RobotConfig
 from protocol.session import DEFAULT_ENDPOINT, open_client, open_router
 from protocol.cli import endpoint
+from world.configs import mission_config, robot_config, with_overrides
 from world.recorder import Recorder
 from world.scenario import ScenarioError, load_scenario
 from world.server import WorldServer
 from world.sim import World
-
-
-def mission_config(scenario, world) -> MissionConfig:
-    """What central is told. With feature merging it knows only the anchor robot's start pose (robot 1
-    leaves from the station, whose place it knows); the others' poses it must find from their maps."""
-    starts = {i: tuple(p) for i, p in enumerate(scenario.start_poses, start=1)}
-    if scenario.merge == "features":
-        anchor = min(starts)
-        starts = {anchor: starts[anchor]}
-    return MissionConfig(tuple(scenario.source), sorted(world.robots), starts, scenario.radio.range_m,
-                         scenario.limits.max_iterations, scenario.limits.max_sim_time_s,
-                         scenario.frontiers.min_size_cells, scenario.robot.radius, scenario.merge, world.dt, 1.0, 1.0)
-
-
-def robot_config(scenario, world, robot: int) -> RobotConfig:
-    """What robot ``robot`` is told: its hardware, and whether it may take position fixes from teammates."""
-    return RobotConfig(robot, scenario.robot.radius, scenario.robot.max_v, scenario.robot.max_w,
-                       scenario.lidar.beams, scenario.lidar.range_max, world.dt, scenario.slam.teammate_fixes)
-
-
-def with_overrides(scenario, args):
-    """``scenario`` with what the command line overrides: the caps, the merge mode, teammate fixes."""
-    limits = scenario.limits
-    if args.max_sim_time is not None:
-        limits = dataclasses.replace(limits, max_sim_time_s=args.max_sim_time)
-    if args.max_iterations is not None:
-        limits = dataclasses.replace(limits, max_iterations=args.max_iterations)
-    slam = scenario.slam
-    if args.teammate_fixes is not None:
-        slam = dataclasses.replace(slam, teammate_fixes=args.teammate_fixes == "on")
-    return dataclasses.replace(scenario, limits=limits, merge=args.merge or scenario.merge, slam=slam)
 
 
 def parse_args(argv=None):

@@ -1,0 +1,170 @@
+"""The world's lockstep engine (world/lockstep.py) on its own, and one run both ways: through the real
+processes over Zenoh and in one process (relaymap/inprocess.py) must give the same result."""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from protocol import keys
+from protocol.codec import decode, encode
+from protocol.messages import Cmd, End, Frame, RxBatch, Sensors, Tick, TxBatch
+from test_integration import corridor_scenario
+from world.lockstep import Lockstep
+from world.recorder import Recorder
+from world.scenario import load_scenario
+from world.sim import World
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def house():
+    return load_scenario("house", robots=2)
+
+
+def started(scenario) -> Lockstep:
+    """An engine whose central and two robots are up and in the lockstep, before tick 0's inputs."""
+    world = World(scenario, seed=1)
+    engine = Lockstep(world, Recorder(scenario, world, 1))
+    for n in (0, 1, 2):
+        engine.handle("alive", keys.alive(n), True)
+    assert engine.all_up()
+    engine.start()
+    return engine
+
+
+def answer(engine: Lockstep, nodes, v: float = 0.0, tick: int | None = None) -> None:
+    """Each of ``nodes`` answers the current tick (or ``tick``): robots a Cmd, every node an empty TxBatch."""
+    k = engine.world.tick if tick is None else tick
+    for n in nodes:
+        if n != 0:
+            engine.receive(keys.cmd(n), encode(Cmd(k, v, 0.0)))
+        engine.receive(keys.radio_tx(n), encode(TxBatch(k, [])))
+
+
+def test_a_tick_s_inputs_are_every_live_robot_s_sensors_every_live_node_s_radio_then_the_clock(house):
+    engine = started(house)
+    out = engine.inputs()
+    assert [k for k, _ in out] == [keys.sensors(1), keys.sensors(2), keys.radio_rx(0), keys.radio_rx(1),
+                                   keys.radio_rx(2), keys.CLOCK]
+    assert decode(out[-1][1], Tick).tick == 0
+    assert decode(out[0][1], Sensors).scan is not None  # tick 0 is a lidar tick
+    assert decode(out[2][1], RxBatch).frames == []
+
+
+def test_a_node_that_never_answers_is_waited_for_until_it_is_dropped(house):
+    engine = started(house)
+    engine.inputs()
+    answer(engine, (0, 1))
+    assert engine.waiting() == {2}
+    engine.receive(keys.radio_tx(2), encode(TxBatch(0, [])))
+    assert engine.waiting() == {2}  # a robot owes its Cmd too
+    engine.drop(2)
+    assert engine.waiting() == set()
+    engine.advance()
+    assert keys.sensors(2) not in dict(engine.inputs())  # out of the lockstep and the radio
+    # its liveliness token coming back puts it back in
+    engine.handle("alive", keys.alive(2), True)
+    assert 2 in engine.live and 2 in engine.waiting()
+
+
+def test_frames_of_tick_k_are_the_radio_input_of_tick_k_plus_1(house):
+    engine = started(house)
+    engine.inputs()
+    beacon = encode(Frame(0, -1, "beacon", 0, -1, 1, 1, 1, "beacon", b""))
+    engine.receive(keys.radio_tx(0), encode(TxBatch(0, [beacon])))
+    answer(engine, (1, 2))
+    engine.advance()
+    rx = {k: decode(d, RxBatch) for k, d in engine.inputs() if k.startswith(keys.radio_rx(0)[:-1])}
+    assert rx[keys.radio_rx(1)].frames == [beacon] and rx[keys.radio_rx(0)].frames == []
+
+
+def test_a_cmd_older_than_the_last_one_is_ignored(house):
+    engine = started(house)
+    engine.inputs()
+    answer(engine, (0, 1, 2), v=0.2)
+    engine.receive(keys.cmd(1), encode(Cmd(-1, 0.9, 0.0)))  # arrives late, from an older tick
+    assert engine.cmds[1] == (0.2, 0.0)
+    engine.advance()
+    assert engine.world.robots[1].path_m > 0.0
+
+
+def test_central_s_end_ends_the_run_after_its_tick(house):
+    engine = started(house)
+    engine.inputs()
+    engine.receive(keys.CONTROL_END, encode(End("no frontiers left", 3, 0.0)))
+    engine.receive(keys.CONTROL_END, encode(End("a second end", 4, 0.0)))  # the first one stands
+    answer(engine, (0, 1, 2))
+    assert engine.over is None
+    engine.advance()
+    assert engine.over == "central ended the run: no frontiers left"
+    assert engine.rec.end_reason == "no frontiers left" and engine.world.tick == 1
+
+
+def test_the_sim_time_cap_and_a_vanished_central_end_the_run(house):
+    capped = started(dataclasses.replace(house, limits=dataclasses.replace(house.limits, max_sim_time_s=0.2)))
+    for _ in range(2):
+        assert capped.over is None
+        capped.inputs()
+        answer(capped, (0, 1, 2))
+        capped.advance()
+    assert capped.over == capped.rec.end_reason == "sim time cap 0 s"
+    engine = started(house)
+    engine.inputs()
+    engine.handle("alive", keys.alive(0), False)
+    assert engine.waiting() == {1, 2}
+    answer(engine, (1, 2))
+    engine.advance()
+    assert engine.over == "central is gone; ending the run"
+
+
+def test_what_the_world_does_not_accept_is_counted_as_rejected(house):
+    engine = started(house)
+    rejects = engine.world.rejects
+    engine.receive(keys.radio_tx(7), encode(TxBatch(0, [])))  # not a node of this run
+    engine.receive(keys.cmd(0), encode(Cmd(0, 1.0, 0.0)))  # central has no motors
+    engine.receive(keys.radio_tx(1), b"\xc1\xc1")  # not msgpack
+    forged = encode(Frame(2, -1, "beacon", 2, -1, 1, 1, 1, "beacon", b""))
+    engine.receive(keys.radio_tx(1), encode(TxBatch(0, [forged])))  # src is not the sender
+    engine.receive(keys.sensors(1), b"anything")  # another node's input: not the world's business
+    assert rejects.total == 4
+    assert engine.tx[0][1] == []
+
+
+def _process_run(scenario: Path, out: Path, cap_s: float) -> dict:
+    from relaymap.launcher import free_port
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "relaymap.cli", "run", "--scenario", str(scenario), "--robots", "2", "--range", "3",
+         "--max-sim-time", str(cap_s), "--out", str(out), "--port", str(free_port())],
+        cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return json.loads((out / "result.json").read_text())
+
+
+def test_a_run_in_process_gives_the_result_of_the_same_run_over_zenoh(tmp_path):
+    """Iterations, completion, radio counts, ATE, map quality, the iteration log and central's final map:
+    everything but the wall time is the same whichever way the messages travelled."""
+    from mapcore.mapio import load_map
+    from relaymap.inprocess import run_in_process
+    from world.configs import with_overrides
+
+    cap_s = 40.0
+    scenario = corridor_scenario(tmp_path)
+    by_zenoh = _process_run(scenario, tmp_path / "zenoh", cap_s)
+    args = argparse.Namespace(max_sim_time=cap_s, max_iterations=None, teammate_fixes=None, merge=None)
+    sc = with_overrides(load_scenario(str(scenario), robots=2, range_m=3.0, seed=1), args)
+    in_process = run_in_process(sc, 1, out_dir=tmp_path / "inprocess")
+    assert in_process["iterations"] >= 2 and in_process["radio"]["relayed"] > 0  # a run with something in it
+    # the world's result; the launcher may add its own judgement of the run to result.json
+    figures = set(in_process) - {"wall_time_s", "real_time_factor"}
+    assert {k: in_process[k] for k in figures} == {k: by_zenoh.get(k) for k in figures}
+    (g1, m1), (g2, m2) = (load_map(tmp_path / d / "map.yaml") for d in ("zenoh", "inprocess"))
+    assert m1 == m2 and np.array_equal(g1, g2)

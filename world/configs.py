@@ -1,0 +1,41 @@
+"""What the world tells each node at startup, and the scenario as the command line overrides it.
+
+Shared by the world process (its config queryable) and the in-process runner, so both give central and
+the robots exactly the same configuration.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+from protocol.messages import MissionConfig, RobotConfig
+
+
+def mission_config(scenario, world) -> MissionConfig:
+    """What central is told. With feature merging it knows only the anchor robot's start pose (robot 1
+    leaves from the station, whose place it knows); the others' poses it must find from their maps."""
+    starts = {i: tuple(p) for i, p in enumerate(scenario.start_poses, start=1)}
+    if scenario.merge == "features":
+        anchor = min(starts)
+        starts = {anchor: starts[anchor]}
+    return MissionConfig(tuple(scenario.source), sorted(world.robots), starts, scenario.radio.range_m,
+                         scenario.limits.max_iterations, scenario.limits.max_sim_time_s,
+                         scenario.frontiers.min_size_cells, scenario.robot.radius, scenario.merge, world.dt, 1.0, 1.0)
+
+
+def robot_config(scenario, world, robot: int) -> RobotConfig:
+    """What robot ``robot`` is told: its hardware, and whether it may take position fixes from teammates."""
+    return RobotConfig(robot, scenario.robot.radius, scenario.robot.max_v, scenario.robot.max_w,
+                       scenario.lidar.beams, scenario.lidar.range_max, world.dt, scenario.slam.teammate_fixes)
+
+
+def with_overrides(scenario, args):
+    """``scenario`` with what the command line overrides: the caps, the merge mode, teammate fixes."""
+    limits = scenario.limits
+    if args.max_sim_time is not None:
+        limits = dataclasses.replace(limits, max_sim_time_s=args.max_sim_time)
+    if args.max_iterations is not None:
+        limits = dataclasses.replace(limits, max_iterations=args.max_iterations)
+    slam = scenario.slam
+    if args.teammate_fixes is not None:
+        slam = dataclasses.replace(slam, teammate_fixes=args.teammate_fixes == "on")
+    return dataclasses.replace(scenario, limits=limits, merge=args.merge or scenario.merge, slam=slam)
