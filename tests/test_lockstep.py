@@ -82,8 +82,9 @@ def test_frames_of_tick_k_are_the_radio_input_of_tick_k_plus_1(house):
     engine.receive(keys.radio_tx(0), encode(TxBatch(0, [beacon])))
     answer(engine, (1, 2))
     engine.advance()
-    rx = {k: decode(d, RxBatch) for k, d in engine.inputs() if k.startswith(keys.radio_rx(0)[:-1])}
-    assert rx[keys.radio_rx(1)].frames == [beacon] and rx[keys.radio_rx(0)].frames == []
+    inputs = dict(engine.inputs())
+    assert decode(inputs[keys.radio_rx(1)], RxBatch).frames == [beacon]
+    assert decode(inputs[keys.radio_rx(0)], RxBatch).frames == []  # a sender does not hear itself
 
 
 def test_a_cmd_older_than_the_last_one_is_ignored(house):
@@ -168,3 +169,27 @@ def test_a_run_in_process_gives_the_result_of_the_same_run_over_zenoh(tmp_path):
     assert {k: in_process[k] for k in figures} == {k: by_zenoh.get(k) for k in figures}
     (g1, m1), (g2, m2) = (load_map(tmp_path / d / "map.yaml") for d in ("zenoh", "inprocess"))
     assert m1 == m2 and np.array_equal(g1, g2)
+
+
+def test_a_node_s_tick_decodes_and_encodes_what_goes_over_the_wire():
+    """protocol.node's tick functions, which node processes and the in-process runner share: radio frames
+    that do not decode are counted, not handed on; an oversized outgoing frame is dropped; the radio batch
+    comes last, after the command."""
+    from protocol.codec import RejectLog
+    from protocol.messages import MAX_FRAME_BYTES
+    from protocol.node import TickOutput, tick_input, tick_replies
+
+    rejects = RejectLog("robot 1")
+    beacon = Frame(0, -1, "beacon", 0, -1, 1, 1, 1, "beacon", b"")
+    scan = np.arange(4, dtype=np.float32)
+    inp = tick_input(1, rejects, Tick(3, 0.3), RxBatch(3, [encode(beacon), b"junk"]),
+                     Sensors(3, 0.3, (1.0, 2.0, 0.0), scan.tobytes()))
+    assert inp.frames == [beacon] and rejects.total == 1
+    assert inp.odom == (1.0, 2.0, 0.0) and np.array_equal(inp.scan, scan)
+    big = Frame(1, -1, "data", 1, 0, 2, 8, 1, "map", bytes(MAX_FRAME_BYTES))
+    small = Frame(1, -1, "beacon", 1, -1, 3, 1, 1, "beacon", b"")
+    out = TickOutput(frames=[big, small], cmd=(0.1, 0.2), publish=[(keys.eval_estimate(1), b"x")])
+    replies = tick_replies(1, 3, out, robot=True)
+    assert [k for k, _ in replies] == [keys.eval_estimate(1), keys.cmd(1), keys.radio_tx(1)]
+    assert decode(replies[1][1], Cmd) == Cmd(3, 0.1, 0.2)
+    assert decode(replies[2][1], TxBatch) == TxBatch(3, [encode(small)])
