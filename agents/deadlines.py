@@ -2,8 +2,9 @@
 
 The thesis's iteration waits for every robot to reach its goal (Algorithms 6 and 7; Algorithm 7's
 fallback is the start pose); it does not say when a robot has failed to. These bounds say so, so that no
-goal, wait or detour lasts forever and an iteration always ends. The navigator (agents/navigator.py) bounds every drive it is given; the behaviour
-modes (agents/modes.py) bound the hierarchy goal and the detours between goals. All times are sim time.
+goal, wait or detour lasts forever and an iteration always ends. The navigator (agents/navigator.py)
+bounds every drive it is given; the behaviour modes (agents/modes.py) bound the hierarchy goal and the
+detours between goals. All times are sim time.
 """
 from __future__ import annotations
 

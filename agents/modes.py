@@ -19,10 +19,11 @@ Transitions, in the order ``before_nav`` checks them (at most one fires per tick
 6. REGROUP and a route to central again: IDLE, where it stands.
 
 Then a GOAL past its deadline completes as failed, so that the iteration ends and central can drop the
-goal's frontier (docs/algorithms.md "Goals, and what a robot does between them"). ``after_nav``, when the navigator's drive ends
-(arrived or failed): YIELD becomes WAIT, RETURN, REGROUP and LOCAL become IDLE, and GOAL completes as
-arrived or failed and becomes IDLE at the post (where it completed). A new goal from the hierarchy
-(``assign``) puts the robot in GOAL from any mode. Time is sim time; the bounds are agents/deadlines.py.
+goal's frontier (docs/algorithms.md "Goals, and what a robot does between them"). ``after_nav``, when
+the navigator's drive ends (arrived or failed): YIELD becomes WAIT, RETURN, REGROUP and LOCAL become
+IDLE, and GOAL completes as arrived or failed and becomes IDLE at the post (where it completed). A new
+goal from the hierarchy (``assign``) puts the robot in GOAL from any mode. Time is sim time; the bounds
+are agents/deadlines.py.
 """
 from __future__ import annotations
 

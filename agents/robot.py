@@ -17,7 +17,7 @@ from agents.choice import FrontierPoint, choose
 from agents.mapping import LogOddsGrid
 from agents.matefix import MateFixParams, carried_forward, carried_var, fit_disc, fix_along, fix_tracked
 from agents.local_explore import pick_local_goal
-from agents.modes import Act, Mode, Modes, Tick
+from agents.modes import Act, Decision, Mode, Modes, Tick
 from agents.navigator import Navigator
 from agents.slam import PoseTracker, compose, relative
 from agents.yielding import Mate, in_the_way, refuge, upcoming
@@ -299,7 +299,7 @@ class Robot:
         self._apply(decision, t)
         return (v, w) if decision.act is Act.DRIVE else (0.0, 0.0)
 
-    def _apply(self, decision, t: float) -> None:
+    def _apply(self, decision: Decision, t: float) -> None:
         """Carry out a mode decision: the navigator's new drive, and the goal's completion."""
         if decision.retarget:
             if decision.goal is None:
