@@ -19,7 +19,7 @@ from agents.matefix import MateFixParams, carried_forward, carried_var, fit_disc
 from agents.local_explore import pick_local_goal
 from agents.modes import Act, Decision, Mode, Modes, Tick
 from agents.navigator import Navigator
-from agents.slam import PoseTracker, compose, relative
+from agents.slam import PoseTracker, SlamConfig, compose, relative
 from agents.yielding import Mate, in_the_way, refuge, upcoming
 from protocol import keys
 from protocol.codec import RejectLog, encode
@@ -31,19 +31,6 @@ from protocol.routing import Router
 
 log = logging.getLogger("agents")
 CENTRAL = 0
-
-
-def new_tracker(grid: LogOddsGrid, range_max: float, radius: float, **overrides) -> PoseTracker:
-    """The robot's SLAM tracker on ``grid`` (also used by bench/bench_slam_team.py to replay a run).
-
-    Motion is commanded without acceleration limits, so a step may jump from 0 to full speed: only a step
-    beyond top speed (or sideways) says "slip". ``overrides`` are PoseTracker arguments (bench variants).
-    """
-    kw = dict(range_max=range_max, max_jump_m=1.0, max_lateral_m=0.03, mate_fix=True)
-    kw.update(overrides)
-    tracker = PoseTracker(grid, **kw)
-    tracker.clear_radius = radius
-    return tracker
 
 
 def to_frame(T, x, y):
@@ -92,11 +79,12 @@ class Robot:
         self.rejects = RejectLog(f"robot {self.id}")
         self.router = Router(self.id)
         self.grid = LogOddsGrid()
-        self.tracker = new_tracker(self.grid, cfg.lidar_range_max, cfg.radius)
+        # SLAM as every robot runs it (SlamConfig's defaults), with what the scenario sets
+        self.tracker = PoseTracker(self.grid, SlamConfig(range_max=cfg.lidar_range_max, mate_fix=bool(cfg.teammate_fixes)))
         self.odom_at_estimate = None  # odometry reading at the tracker's last update
         self._mate_tracks: dict = {}  # teammate id -> agents.matefix.MateTrack (teammate fixes, tracked)
-        # fixes from teammates in view (agents/matefix.py): the scenario's slam.teammate_fixes and the tracker's
-        self.teammate_fixes = bool(cfg.teammate_fixes) and self.tracker.mate_fix
+        # fixes from teammates in view (agents/matefix.py), as the scenario's slam.teammate_fixes says
+        self.teammate_fixes = self.tracker.config.mate_fix
         self.last_cmd = (0.0, 0.0)
         self.nav = Navigator(cfg)
         self.pose = (0.0, 0.0, 0.0)

@@ -4,16 +4,16 @@ A replay (bench_slam_team.py) compares variants on one recorded path; in a run a
 path, and which drift events that path meets can decide more than the variant (docs/slam.md, session 4).
 This bench runs the scenario to the end for every seed and variant, in process (relaymap/inprocess.py: the
 same World, Station and Robot logic as ``relaymap run``, which gives the same figures), with the robots'
-trackers built with the variant's arguments, and prints per run the merged map's occupied / free
-precision, the completion and the worst robot's ATE; then per variant the mean and the minimum of the
-occupied precision over the seeds, as a ratio to the default's in the same invocation.
+trackers built with the variant (``SlamConfig`` fields, as in bench_slam_team.py; the default is what
+every robot runs), and prints per run the merged map's occupied / free precision, the completion and the
+worst robot's ATE; then per variant the mean and the minimum of the occupied precision over the seeds,
+as a ratio to the default's in the same invocation.
 
-    python bench/bench_slam_seeds.py --scenario office --seeds 1 2 3 --variant loop_closure=True --jobs 2
+    python bench/bench_slam_seeds.py --scenario office --seeds 1 2 3 --variant mate_fix=False --jobs 2
 """
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 import math
 import sys
@@ -28,7 +28,7 @@ for p in (ROOT, ROOT / "bench"):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
-from bench_slam_team import _parse_variant, tracker_arguments  # noqa: E402
+from bench_slam_team import _parse_variant, variant_config  # noqa: E402
 
 
 def run_one(scenario: str, robots: int, range_m: float, seed: int, variant: dict, until_s: float | None) -> dict:
@@ -37,13 +37,14 @@ def run_one(scenario: str, robots: int, range_m: float, seed: int, variant: dict
     from relaymap.inprocess import run_in_process
     from world.scenario import load_scenario
 
-    original = agents.robot.new_tracker
-    agents.robot.new_tracker = functools.partial(original, **tracker_arguments(variant))
+    original = agents.robot.PoseTracker
+    # every robot builds its tracker with its configuration (range, teammate fixes) changed by the variant
+    agents.robot.PoseTracker = lambda grid, config: original(grid, variant_config(config, variant))
     try:
         sc = load_scenario(scenario, robots=robots, range_m=range_m, seed=seed)
         res = run_in_process(sc, seed, until_s=until_s)
     finally:
-        agents.robot.new_tracker = original  # a pool worker runs the next variant with a clean tracker
+        agents.robot.PoseTracker = original  # a pool worker runs the next variant with a clean tracker
     worst = max(res["ate"].values(), key=lambda a: a["rmse_m"] or 0.0)
     return {"seed": seed, "occupied_precision": res["map_quality"]["occupied_precision"],
             "free_precision": res["map_quality"]["free_precision"], "completion_pct": res["completion_pct"],
@@ -70,8 +71,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--until", type=float, default=None, help="sim seconds per run (default: to the end)")
     ap.add_argument("--variant", action="append", default=[],
-                    help="as in bench_slam_team.py: key=value[,key=value], match.NAME / loop.NAME for"
-                         " MatchParams / LoopParams fields; run after the default")
+                    help="as in bench_slam_team.py: SlamConfig fields key=value[,key=value], match.NAME for"
+                         " MatchParams fields; run after the default")
     ap.add_argument("--jobs", type=int, default=1, help="runs at a time (one core each)")
     ap.add_argument("--json", action="store_true", help="print the results as one JSON object")
     args = ap.parse_args(argv)

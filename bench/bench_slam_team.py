@@ -12,8 +12,13 @@ reproduces the run's ATE to the millimetre. The path does not depend on the vari
 it with the default tracker), so variants are compared on the same data in one process:
 
     python bench/bench_slam_team.py --scenario office --robots 3 --range 4 --seed 1 --out /tmp/office1.npz
-    python bench/bench_slam_team.py --replay /tmp/office1.npz --variant hold_after_m=0 --variant insert_dist=0.2
-    python bench/bench_slam_team.py --replay /tmp/office1.npz /tmp/office2.npz /tmp/house1.npz --variant map_freeze=2.0
+    python bench/bench_slam_team.py --replay /tmp/office1.npz --variant insert_dist=0.2 --variant hold_after_m=0.5
+    python bench/bench_slam_team.py --replay /tmp/office1.npz /tmp/office2.npz /tmp/house1.npz \
+        --variant match.jump_min_support=30
+
+A variant is ``key=value[,key=value]`` of ``SlamConfig`` fields (``match.NAME`` for its MatchParams);
+the default is ``SlamConfig()``, what every robot runs. The run's teammate fixes are replayed as the
+shifts they made, so ``mate_fix`` changes nothing in a replay (bench_slam_seeds.py runs it in closed loop).
 
 For each robot and variant it prints the ATE (RMSE / max), odometry alone (the baseline, as a ratio),
 the occupied / free precision of the robot's own map and of the merge of all of them at the true start
@@ -27,7 +32,6 @@ from __future__ import annotations
 import argparse
 import ast
 import dataclasses
-import inspect
 import json
 import sys
 import time
@@ -41,10 +45,8 @@ if str(ROOT) not in sys.path:
 
 from agents.mapping import LogOddsGrid  # noqa: E402
 from bench_slam import ate  # noqa: E402
-from agents.robot import new_tracker  # noqa: E402
-from agents.loopclosure import LoopParams  # noqa: E402
 from agents.scanmatch import MatchParams  # noqa: E402
-from agents.slam import PoseTracker  # noqa: E402
+from agents.slam import PoseTracker, SlamConfig  # noqa: E402
 from central.merge import merge_known  # noqa: E402
 from mapcore.poses import relative  # noqa: E402
 from world import evaluate  # noqa: E402
@@ -108,23 +110,17 @@ def apply_fixes(tracker, fixes) -> None:
         tracker.fix_along_weak((x + dx, y + dy, th), gain)
 
 
-def tracker_arguments(overrides: dict) -> dict:
-    """PoseTracker keyword arguments from variant keys: ``match.NAME`` set MatchParams fields,
-    ``loop.NAME`` LoopParams fields, the others PoseTracker arguments."""
-    match = {k[len("match."):]: v for k, v in overrides.items() if k.startswith("match.")}
-    loop = {k[len("loop."):]: v for k, v in overrides.items() if k.startswith("loop.")}
-    out = {k: v for k, v in overrides.items() if not k.startswith(("match.", "loop."))}
-    if match:
-        out["params"] = MatchParams(**match)
-    if loop:
-        out["loop"] = LoopParams(**loop)
-    return out
+def variant_config(base: SlamConfig, variant: dict) -> SlamConfig:
+    """``base`` with a variant's keys (``_parse_variant``): ``match.NAME`` set fields of its MatchParams,
+    the others its own fields."""
+    match = {k[len("match."):]: v for k, v in variant.items() if k.startswith("match.")}
+    own = {k: v for k, v in variant.items() if not k.startswith("match.")}
+    return dataclasses.replace(base, **own, match=dataclasses.replace(base.match, **match))
 
 
-def replay(path: Path, overrides: dict) -> dict:
-    """Every robot's stream through a fresh tracker with ``overrides`` (variant keys, see
-    ``tracker_arguments``); ATE and map quality."""
-    overrides = tracker_arguments(overrides)
+def replay(path: Path, variant: dict) -> dict:
+    """Every robot's stream through a fresh tracker, the robots' configuration with ``variant``
+    (``variant_config``); ATE and map quality."""
     d = np.load(path)
     sc = load_scenario(str(d["scenario"]))
     rmax, radius = float(d["range_max"]), float(d["radius"])
@@ -132,7 +128,7 @@ def replay(path: Path, overrides: dict) -> dict:
     maps = []
     for i in d["ids"]:
         grid = LogOddsGrid()
-        tracker = new_tracker(grid, rmax, radius, **overrides)
+        tracker = PoseTracker(grid, variant_config(SlamConfig(range_max=rmax), variant))
         est, final = [], []  # what update returned (as recorded), and the estimate after teammate fixes
         fixes = recorded_fixes(d, i)
         for k, (o, r) in enumerate(zip(d[f"r{i}_odom"], d[f"r{i}_ranges"])):
@@ -163,8 +159,8 @@ def replay(path: Path, overrides: dict) -> dict:
 
 
 def _parse_variant(text: str) -> dict:
-    """``key=value,key=value`` of PoseTracker arguments (``match.NAME`` for MatchParams fields,
-    ``loop.NAME`` for LoopParams fields); values are Python literals."""
+    """``key=value,key=value`` of SlamConfig fields (``match.NAME`` for MatchParams fields); values are
+    Python literals."""
     kw = {}
     for part in filter(None, text.split(",")):
         if "=" not in part:
@@ -174,15 +170,12 @@ def _parse_variant(text: str) -> dict:
             kw[k.strip()] = ast.literal_eval(v.strip())
         except (ValueError, SyntaxError):
             raise SystemExit(f"--variant: value of '{k.strip()}' is not a Python literal: {v!r}") from None
-    tracker_args = set(inspect.signature(PoseTracker).parameters) - {"grid"}
-    fields = {"match.": {f.name for f in dataclasses.fields(MatchParams)},
-              "loop.": {f.name for f in dataclasses.fields(LoopParams)}}
+    own = {f.name for f in dataclasses.fields(SlamConfig)} - {"match"}
+    match = {f.name for f in dataclasses.fields(MatchParams)}
     for k in kw:
-        prefix = next((p for p in fields if k.startswith(p)), None)
-        known = k[len(prefix):] in fields[prefix] if prefix else k in tracker_args
+        known = k[len("match."):] in match if k.startswith("match.") else k in own
         if not known:
-            raise SystemExit(f"--variant: '{k}' is neither a PoseTracker argument nor match.<MatchParams field>"
-                             " nor loop.<LoopParams field>")
+            raise SystemExit(f"--variant: '{k}' is neither a SlamConfig field nor match.<MatchParams field>")
     return kw
 
 
@@ -214,8 +207,7 @@ def main(argv=None) -> int:
                     help="replay these recordings (several: each variant against the default on every one,"
                          " paired), record nothing")
     ap.add_argument("--variant", action="append", default=[],
-                    help="PoseTracker arguments key=value[,key=value] (match.NAME=value for MatchParams,"
-                         " loop.NAME=value for LoopParams);"
+                    help="SlamConfig fields key=value[,key=value] (match.NAME=value for MatchParams);"
                          " replayed after the default")
     ap.add_argument("--json", action="store_true", help="print the results as one JSON object")
     args = ap.parse_args(argv)

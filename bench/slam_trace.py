@@ -30,8 +30,8 @@ for p in (ROOT, ROOT / "bench"):
         sys.path.insert(0, str(p))
 
 from agents.mapping import LogOddsGrid  # noqa: E402
-from agents.robot import new_tracker  # noqa: E402
-from bench_slam_team import _parse_variant, apply_fixes, recorded_fixes, tracker_arguments  # noqa: E402
+from agents.slam import PoseTracker, SlamConfig  # noqa: E402
+from bench_slam_team import _parse_variant, apply_fixes, recorded_fixes, variant_config  # noqa: E402
 
 
 def _rot(theta: float, v):
@@ -39,12 +39,12 @@ def _rot(theta: float, v):
     return (c * v[0] - s * v[1], s * v[0] + c * v[1])
 
 
-def replay_robot(d, robot: int, overrides: dict):
+def replay_robot(d, robot: int, variant: dict):
     """Yield one dict per scan of ``robot`` in recording ``d``: the tracker's result next to the truth,
     vectors in the world frame (the robot's frame turned by its true start heading)."""
     grid = LogOddsGrid()
     radius = float(d["radius"])
-    tracker = new_tracker(grid, float(d["range_max"]), radius, **tracker_arguments(overrides))
+    tracker = PoseTracker(grid, variant_config(SlamConfig(range_max=float(d["range_max"])), variant))
     start = d[f"r{robot}_start"]
     fixes = recorded_fixes(d, robot)
     for k, (o, r, truth, t) in enumerate(zip(d[f"r{robot}_odom"], d[f"r{robot}_ranges"], d[f"r{robot}_truth"],
@@ -83,11 +83,11 @@ def format_row(row: dict) -> str:
     return line + ("  inserted" if row["inserted"] else "")
 
 
-def corrections(d, overrides: dict) -> list[dict]:
+def corrections(d, variant: dict) -> list[dict]:
     """Every judged correction of every robot, with its robot, time, support, refusal and class."""
     out = []
     for robot in d["ids"]:
-        for row in replay_robot(d, int(robot), overrides):
+        for row in replay_robot(d, int(robot), variant):
             if "proposal" in row:
                 out.append({"robot": int(robot), "t": row["t"], "support": row["support"],
                             "refused": row["refused"], **row["proposal"]})
@@ -113,15 +113,15 @@ def main(argv=None) -> int:
     ap.add_argument("--robot", type=int, default=None, help="the robot to trace (default: the first)")
     ap.add_argument("--from", type=float, default=0.0, dest="t0", help="first sim second to print")
     ap.add_argument("--to", type=float, default=math.inf, dest="t1", help="last sim second to print")
-    ap.add_argument("--variant", default="", help="tracker variant, as in bench_slam_team.py (key=value,...)")
+    ap.add_argument("--variant", default="", help="SlamConfig variant, as in bench_slam_team.py (key=value,...)")
     ap.add_argument("--corrections", action="store_true", help="classify every judged correction instead")
     a = ap.parse_args(argv)
     if not a.recording.is_file():
         ap.error(f"recording: no such file {a.recording}")
     d = np.load(a.recording)
-    overrides = _parse_variant(a.variant)
+    variant = _parse_variant(a.variant)
     if a.corrections:
-        rows = corrections(d, overrides)
+        rows = corrections(d, variant)
         for r in rows:
             print(f"robot {r['robot']} t {r['t']:7.1f} size {r['size_m'] * 100:4.1f} cm error {r['error_before_m'] * 100:4.1f}"
                   f" -> {r['error_after_m'] * 100:4.1f} cm {r['class']:<5} support {r['support']:6.1f}"
@@ -132,7 +132,7 @@ def main(argv=None) -> int:
     robot = ids[0] if a.robot is None else a.robot
     if robot not in ids:
         ap.error(f"--robot: {robot} is not in the recording (robots {ids})")
-    for row in replay_robot(d, robot, overrides):
+    for row in replay_robot(d, robot, variant):
         if row["t"] > a.t1:
             break
         if row["t"] >= a.t0:

@@ -29,13 +29,18 @@ def test_replay_reproduces_the_run_and_scores_it(tmp_path):
     assert any(r["max_diff_from_run"] > 0.0 for r in other["robots"].values())
 
 
-def test_variant_keys_name_tracker_match_and_loop_fields():
+def test_variant_keys_name_slam_config_and_match_fields():
     import pytest
 
-    kw = team._parse_variant("insert_dist=0.2,match.refine_anchor=3.0,loop.agree_m=0.02")
-    assert kw == {"insert_dist": 0.2, "match.refine_anchor": 3.0, "loop.agree_m": 0.02}
-    for bad in ("loop.nope=1", "match.nope=1", "nope=1"):
-        with pytest.raises(SystemExit, match="nope"):
+    from agents.slam import SlamConfig
+
+    kw = team._parse_variant("insert_dist=0.2,match.jump_min_support=30.0,mate_fix=False")
+    assert kw == {"insert_dist": 0.2, "match.jump_min_support": 30.0, "mate_fix": False}
+    cfg = team.variant_config(SlamConfig(range_max=4.0), kw)
+    assert (cfg.range_max, cfg.insert_dist, cfg.mate_fix, cfg.match.jump_min_support) == (4.0, 0.2, False, 30.0)
+    assert team.variant_config(SlamConfig(), {}) == SlamConfig()  # the default replay is the robots' tracker
+    for bad in ("match.nope=1", "nope=1", "match=1"):
+        with pytest.raises(SystemExit, match="nope|match"):
             team._parse_variant(bad)
 
 
@@ -43,11 +48,11 @@ def test_seed_bench_runs_each_variant_in_closed_loop_and_restores_the_tracker():
     import agents.robot
     import bench_slam_seeds as seeds
 
-    original = agents.robot.new_tracker
+    original = agents.robot.PoseTracker
     base = seeds.run_one("house", 2, 4.0, 1, {}, until_s=20.0)
     blind = seeds.run_one("house", 2, 4.0, 1, {"search_xy": 0.02, "match.refine_iters": 0, "match.gn_iters": 0},
                           until_s=20.0)
-    assert agents.robot.new_tracker is original
+    assert agents.robot.PoseTracker is original
     assert base["worst_ate_rmse_m"] < 0.05 and 0.0 < base["occupied_precision"] <= 1.0
     assert blind["worst_ate_rmse_m"] != base["worst_ate_rmse_m"]  # the variant drove the robots
     again = seeds.run_one("house", 2, 4.0, 1, {}, until_s=20.0)

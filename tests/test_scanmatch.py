@@ -1,4 +1,8 @@
-"""agents.scanmatch: offset recovery, the quality gate, and robustness to a robot crossing the scan."""
+"""agents.scanmatch: offset recovery, the quality gate, and robustness to a robot crossing the scan.
+
+The matcher runs with the robots' tuning (``MatchParams()``), and the sub-cell model comes from the
+robots' tracker (``PoseTracker(grid)``), unless a test says which setting it changes and why.
+"""
 from __future__ import annotations
 
 import math
@@ -132,15 +136,15 @@ def test_normals_of_a_straight_wall():
     assert np.allclose(np.abs(n[ok, 1]), 1.0, atol=1e-6)
 
 
-def _tracker_field(grid, pose, scans, **tracker):
+def _tracker_field(grid, pose, scans):
     """The tracker's own field and sub-cell model after inserting ``scans`` at ``pose``."""
     from agents.slam import PoseTracker
-    tr = PoseTracker(grid, **tracker)
+    tr = PoseTracker(grid)
     tr._pose = pose
     for s in scans:
         tr._insert(s)
-    levels, meta, _ = tr._field_for(pose)
-    return levels, meta, tr._field[4]
+    levels, meta, _, surfels = tr._field_for(pose)
+    return levels, meta, surfels
 
 
 def _corridor_field(walls, truth, seed=0):
@@ -195,24 +199,19 @@ def test_degenerate_corridor_keeps_the_heading_free():
     assert abs(cy - truth[1]) < 0.005 and abs(math.degrees(cth - truth[2])) < 0.2
 
 
-def test_degenerate_match_can_take_the_full_solves_heading():
+def test_degenerate_match_re_solves_the_heading_in_the_constrained_subspace():
     # A corridor with a recess on one side: the along-corridor position stays at the prior, the heading
-    # is the one the full solve found (re-solving it with the along position pinned at a wrong prior
-    # would let the two trade off), the cross-corridor position is corrected.
+    # and the cross-corridor position are re-solved with it pinned there, and still land on the truth.
     walls = [(-10.0, -0.6, 10.0, -0.6), (10.0, 0.6, 2.8, 0.6), (2.8, 0.6, 2.8, 0.9), (2.8, 0.9, 2.2, 0.9),
              (2.2, 0.9, 2.2, 0.6), (2.2, 0.6, -10.0, 0.6)]
     truth = (0.0, 0.1, 0.2)
     levels, meta, surf, pts = _corridor_field(walls, truth)
     for prior in [(0.25, 0.05, 0.2 + math.radians(1.0)), (-0.25, 0.15, 0.2 - math.radians(1.0))]:
-        res = sm.match(levels, meta, pts, prior, params=sm.MatchParams(degenerate_full_heading=True), surfels=surf)
+        res = sm.match(levels, meta, pts, prior, surfels=surf)
         assert res.reason == "degenerate"
         cx, cy, cth = res.constrained_pose
-        assert cth == res.pose[2]
         assert abs(cx - prior[0]) < 0.01
         assert abs(cy - truth[1]) < 0.005 and abs(math.degrees(cth - truth[2])) < 0.1
-        default = sm.match(levels, meta, pts, prior, surfels=surf)  # heading re-solved in the subspace
-        assert abs(default.constrained_pose[0] - prior[0]) < 0.01  # both keep the along-corridor prior
-        assert abs(math.degrees(default.constrained_pose[2] - truth[2])) < 0.1
 
 
 def _corridor_surfels(walls, truth, seed=0):
@@ -223,50 +222,21 @@ def _corridor_surfels(walls, truth, seed=0):
 CORRIDOR = [(-10.0, -0.6, 10.0, -0.6), (10.0, 0.6, -10.0, 0.6)]
 
 
-def test_fuse_weak_weighs_an_end_wall_against_odometry():
-    # A corridor closed 2.5 m ahead: the end wall says where the robot is along the corridor.
-    walls = [(-10.0, -0.6, 2.5, -0.6), (2.5, -0.6, 2.5, 0.6), (2.5, 0.6, -10.0, 0.6)]
-    truth = (0.0, 0.1, 0.2)
-    surf, pts = _corridor_surfels(walls, truth)
-    pose = (0.06, 0.1, 0.2)  # 6 cm of along-corridor odometry error
-    fused, out = sm.fuse_weak(surf, pts, pose, (1.0, 0.0), prior_var=0.05 ** 2)
-    assert out.used and not out.outlier
-    assert abs(out.z + 0.06) < 0.02  # the measurement sees the error
-    assert abs(fused[0] - truth[0]) < 0.03 and out.post_var < out.prior_var
-    assert fused[1:] == pose[1:]  # only the weak direction moves
-    # Odometry trusted far more than the floor of the measurement: the pose barely moves.
-    near = (0.03, 0.1, 0.2)
-    fused2, out2 = sm.fuse_weak(surf, pts, near, (1.0, 0.0), prior_var=0.002 ** 2)
-    assert out2.used and abs(fused2[0] - near[0]) < 0.005
-
-
-def test_fuse_weak_leaves_a_featureless_corridor_and_refuses_outliers():
-    truth = (0.0, 0.1, 0.2)
-    surf, pts = _corridor_surfels(CORRIDOR, truth)
-    pose = (0.06, 0.1, 0.2)
-    fused, out = sm.fuse_weak(surf, pts, pose, (1.0, 0.0), prior_var=0.05 ** 2)
-    assert not out.used and fused == pose  # nothing along the corridor to measure
-    walls = [(-10.0, -0.6, 2.5, -0.6), (2.5, -0.6, 2.5, 0.6), (2.5, 0.6, -10.0, 0.6)]
-    surf, pts = _corridor_surfels(walls, truth)
-    far = (0.08, 0.1, 0.2)  # 8 cm off while odometry claims 5 mm: taken for an aliased pairing
-    fused, out = sm.fuse_weak(surf, pts, far, (1.0, 0.0), prior_var=0.005 ** 2)
-    assert fused == far and out.outlier and not out.used
-
-
 def test_refine_pairs_points_with_a_corner_element_only_when_close():
-    # One point element (a corner) at the origin, on a 1 m window. Points 8 cm from it are most likely
-    # the unmapped continuation of a wall, not the corner: with point_max_dist they do not pull.
+    # One point element (a corner) at the origin, on a 1 m window. Points 6 cm from it are most likely
+    # the unmapped continuation of a wall, not the corner: with the robots' 5 cm corner reach they do not
+    # pull (with the 10 cm of session 2 they did).
     meta = GridMeta(0.05, -0.5, -0.5)
     surf = sm.Surfels(np.zeros((1, 20, 20), np.int32), np.array([0.0]), np.array([0.0]),
                       np.array([np.nan]), np.array([np.nan]), meta)
     layer = np.zeros(20, np.int64)
-    far = np.column_stack([np.full(20, 0.08), np.linspace(-0.004, 0.004, 20)])
-    pose, _, _ = sm.refine(surf, far, layer, (0.0, 0.0, 0.0))
-    assert pose[0] < -0.07  # the default pairing pulls them onto the corner
-    pose, _, _ = sm.refine(surf, far, layer, (0.0, 0.0, 0.0), point_max_dist=0.05)
+    far = np.column_stack([np.full(20, 0.06), np.linspace(-0.004, 0.004, 20)])
+    pose = sm.refine(surf, far, layer, (0.0, 0.0, 0.0), max_dist=0.1, point_max_dist=0.1)
+    assert pose[0] < -0.05  # a 10 cm corner reach pulls them onto the corner
+    pose = sm.refine(surf, far, layer, (0.0, 0.0, 0.0))
     assert abs(pose[0]) < 1e-6 and abs(pose[1]) < 1e-6
-    near = far - np.array([0.06, 0.0])  # 2 cm away: a corner the points really hit
-    pose, _, _ = sm.refine(surf, near, layer, (0.0, 0.0, 0.0), point_max_dist=0.05)
+    near = far - np.array([0.04, 0.0])  # 2 cm away: a corner the points really hit
+    pose = sm.refine(surf, near, layer, (0.0, 0.0, 0.0))
     assert abs(pose[0] + 0.02) < 0.002
 
 
@@ -284,67 +254,6 @@ def test_face_masks_reach_says_how_far_the_free_space_may_be():
     two = sm.face_masks(g, reach=2)
     assert np.array_equal(np.flatnonzero(px_faces(one)[2]), [3])
     assert np.array_equal(np.flatnonzero(px_faces(two)[2]), [2, 3])
-
-
-def test_refine_anchor_holds_a_weakly_constrained_direction_at_its_start():
-    # Two walls along x (y = -0.5 and y = +0.5, one line element per cell) and one corner element: the
-    # walls fix y and the heading, only the corner says anything about x. A single point 4 cm from the
-    # corner pulls the whole pose 4 cm along x without the anchor; with it, x stays near where the search
-    # put it, while the 2 cm y offset the forty wall points agree on is still recovered.
-    meta = GridMeta(0.05, -1.0, -1.0)
-    cx = -1.0 + 0.05 * (np.arange(40) + 0.5)
-    mx = np.concatenate([cx, cx, [0.3]])
-    my = np.concatenate([np.full(40, -0.5), np.full(40, 0.5), [0.0]])
-    nx = np.concatenate([np.zeros(80), [np.nan]])
-    ny = np.concatenate([np.ones(80), [np.nan]])
-    nearest = np.full((1, 40, 40), -1, np.int32)
-    nearest[0, 7:13, :] = np.arange(40)        # rows around y = -0.5: that column's lower element
-    nearest[0, 27:33, :] = 40 + np.arange(40)  # around y = +0.5: the upper one
-    nearest[0, 18:22, 24:30] = 80              # around (0.3, 0.0): the corner
-    surf = sm.Surfels(nearest, mx, my, nx, ny, meta)
-    xs = np.linspace(-0.8, 0.8, 20)
-    pts = np.vstack([np.column_stack([xs, np.full(20, -0.52)]), np.column_stack([xs, np.full(20, 0.48)]),
-                     [[0.34, -0.02]]])  # seen from a pose 2 cm off in y, and the corner 4 cm off in x
-    layer = np.zeros(len(pts), np.int64)
-    free, _, _ = sm.refine(surf, pts, layer, (0.0, 0.0, 0.0), iters=20)
-    assert free[0] < -0.03 and abs(free[1] - 0.02) < 0.002
-    held, _, _ = sm.refine(surf, pts, layer, (0.0, 0.0, 0.0), iters=20, anchor=5.0)
-    assert abs(held[0]) < 0.01
-    assert abs(held[1] - 0.02) < 0.003 and abs(held[2]) < 1e-3
-
-
-def test_corner_lines_model_corners_ends_and_lone_cells_by_faces():
-    # One layer, 5 cm cells: a wall along x (row 10, columns 5..15) meeting a wall along y (column 15,
-    # rows 10..20) in a corner at cell (10, 15), plus a lone cell far from both. End points at the cell
-    # centres. With corner_lines the corner becomes the two walls' lines, the free end of the x wall
-    # (column 5) the x wall's line, and the lone cell is never paired.
-    meta = GridMeta(0.05, 0.0, 0.0)
-    m = np.zeros((1, 30, 30), bool)
-    m[0, 10, 5:16] = True
-    m[0, 10:21, 15] = True
-    m[0, 25, 3] = True
-    z = np.zeros((30, 30))
-    plain = sm.surfel_model(m, z, z, meta)
-    model = sm.surfel_model(m, z, z, meta, corner_lines=True)
-    r, c = np.nonzero(m[0])
-    at = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(r, c))}
-    corner, end, lone = at[(10, 15)], at[(10, 5)], at[(25, 3)]
-    assert not np.isfinite(plain.nx[corner]) and not np.isfinite(plain.nx[lone])
-    # The corner: one line per wall, normals along y and along x.
-    n1 = np.array([model.nx[corner], model.ny[corner]])
-    n2 = np.array([model.nx2[corner], model.ny2[corner]])
-    assert sorted([abs(n1[0]), abs(n2[0])]) == pytest.approx([0.0, 1.0], abs=0.05)
-    # The end of the x wall: its wall's line (normal along y), no second line.
-    assert abs(model.ny[end]) == pytest.approx(1.0, abs=0.05) and not np.isfinite(model.nx2[end])
-    assert np.isnan(model.mx[lone])
-    # A point on the y wall 3 cm from the corner is measured against the y wall's line, so a pose
-    # offset along that wall is not pulled back toward the corner's cell.
-    layer = np.zeros(12, np.int64)
-    on_y = np.column_stack([np.full(6, 0.775), 0.525 + 0.03 + 0.01 * np.arange(6)])
-    on_x = np.column_stack([0.55 + 0.03 * np.arange(6), np.full(6, 0.525)])
-    pts = np.vstack([on_y, on_x])
-    pose, _, _ = sm.refine(model, pts, layer, (0.0, 0.0, 0.0))
-    assert np.hypot(pose[0], pose[1]) < 1e-3
 
 
 def _layers(surf, pts, heading):
@@ -372,8 +281,7 @@ def test_jump_support_refuses_a_slide_along_a_featureless_corridor():
     surf, pts = _corridor_surfels(CORRIDOR, truth)
     layer = _layers(surf, pts, truth[2])
     slid = (truth[0] + 0.05, truth[1], truth[2])
-    p = sm.MatchParams(jump_min_support=10.0)
-    used, support = sm.jump_support(surf, pts, layer, slid, truth, p)
+    used, support = sm.jump_support(surf, pts, layer, slid, truth, sm.MatchParams())
     assert support < 0.0
     assert abs(used[0] - truth[0]) < 0.002 and abs(used[1] - truth[1]) < 0.005
     assert abs(used[2] - truth[2]) < math.radians(0.2)
@@ -384,68 +292,9 @@ def test_jump_support_keeps_a_snap_the_walls_confirm_and_ignores_small_correctio
     surf, pts = _corridor_surfels(ROOM, TRUE)
     layer = _layers(surf, pts, TRUE[2])
     prior = (TRUE[0] + 0.04, TRUE[1] - 0.03, TRUE[2])
-    p = sm.MatchParams(jump_min_support=10.0)
+    p = sm.MatchParams()
     used, support = sm.jump_support(surf, pts, layer, TRUE, prior, p)
-    assert used == TRUE and support > 50.0
-    # A correction shorter than jump_min_m is not tested.
+    assert used == TRUE and support > p.jump_min_support
+    # A correction shorter than jump_min_m (1.5 cm) is not tested.
     near = (TRUE[0] + 0.01, TRUE[1], TRUE[2])
     assert sm.jump_support(surf, pts, layer, TRUE, near, p) == (TRUE, math.inf)
-    # With the test off (jump_min_support 0) nothing is tested either.
-    assert sm.jump_support(surf, pts, layer, TRUE, prior, sm.MatchParams(jump_min_support=0.0))[1] == math.inf
-
-
-def test_jump_support_judges_a_slide_of_small_steps_from_the_anchor():
-    # A corridor mapped at the truth. The estimate has slid 3 cm along it in small steps, and this scan's
-    # match adds 1 cm more: too short to test against the prior, but from the anchor (the pose
-    # dead-reckoned from a few scans back, here the truth) it is a 4 cm slide that the map does not
-    # support. This step is refused (the prior's position along the corridor is kept); the earlier 3 cm
-    # stay, so the estimate does not jump back.
-    truth = (0.0, 0.1, 0.2)
-    surf, pts = _corridor_surfels(CORRIDOR, truth)
-    layer = _layers(surf, pts, truth[2])
-    prior = (truth[0] + 0.03, truth[1], truth[2])
-    slid = (truth[0] + 0.04, truth[1], truth[2])
-    p = sm.MatchParams(jump_min_support=10.0)
-    assert sm.jump_support(surf, pts, layer, slid, prior, p) == (slid, math.inf)
-    used, support = sm.jump_support(surf, pts, layer, slid, prior, p, anchor=truth)
-    assert support < 0.0
-    assert abs(used[0] - prior[0]) < 0.002 and abs(used[1] - truth[1]) < 0.005
-    # A step back toward the anchor is not refused: it adds nothing to the slide.
-    back = (truth[0] + 0.025, truth[1], truth[2])
-    assert sm.jump_support(surf, pts, layer, back, prior, p, anchor=truth)[0] == back
-
-
-def test_jump_support_keeps_a_slide_of_small_steps_the_walls_confirm():
-    # In a room the same small steps toward the truth are confirmed by the walls: the estimate keeps them.
-    surf, pts = _corridor_surfels(ROOM, TRUE)
-    layer = _layers(surf, pts, TRUE[2])
-    prior = (TRUE[0] + 0.01, TRUE[1], TRUE[2])
-    anchor = (TRUE[0] + 0.04, TRUE[1] - 0.02, TRUE[2])
-    used, support = sm.jump_support(surf, pts, layer, TRUE, prior, sm.MatchParams(), anchor=anchor)
-    assert used == TRUE and support > 50.0
-
-
-def test_facing_pairs_a_beam_only_with_the_face_it_can_reach():
-    # A 15 cm wall at 45 degrees to the grid, mapped from one side only. A scan from the other side, placed
-    # a wall's thickness too far toward the mapped side, lands on the mapped face. The beam-quadrant layers
-    # let it pair there (the face has free neighbours on two grid sides), so the jump support test sees a
-    # fit; with the facing test those beams come from the wall's inside and pair with nothing.
-    u = np.array([1.0, 1.0]) / math.sqrt(2.0)
-    n = np.array([-1.0, 1.0]) / math.sqrt(2.0)
-    corners = [3.0 * u + 0.075 * n, -3.0 * u + 0.075 * n, -3.0 * u - 0.075 * n, 3.0 * u - 0.075 * n]
-    wall = [(*corners[i], *corners[(i + 1) % 4]) for i in range(4)]
-    lidar = Lidar(wall)
-    rng = np.random.default_rng(0)
-    side_a = (*(0.8 * n), 0.3)
-    side_b = (*(-0.8 * n), 0.3)
-    scans = [lidar.scan(side_a, rng=rng) for _ in range(3)]
-    pts, _ = sm.scan_points(lidar.scan(side_b, rng=rng))
-    through = (side_b[0] + 0.15 * n[0], side_b[1] + 0.15 * n[1], side_b[2])
-    paired = {}
-    for facing in (False, True):
-        _, _, surf = _tracker_field(LogOddsGrid(size_m=24.0), side_a, scans, facing=facing)
-        layer = _layers(surf, pts, through[2])
-        k = sm._nearest_elements(surf, pts, layer, through)[4]
-        paired[facing] = float(np.mean(k >= 0))
-    assert paired[False] > 0.3
-    assert paired[True] < 0.05
