@@ -12,12 +12,11 @@ from mapcore import geodesic
 from mapcore.grid import GridMeta, cell_to_world, world_to_cell
 from mapcore.traversability import traversable
 
-MAX_POINTS = 40
-
 
 def frontier_points(merged: np.ndarray, meta: GridMeta, source_xy, robot_radius: float, min_size: int,
-                    path_spacing_m: float = 0.5) -> list[list[float]]:
-    """Wire rows [x, y, size, geo_dist, px0, py0, ...] (common frame), largest frontier first."""
+                    max_points: int, path_spacing_m: float = 0.5) -> list[list[float]]:
+    """Wire rows [x, y, size, geo_dist, px0, py0, ...] (common frame), largest frontier first, of the
+    ``max_points`` largest frontiers (the scenario's ``hierarchy.max_frontier_points``)."""
     source_cell = world_to_cell(meta, *source_xy)
     fronts = fr.extract(merged, source_cell, min_size)
     if not fronts:
@@ -28,7 +27,7 @@ def frontier_points(merged: np.ndarray, meta: GridMeta, source_xy, robot_radius:
     fronts = fr.select_points(fronts, reachable)
     rows = []
     H, W = merged.shape
-    for f in fronts[:MAX_POINTS]:
+    for f in fronts[:max_points]:
         r, c = f.point
         # the reachable neighbour nearest the source carries the geodesic distance and the path
         best = None

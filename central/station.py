@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import logging
 import math
-import zlib
 
 import numpy as np
 
@@ -16,8 +15,8 @@ from central import featuremerge
 from central.merge import merge_known
 from central.planning import frontier_points
 from protocol import keys
-from protocol.codec import RejectLog, encode
 from mapcore.grid import GridMeta
+from protocol.codec import FrameError, RejectLog, deflate_cells, encode, inflate_map
 from protocol.messages import (Completion, End, EvalIteration, EvalMap, EvalPlacement, FrontierList, MapUpdate,
                                MissionConfig, PassDown, Placement)
 from protocol.node import TickInput, TickOutput
@@ -29,12 +28,10 @@ log = logging.getLogger("central")
 
 class Station:
     INITIAL_WAIT_S = 10.0
-    ITERATION_TIMEOUT_S = 420.0
     SETTLE_TIMEOUT_S = 15.0
     BLACKLIST_M = 0.6  # frontier points this close to a goal failed twice are dropped
     BLACKLIST_TRIES = 2  # failures
     BLACKLIST_VISITS = 3  # arrivals or failures: a frontier that survives three visits cannot be seen
-    GATHER_S = 90.0  # before an iteration, wait this long for robots that are out of reach to regroup
     UNREACHABLE_S = 60.0  # a robot without a route this long is not waited for (it may be dead)
 
     def __init__(self, mission: MissionConfig, out_dir=None):
@@ -49,6 +46,7 @@ class Station:
         self.completions: dict[int, Completion] = {}
         self.ended: str | None = None
         self.t = 0.0  # sim time of the last tick
+        self.tick = 0
         self.merged = None
         self.map_hops: dict[int, int] = {}
         self.last_order: list[int] = []
@@ -79,6 +77,7 @@ class Station:
     def step(self, inp: TickInput) -> TickOutput:
         t = inp.t
         self.t = t
+        self.tick = inp.tick
         out = TickOutput()
         for f in inp.frames:
             for d in self.router.receive(f, t):
@@ -97,10 +96,13 @@ class Station:
             if msg.robot != d.origin or msg.robot not in self.m.robots:
                 self.rejects.reject(key, "map from a robot not in the mission")
                 return
+            if msg.version > self.tick + 1:  # a robot sends at most one map a tick: this one is forged
+                self.rejects.reject(key, "map version ahead of the clock")
+                return
             try:
-                grid = np.frombuffer(zlib.decompress(msg.cells), dtype=np.int8).reshape(msg.rows, msg.cols)
-            except (zlib.error, ValueError):
-                self.rejects.reject(key, "map cells do not decode")
+                grid = inflate_map(msg.cells, msg.rows, msg.cols, msg.resolution, self.m.max_map_side_m)
+            except FrameError as e:
+                self.rejects.reject(key, e.reason)
                 return
             old = self.maps.get(msg.robot)
             if old is None or msg.version > old[2]:
@@ -162,14 +164,14 @@ class Station:
             # a robot cut off for long (dead, or stranded) is not waited for; its completion may still come
             lost = {r for r in self.last_order if t - self.reachable_at.get(r, t) > self.UNREACHABLE_S}
             done = all(r in self.completions or r in lost for r in self.last_order)
-            if done or t - self.state_t > self.ITERATION_TIMEOUT_S:
+            if done or t - self.state_t > self.m.iteration_timeout_s:
                 if not done:
                     log.warning("iteration %d timed out waiting for robots %s", self.iteration,
                                 [r for r in self.last_order if r not in self.completions])
                 self.state, self.state_t = "settle", t
         elif self.state == "gather":
             together = all(r in self.transforms and self.router.next_hop(r, t) is not None for r in robots)
-            if together or t - self.state_t > self.GATHER_S:
+            if together or t - self.state_t > self.m.gather_wait_s:
                 self._start_iteration(t, out)
         elif self.state == "settle":
             # the map each robot sent with its completion must be in before the next frontiers
@@ -188,7 +190,7 @@ class Station:
     def _eval_map(self, t: float, final: bool) -> bytes:
         grid, meta = self.merged
         return encode(EvalMap(self.iteration, t, grid.shape[0], grid.shape[1], meta.resolution,
-                              (meta.origin_x, meta.origin_y), zlib.compress(grid.astype(np.int8).tobytes(), 6), final))
+                              (meta.origin_x, meta.origin_y), deflate_cells(grid), final))
 
     def _start_iteration(self, t: float, out: TickOutput) -> None:
         if self.iteration >= self.m.max_iterations:
@@ -201,7 +203,8 @@ class Station:
                 return
             return self._end(t, out, "no robot map reached central")
         grid, meta = merged
-        points = [p for p in frontier_points(grid, meta, self.m.source, self.m.robot_radius, self.m.min_frontier_cells)
+        points = [p for p in frontier_points(grid, meta, self.m.source, self.m.robot_radius, self.m.min_frontier_cells,
+                                             self.m.max_frontier_points)
                   if not self._blacklisted(p[0], p[1])]
         if not points:
             return self._end(t, out, "no frontiers left")
@@ -242,10 +245,10 @@ class Station:
         log.info("iteration %d done at sim %.1f s: %s", self.iteration, t, kinds)
         if self.last_order and all(kinds.get(r) == "start" for r in self.last_order):
             # Algorithm 7's last case for the whole team ends the run; with robots missing from the
-            # hierarchy (out of reach) it only ends after it has happened five times in a row
+            # hierarchy (out of reach) it only ends after it has happened end_streak times in a row
             if len(self.transforms) == len(self.m.robots):  # unplaced robots may still join: no count
                 self.all_start_streak += 1
-            if set(self.last_order) == set(self.m.robots) or self.all_start_streak >= 5:
+            if set(self.last_order) == set(self.m.robots) or self.all_start_streak >= self.m.end_streak:
                 return self._end(t, out, "every robot defaulted to its start")
         else:
             self.all_start_streak = 0

@@ -208,6 +208,19 @@ def inflate_cells(cells: bytes, rows: int, cols: int, max_cells: int) -> np.ndar
     return np.frombuffer(raw, dtype=np.int8).reshape(rows, cols)
 
 
+MIN_MAP_RESOLUTION_M = 0.01
+
+
+def inflate_map(cells: bytes, rows: int, cols: int, resolution: float, max_side_m: float) -> np.ndarray:
+    """``inflate_cells`` for a map message: FrameError unless its cells are at least 1 cm and it spans at
+    most ``max_side_m`` metres each way, so the allocation is bounded by (max_side_m / 1 cm) squared."""
+    if not resolution >= MIN_MAP_RESOLUTION_M:
+        raise FrameError("map resolution below 1 cm")
+    if max(rows, cols) * resolution > max_side_m:
+        raise FrameError("map larger than the mission allows")
+    return inflate_cells(cells, rows, cols, rows * cols)
+
+
 class RejectLog:
     """Counts rejected frames by reason; logs the first ``log_first`` of each reason, then every 1000th."""
 

@@ -275,9 +275,12 @@ class RobotConfig:
 
 @message("mission_config", source=floats(2), robots=list_of(INT, 1024), start_poses=dict_of(INT, floats(3)),
          range_m=FINITE, max_iterations=INT, max_sim_time_s=FINITE, min_frontier_cells=INT,
-         robot_radius=FINITE, merge=STR, dt=FINITE, w_r=FINITE, w_n=FINITE)
+         robot_radius=FINITE, merge=STR, dt=FINITE, w_r=FINITE, w_n=FINITE, max_frontier_points=INT,
+         gather_wait_s=FINITE, end_streak=INT, iteration_timeout_s=FINITE, max_map_side_m=FINITE)
 class MissionConfig:
-    """What central's mission file says: where it stands, the team, known start poses, radio range, caps."""
+    """What central's mission file says: where it stands, the team, known start poses, radio range, caps,
+    and the timing of its iterations (the scenario's ``hierarchy`` section). ``max_map_side_m`` bounds a
+    map it accepts from a robot: the building's size, not its plan."""
 
     source: tuple
     robots: list
@@ -291,3 +294,8 @@ class MissionConfig:
     dt: float
     w_r: float
     w_n: float
+    max_frontier_points: int = 40
+    gather_wait_s: float = 90.0
+    end_streak: int = 5
+    iteration_timeout_s: float = 420.0
+    max_map_side_m: float = 100.0

@@ -6,6 +6,7 @@ the robots exactly the same configuration.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from protocol.messages import MissionConfig, RobotConfig
 
@@ -17,9 +18,20 @@ def mission_config(scenario, world) -> MissionConfig:
     if scenario.merge == "features":
         anchor = min(starts)
         starts = {anchor: starts[anchor]}
+    h = scenario.hierarchy
     return MissionConfig(tuple(scenario.source), sorted(world.robots), starts, scenario.radio.range_m,
                          scenario.limits.max_iterations, scenario.limits.max_sim_time_s,
-                         scenario.frontiers.min_size_cells, scenario.robot.radius, scenario.merge, world.dt, 1.0, 1.0)
+                         scenario.frontiers.min_size_cells, scenario.robot.radius, scenario.merge, world.dt, h.w_r,
+                         h.w_n, h.max_frontier_points, h.gather_wait_s, h.end_streak, h.iteration_timeout_s,
+                         max_map_side_m(scenario))
+
+
+def max_map_side_m(scenario) -> float:
+    """The widest map a robot or central can honestly send: the building's diagonal (a map frame may be
+    rotated against it) plus a lidar range beyond each side and a metre of margin each way."""
+    rows, cols = scenario.grid.shape
+    res = scenario.meta.resolution
+    return round(math.hypot(rows * res, cols * res) + 2.0 * scenario.lidar.range_max + 2.0, 3)
 
 
 def robot_config(scenario, world, robot: int) -> RobotConfig:

@@ -6,28 +6,24 @@ from __future__ import annotations
 
 import logging
 import math
-import zlib
 from pathlib import Path
 
 import numpy as np
 
 from mapcore.grid import GridMeta
-from world import evaluate
 from mapcore.poses import relative
+from protocol import keys
+from protocol.codec import FrameError, inflate_map
+from world import evaluate
+from world.configs import max_map_side_m
 
 log = logging.getLogger("world.recorder")
-
-
-def decode_cells(rows: int, cols: int, cells: bytes) -> np.ndarray:
-    grid = np.frombuffer(zlib.decompress(cells), dtype=np.int8)
-    if grid.size != rows * cols:
-        raise ValueError("map size mismatch")
-    return grid.reshape(rows, cols)
 
 
 class Recorder:
     def __init__(self, scenario, world, seed: int):
         self.scenario = scenario
+        self.max_map_side_m = max_map_side_m(scenario)
         self.world = world
         self.seed = seed
         self.complete = evaluate.complete_mask_cached(
@@ -79,9 +75,9 @@ class Recorder:
 
     def on_map(self, msg) -> None:
         try:
-            grid = decode_cells(msg.rows, msg.cols, msg.cells)
-        except Exception as e:  # zlib or size errors: central sent something broken
-            self.world.rejects.reject("eval/map", f"bad map: {e}")
+            grid = inflate_map(msg.cells, msg.rows, msg.cols, msg.resolution, self.max_map_side_m)
+        except FrameError as e:  # central sent something broken, or a bomb
+            self.world.rejects.reject(keys.EVAL_MAP, e.reason)
             return
         meta = GridMeta(msg.resolution, msg.origin[0], msg.origin[1])
         self.last_map = (grid, meta)

@@ -64,6 +64,31 @@ class FrontierSpec:
 
 
 @dataclass(frozen=True)
+class HierarchySpec:
+    """Central's iteration loop around Algorithms 5 to 7 (docs/algorithms.md, "Deviations")."""
+
+    max_frontier_points: int = 40       # frontier points sent down per iteration, largest frontier first
+    gather_wait_s: float = 90.0         # before an iteration, how long to wait for robots without a route
+    end_streak: int = 5                 # all-default iterations in a row that end a run with robots missing
+    iteration_timeout_s: float = 420.0  # an iteration still waiting for completions is cut off after this
+    w_r: float = 1.0                    # Algorithm 6 chain cost: weight of a relay's rank in the frontier list
+    w_n: float = 1.0                    # Algorithm 6 chain cost: weight of each robot in the chain
+
+
+@dataclass(frozen=True)
+class DeadlinesSpec:
+    """When a robot gives a goal up (agents/deadlines.py): after ``max(min_s, factor * d / max_v + slack_s)``
+    for a straight-line distance d, for the hierarchy goal as a whole and for each drive toward it."""
+
+    goal_min_s: float = 120.0
+    goal_slack_s: float = 60.0
+    goal_travel_factor: float = 4.0
+    drive_min_s: float = 60.0
+    drive_slack_s: float = 30.0
+    drive_travel_factor: float = 4.0
+
+
+@dataclass(frozen=True)
 class SlamSpec:
     """What the robots' SLAM may use besides odometry and lidar (docs/slam.md)."""
 
@@ -100,6 +125,8 @@ class Scenario:
     seed: int
     merge: str = "known"  # how central merges maps: known start poses, or features (no start poses)
     slam: SlamSpec = SlamSpec()
+    hierarchy: HierarchySpec = HierarchySpec()
+    deadlines: DeadlinesSpec = DeadlinesSpec()
 
     @property
     def n_robots(self) -> int:
@@ -127,6 +154,8 @@ class Scenario:
             "limits": dataclasses.asdict(self.limits),
             "frontiers": dataclasses.asdict(self.frontiers),
             "slam": dataclasses.asdict(self.slam),
+            "hierarchy": dataclasses.asdict(self.hierarchy),
+            "deadlines": dataclasses.asdict(self.deadlines),
             "merge": self.merge,
         }
 
@@ -144,6 +173,8 @@ class Scenario:
             "limits": dataclasses.asdict(self.limits),
             "frontiers": dataclasses.asdict(self.frontiers),
             "slam": dataclasses.asdict(self.slam),
+            "hierarchy": dataclasses.asdict(self.hierarchy),
+            "deadlines": dataclasses.asdict(self.deadlines),
         }
 
 
@@ -183,6 +214,9 @@ _SECTIONS = {
     "limits": (Limits, {"max_iterations": _pos_int, "max_sim_time_s": _pos_num}),
     "frontiers": (FrontierSpec, {"min_size_cells": _pos_int}),
     "slam": (SlamSpec, {"teammate_fixes": _bool}),
+    "hierarchy": (HierarchySpec, {"max_frontier_points": _pos_int, "gather_wait_s": _nonneg_num, "end_streak": _pos_int,
+                                  "iteration_timeout_s": _pos_num, "w_r": _nonneg_num, "w_n": _nonneg_num}),
+    "deadlines": (DeadlinesSpec, {k.name: _pos_num for k in dataclasses.fields(DeadlinesSpec)}),
 }
 _TOP_KEYS = {"name", "description", "map", "unknown_is_solid", "source", "robots", "merge", *_SECTIONS}
 MERGE_MODES = ("known", "features")

@@ -1,0 +1,38 @@
+"""What central accepts from the radio: forged map versions and map bombs are refused and counted, and
+a robot's real maps still get in afterwards."""
+import zlib
+
+import numpy as np
+
+from central.station import Station
+from protocol.codec import deflate_cells, encode
+from protocol.messages import KIND_DATA, Frame, MapUpdate, MissionConfig
+from protocol.node import TickInput
+
+MISSION = MissionConfig((0.0, 0.0), [1, 2], {1: (0.5, 0.0, 0.0), 2: (1.0, 0.0, 0.0)}, 4.0, 40, 3600.0, 8, 0.2,
+                        "known", 0.1, 1.0, 1.0, max_map_side_m=30.0)
+
+
+def _map_frame(seq: int, version: int, cells: bytes, rows: int = 40, cols: int = 40, res: float = 0.05) -> Frame:
+    msg = MapUpdate(2, version, 1.0, rows, cols, res, (-1.0, -1.0), cells)
+    return Frame(2, 0, KIND_DATA, 2, 0, seq, 16, 1, "map", encode(msg))
+
+
+def _tick(station: Station, k: int, frames) -> None:
+    station.step(TickInput(k, k * 0.1, frames))
+
+
+def test_forged_versions_and_bombs_are_refused_and_counted():
+    st = Station(MISSION)
+    grid = np.zeros((40, 40), np.int8)
+    bomb = zlib.compress(bytes(64 << 20), 9)  # 64 MiB of zeros in about 64 KiB
+    _tick(st, 10, [_map_frame(1, 10 ** 9, deflate_cells(grid)),             # far ahead of the clock
+                   _map_frame(2, 3, bomb),                                   # declared 40 x 40
+                   _map_frame(3, 4, bomb, rows=16384, cols=16384),           # declared 820 m wide
+                   _map_frame(4, 5, deflate_cells(grid), res=1e-4)])         # cells far below 1 cm
+    assert 2 not in st.maps
+    assert st.rejects.by_reason == {"map version ahead of the clock": 1,
+                                    "map cells do not match the declared shape": 1,
+                                    "map larger than the mission allows": 1, "map resolution below 1 cm": 1}
+    _tick(st, 11, [_map_frame(5, 6, deflate_cells(grid))])                 # the robot's real map gets in
+    assert st.maps[2][2] == 6 and st.maps[2][0].shape == (40, 40)
