@@ -57,7 +57,8 @@ class PoseTracker:
         self._field = None  # (levels, meta, centre, occupied cells, surfels) of the local window
         self.last_result: scanmatch.MatchResult | None = None
         self._counts: dict[str, int] = {}
-        self._times: dict[str, list[float]] = {"match_ms": [], "match_cpu_ms": [], "field_ms": [], "insert_ms": [], "update_ms": []}
+        self._times: dict[str, list[float]] = {k: [] for k in ("match_ms", "match_cpu_ms", "field_ms", "insert_ms",
+                                                               "update_ms")}
         self.inserts = 0
         self.map_changes = 0  # insertions: the map the robot sends changed
         # Sub-cell wall model (docs/slam.md "Sub-cell finish"): per cell, the sum of the offsets of the end

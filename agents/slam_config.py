@@ -16,7 +16,7 @@ from agents.scanmatch import MatchParams
 class SlamConfig:
     range_max: float = 3.5  # m, the lidar's range (the scenario's lidar.range_max): longer beams are not hits
     range_min: float = 0.12  # m, the lidar's minimum range: shorter beams are dropped
-    mate_fix: bool = True  # fixes from teammates seen in the scan (agents/matefix.py; the scenario's slam.teammate_fixes)
+    mate_fix: bool = True  # fixes from teammates seen in the scan (agents/matefix.py; scenario slam.teammate_fixes)
     search_xy: float = 0.35  # m, half-width of the correlative search window in x and y
     search_th: float = math.radians(12.0)  # rad, half-width of the search window in heading
     sigma_m: float = 0.05  # m, width of the likelihood field exp(-d^2 / 2 sigma^2)
