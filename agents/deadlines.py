@@ -8,15 +8,10 @@ detours between goals. All times are sim time.
 """
 from __future__ import annotations
 
-# --- the hierarchy goal (from central's frontier list), agents/modes.py
-GOAL_MIN_S = 120.0  # a goal gets at least this long, however close: yields and replans take time too
-GOAL_SLACK_S = 60.0  # added to the travel allowance: time to plan, turn on the spot and give way
-GOAL_TRAVEL_FACTOR = 4.0  # times the straight-line time at top speed: paths wind around walls
+# The hierarchy goal's deadline and each drive's come from the robot's configuration (the scenario's
+# ``deadlines`` section, world/scenario.py DeadlinesSpec): goal_deadline and drive_deadline below.
 
 # --- one drive of the navigator (a goal, a refuge, the post, the start, a local frontier), agents/navigator.py
-DRIVE_MIN_S = 60.0  # a drive gets at least this long, however close
-DRIVE_SLACK_S = 30.0  # added to the travel allowance
-DRIVE_TRAVEL_FACTOR = 4.0  # times the straight-line time at top speed
 REPLAN_S = 3.0  # replan this often while following: the map grows and may open a shorter way
 PLAN_RETRY_S = 1.0  # after a failed plan, try again this soon (the next scans may open the way)
 MAX_PLAN_FAILURES = 4  # failed plans in a row before the drive fails (the goal is unreachable on this map)
@@ -38,11 +33,12 @@ def travel_deadline(t: float, distance: float, max_v: float, factor: float, slac
     return t + max(min_s, factor * distance / max_v + slack_s)
 
 
-def goal_deadline(t: float, distance: float, max_v: float) -> float:
-    """When a hierarchy goal ``distance`` away, chosen at ``t``, completes as failed if not reached."""
-    return travel_deadline(t, distance, max_v, GOAL_TRAVEL_FACTOR, GOAL_SLACK_S, GOAL_MIN_S)
+def goal_deadline(t: float, distance: float, cfg) -> float:
+    """When a hierarchy goal ``distance`` away, chosen at ``t``, completes as failed if not reached
+    (``cfg``: the robot's RobotConfig). Yields and replans take time too, hence the floor and slack."""
+    return travel_deadline(t, distance, cfg.max_v, cfg.goal_travel_factor, cfg.goal_slack_s, cfg.goal_min_s)
 
 
-def drive_deadline(t: float, distance: float, max_v: float) -> float:
+def drive_deadline(t: float, distance: float, cfg) -> float:
     """When the navigator gives up a drive ``distance`` away whose first step is at ``t``."""
-    return travel_deadline(t, distance, max_v, DRIVE_TRAVEL_FACTOR, DRIVE_SLACK_S, DRIVE_MIN_S)
+    return travel_deadline(t, distance, cfg.max_v, cfg.drive_travel_factor, cfg.drive_slack_s, cfg.drive_min_s)

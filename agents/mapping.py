@@ -35,8 +35,6 @@ class LogOddsGrid:
         l_max: float = 4.0,
         occ_threshold: float = 0.6,
         free_threshold: float = -0.35,
-        l_freeze: float | None = None,
-        l_freeze_occ: float | None = None,
     ) -> None:
         n = int(round(size_m / resolution))
         self.resolution = float(resolution)
@@ -49,11 +47,6 @@ class LogOddsGrid:
         self.l_max = float(l_max)
         self.occ_threshold = float(occ_threshold)
         self.free_threshold = float(free_threshold)
-        # Write protection (None: off): a free cell whose log-odds has reached -l_freeze, and an occupied
-        # one at +l_freeze_occ (default: the same level), keeps its belief (docs/slam.md, "Measured and not taken").
-        self.l_freeze = None if l_freeze is None else float(l_freeze)
-        occ = l_freeze if l_freeze_occ is None else l_freeze_occ
-        self.l_freeze_occ = None if occ is None else float(occ)
         # Bounding box of every cell ever updated, so known_bbox only scans that window instead of
         # the whole 1280 x 1280 array. (r0, r1, c0, c1) inclusive, or None before the first update.
         self._touched: tuple[int, int, int, int] | None = None
@@ -139,10 +132,6 @@ class LogOddsGrid:
         delta += np.bincount((hr - r0) * w + (hc - c0), minlength=h * w).astype(np.float32) * self.l_occ
         win = self.logodds[r0 : r1 + 1, c0 : c1 + 1]
         delta = delta.reshape(h, w)
-        if self.l_freeze is not None:
-            delta[win <= -self.l_freeze] = 0.0
-        if self.l_freeze_occ is not None:
-            delta[win >= self.l_freeze_occ] = 0.0
         win += delta
         np.clip(win, -self.l_max, self.l_max, out=win)
 

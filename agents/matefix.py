@@ -5,12 +5,12 @@ odometry's random walk (docs/slam.md, "Where the error is"). A teammate in view 
 the team already knows: its beacon carries its estimate in the common frame. This robot sees the
 teammate's disc in its own scan, so the disc's centre relative to the robot, turned by the robot's
 heading, says where the robot is, along the corridor too. ``fit_disc`` measures the centre from the
-scan's hits on the disc. ``fix_tracked`` (the default) fuses it in a small Kalman filter over this
-robot's error and the teammate's beacon error, so that a teammate whose own estimate is off is learnt
-rather than followed, and corrects the robot along the matcher's weak direction only. A moving
-teammate's beacon is carried forward to the scan (``carried_forward``). ``fix_along`` is the filter's
-first step alone, which fuses every sighting as if it were new evidence (session 8; kept for
-``MateFixParams(tracked=False)``).
+scan's hits on the disc. ``fix_tracked`` fuses it in a small Kalman filter over this robot's error and
+the teammate's beacon error, so that a teammate whose own estimate is off is learnt rather than
+followed, and corrects the robot along the matcher's weak direction only. A moving teammate's beacon
+is carried forward to the scan (``carried_forward``). Fusing every sighting as new evidence instead was
+measured and not taken: it walks the robot onto a displaced teammate (docs/slam.md, "Measured and not
+taken").
 
 Everything here is a pure function of what the robot has: its scan, its estimate, the weak direction of
 its last match, and the teammate's beacon. Nothing reads the truth.
@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MateFixParams", "MateTrack", "carried_forward", "carried_var", "fit_disc", "fix_along", "fix_tracked"]
+__all__ = ["MateFixParams", "MateTrack", "carried_forward", "carried_var", "fit_disc", "fix_tracked"]
 
 
 @dataclass(frozen=True)
@@ -40,14 +40,9 @@ class MateFixParams:
     fit_sigma_m: float = 0.01      # the disc fit's error
     gate: float = 3.0              # innovations beyond this many standard deviations are refused
     min_travel_m: float = 0.3      # only after this much unconstrained travel (less: nothing to fix)
-    # Keep, per teammate, what earlier sightings said about its error (``fix_tracked``): its error is
-    # the same at every scan, so fusing each scan's sighting as new evidence (``fix_along``) pulls the
-    # robot all the way onto a displaced teammate within a few seconds.
-    tracked: bool = True
     localised_sigma_m: float = 0.01  # a fully constrained robot's own error
-    # Moving teammates too, their beaconed position carried forward to the scan along their direction
-    # of travel; the carried distance adds this fraction of itself to the teammate's error.
-    moving_mates: bool = True
+    # A moving teammate's beaconed position is carried forward to the scan along its direction of
+    # travel; the carried distance adds this fraction of itself to the teammate's error.
     carried_sigma_frac: float = 0.25
 
 
@@ -79,29 +74,6 @@ def fit_disc(points: np.ndarray, radius: float, iters: int = 10):
             break
     rms = float(np.sqrt(np.mean((np.hypot(*(p - c).T) - radius) ** 2)))
     return c, rms
-
-
-def fix_along(pose, weak_dir, travel_m: float, mate_xy, centre_body, mate_travel_m: float,
-              p: MateFixParams | None = None):
-    """The robot's position corrected along ``weak_dir`` (unit, this robot's frame) by a teammate seen at
-    ``centre_body`` (its disc centre in the robot's body frame) whose beacon puts it at ``mate_xy`` (this
-    robot's frame). ``travel_m``: this robot's travel since the matcher last constrained that direction;
-    ``mate_travel_m``: the teammate's own. Returns ``(pose, gain)`` with the heading unchanged, or None when
-    the innovation is refused by the gate or there is nothing to fix."""
-    p = p or MateFixParams()
-    if travel_m < p.min_travel_m:
-        return None
-    x, y, th = pose
-    c, s = math.cos(th), math.sin(th)
-    seen = (x + c * centre_body[0] - s * centre_body[1], y + s * centre_body[0] + c * centre_body[1])
-    u = np.asarray(weak_dir, dtype=np.float64)
-    innov = float(u @ (np.asarray(mate_xy, dtype=np.float64) - np.asarray(seen)))
-    var_robot = p.odom_sigma_m ** 2 * travel_m
-    var_meas = p.mate_sigma_m ** 2 + p.mate_drift_sigma_m ** 2 * mate_travel_m + p.fit_sigma_m ** 2
-    if abs(innov) > p.gate * math.sqrt(var_robot + var_meas):
-        return None
-    g = var_robot / (var_robot + var_meas)
-    return (x + g * innov * u[0], y + g * innov * u[1], th), g
 
 
 @dataclass
@@ -143,11 +115,14 @@ def carried_var(mate, t: float, p: MateFixParams) -> float:
 
 def fix_tracked(track: MateTrack | None, pose, weak_dir, travel_m: float, mate_xy, centre_body,
                  mate_travel_m: float, p: MateFixParams | None = None, extra_var: float = 0.0):
-    """``fix_along`` for a teammate seen at many scans (docs/slam.md, "Method", step 7): a Kalman filter over
+    """The robot's position corrected by a teammate seen at many scans (docs/slam.md, "Method", step 7),
+    ``centre_body`` its disc centre in the robot's body frame, ``mate_xy`` where its beacon puts it (this
+    robot's frame), ``travel_m`` this robot's travel since the matcher last constrained ``weak_dir``,
+    ``mate_travel_m`` the teammate's own. A Kalman filter over
     this robot's error (a random walk along the weak direction, growing with its unconstrained travel)
     and the teammate's beacon error (constant while it stands still, walking with its odometry while it
-    drives). Fusing each sighting as new evidence, as ``fix_along`` would, pulls the robot onto the
-    teammate's error within seconds, since that error is the same at every scan; here later sightings
+    drives). Fusing each sighting as new evidence would pull the robot onto the teammate's error within
+    seconds, since that error is the same at every scan; here later sightings
     carry only what changed since. The robot keeps its place relative to the teammate, and what it
     measured of the teammate's error while it was localised itself places it in a corridor.
     ``extra_var``: the variance of carrying a moving teammate's beacon forward (``carried_var``).

@@ -43,7 +43,7 @@ class Navigator:
             return 0.0, 0.0, "idle"
         if self.deadline is None:
             d = math.hypot(self.goal[0] - pose[0], self.goal[1] - pose[1])
-            self.deadline = deadlines.drive_deadline(t, d, self.cfg.max_v)
+            self.deadline = deadlines.drive_deadline(t, d, self.cfg)
         if t > self.deadline:
             return 0.0, 0.0, "failed"
         if self.path is None or t >= self.next_plan:

@@ -15,7 +15,7 @@ import numpy as np
 from agents import deadlines
 from agents.choice import FrontierPoint, choose
 from agents.mapping import LogOddsGrid
-from agents.matefix import MateFixParams, carried_forward, carried_var, fit_disc, fix_along, fix_tracked
+from agents.matefix import MateFixParams, carried_forward, carried_var, fit_disc, fix_tracked
 from agents.local_explore import pick_local_goal
 from agents.modes import Act, Decision, Mode, Modes, Tick
 from agents.navigator import Navigator
@@ -82,7 +82,7 @@ class Robot:
         # SLAM as every robot runs it (SlamConfig's defaults), with what the scenario sets
         self.tracker = PoseTracker(self.grid, SlamConfig(range_max=cfg.lidar_range_max, mate_fix=bool(cfg.teammate_fixes)))
         self.odom_at_estimate = None  # odometry reading at the tracker's last update
-        self._mate_tracks: dict = {}  # teammate id -> agents.matefix.MateTrack (teammate fixes, tracked)
+        self._mate_tracks: dict = {}  # teammate id -> agents.matefix.MateTrack (teammate fixes)
         # fixes from teammates in view (agents/matefix.py), as the scenario's slam.teammate_fixes says
         self.teammate_fixes = self.tracker.config.mate_fix
         self.last_cmd = (0.0, 0.0)
@@ -186,7 +186,7 @@ class Robot:
     def _mates_seen(self, scan: np.ndarray, ends, mates: list[Mate], t: float):
         """``mates`` whose disc this scan sees: (mate, disc centre in the body frame) for each one whose hits
         fit a disc of our radius (agents/matefix.py). A moving teammate's beaconed position is carried
-        forward to ``t`` (with ``MateFixParams.moving_mates``; without, only still teammates count).
+        forward to ``t``.
         ``ends``: ``_beam_ends(scan)``."""
         out = []
         hit, ex, ey = ends
@@ -198,8 +198,6 @@ class Robot:
         p = self.MATE_FIX
         for m in mates:
             if m.speed > p.still_speed:
-                if not p.moving_mates:
-                    continue
                 m = carried_forward(m, t)
             on = hit & (np.hypot(ex - m.x, ey - m.y) < self.TEAMMATE_MASK_M)
             if int(on.sum()) < p.min_hits:
@@ -214,19 +212,11 @@ class Robot:
         tr = self.tracker
         p = self.MATE_FIX
         for m, centre in seen:
-            u = tr.weak_direction
-            if p.tracked:
-                pose, gain, self._mate_tracks[m.id] = fix_tracked(
-                    self._mate_tracks.get(m.id), tr.pose, u, tr.unconstrained_m, (m.x, m.y), centre, m.drift_m, p,
-                    carried_var(m, t, p))
-                if pose is not None:
-                    tr.fix_along_weak(pose, gain)
-                continue
-            if u is None:
-                break
-            fix = fix_along(tr.pose, u, tr.unconstrained_m, (m.x, m.y), centre, m.drift_m, p)
-            if fix is not None:
-                tr.fix_along_weak(*fix)
+            pose, gain, self._mate_tracks[m.id] = fix_tracked(
+                self._mate_tracks.get(m.id), tr.pose, tr.weak_direction, tr.unconstrained_m, (m.x, m.y), centre,
+                m.drift_m, p, carried_var(m, t, p))
+            if pose is not None:
+                tr.fix_along_weak(pose, gain)
         return tr.pose
 
     def _forget_unheard_mates(self, mates) -> None:
@@ -348,7 +338,7 @@ class Robot:
         self.goal_common = tuple(choice.pose)
         goal = to_frame(self.transform, *choice.pose)
         d = math.hypot(goal[0] - self.pose[0], goal[1] - self.pose[1])
-        self.modes.assign(goal, deadlines.goal_deadline(t, d, self.cfg.max_v))
+        self.modes.assign(goal, deadlines.goal_deadline(t, d, self.cfg))
         self.nav.set_goal(goal, t)
 
     def _complete(self, status: str, t: float) -> None:

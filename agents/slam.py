@@ -185,7 +185,7 @@ class PoseTracker:
         return self._pose
 
     def fix_along_weak(self, pose, gain: float) -> None:
-        """Take a position fix from outside (``agents.matefix.fix_tracked`` or ``fix_along``): the estimate
+        """Take a position fix from outside (``agents.matefix.fix_tracked``): the estimate
         moves to ``pose`` and the unconstrained travel shrinks as the fix's variance did."""
         self._pose = (float(pose[0]), float(pose[1]), wrap_angle(float(pose[2])))
         self._unconstrained_m *= max(0.0, 1.0 - float(gain))

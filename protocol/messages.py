@@ -258,10 +258,12 @@ class Shutdown:
 
 
 @message("robot_config", robot=INT, radius=FINITE, max_v=FINITE, max_w=FINITE, lidar_beams=INT,
-         lidar_range_max=FINITE, dt=FINITE, teammate_fixes=BOOL)
+         lidar_range_max=FINITE, dt=FINITE, teammate_fixes=BOOL, goal_min_s=FINITE, goal_slack_s=FINITE,
+         goal_travel_factor=FINITE, drive_min_s=FINITE, drive_slack_s=FINITE, drive_travel_factor=FINITE)
 class RobotConfig:
-    """What a robot's own hardware description would say: footprint, speed limits, lidar; and whether its
-    SLAM may take position fixes from teammates it sees (docs/slam.md, "Method", step 7)."""
+    """What a robot's own hardware description would say: footprint, speed limits, lidar; whether its
+    SLAM may take position fixes from teammates it sees (docs/slam.md, "Method", step 7); and when it
+    gives a goal up (the scenario's ``deadlines`` section, agents/deadlines.py)."""
 
     robot: int
     radius: float
@@ -270,7 +272,13 @@ class RobotConfig:
     lidar_beams: int
     lidar_range_max: float
     dt: float
-    teammate_fixes: bool = True
+    teammate_fixes: bool
+    goal_min_s: float
+    goal_slack_s: float
+    goal_travel_factor: float
+    drive_min_s: float
+    drive_slack_s: float
+    drive_travel_factor: float
 
 
 @message("mission_config", source=floats(2), robots=list_of(INT, 1024), start_poses=dict_of(INT, floats(3)),

@@ -88,30 +88,3 @@ def test_one_update_per_cell_per_beam_and_clamping():
         m.update((0.0, 0.0, 0.0), ranges, INC)
     assert m.logodds.max() <= 4.0 + 1e-6 and m.logodds.min() >= -4.0 - 1e-6
     assert math.isclose(float(m.logodds.max()), 4.0, rel_tol=1e-6)
-
-
-def test_frozen_cells_keep_their_belief():
-    """With l_freeze, a wall cell that has reached the level stays occupied when later beams from a
-    displaced pose pass through it, and a free cell at the level stays free when later beams end in it
-    (docs/slam.md, "Measured and not taken"). Without it the same scans turn both."""
-    def beam(r):
-        ranges = np.full(360, np.nan)
-        ranges[0] = r  # one beam along +x
-        return ranges
-
-    for freeze in (2.0, None):
-        m = LogOddsGrid(l_freeze=freeze)
-        wall = world_to_cell(m.meta, 1.02, 0.01)
-        gap = world_to_cell(m.meta, 0.52, 0.01)
-        for _ in range(3):
-            m.update((0.0, 0.0, 0.0), beam(1.02), INC)  # wall 2.55; gap -1.2
-        for _ in range(2):
-            m.update((0.0, 0.0, 0.0), beam(1.02), INC)  # gap -2.0: frozen free
-        for _ in range(12):
-            m.update((-0.1, 0.0, 0.0), beam(1.32), INC)  # through the wall cell
-        for _ in range(12):
-            m.update((0.0, 0.0, 0.0), beam(0.52), INC)  # ends in the gap cell
-        grid = m.to_grid()
-        frozen = freeze is not None
-        assert bool(grid[wall] == OCCUPIED) == frozen
-        assert bool(grid[gap] == FREE) == frozen

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from agents.matefix import MateFixParams, fit_disc, fix_along, fix_tracked
+from agents.matefix import MateFixParams, fit_disc, fix_tracked
 from world.lidar import Lidar
 
 CORRIDOR = [(-10.0, -0.8, 10.0, -0.8), (10.0, 0.8, -10.0, 0.8)]
@@ -39,28 +39,6 @@ def test_fit_disc_recovers_a_teammates_centre_from_its_visible_arc(mate, heading
     assert fit is None or fit[1] > 0.015
 
 
-def test_fix_along_moves_only_along_the_weak_direction_and_weighs_the_travel():
-    # The robot believes it is at x = 1.00 after 4 m of corridor; it is at 1.10. A still teammate whose
-    # beacon says (3.0, 0.0) is seen 1.9 m ahead: the robot must be at 1.10 along the corridor.
-    pose = (1.00, 0.02, 0.0)
-    centre = (1.90, -0.02)
-    fixed, gain = fix_along(pose, (1.0, 0.0), 4.0, (3.0, 0.0), centre, 0.0)
-    # variances: the robot (1.5 cm)^2 per m x 4 m, the teammate (5 cm)^2 + the fit (1 cm)^2
-    assert gain == pytest.approx(0.0009 / (0.0009 + 0.0026))
-    assert fixed[0] == pytest.approx(1.00 + gain * 0.10)
-    assert fixed[1] == pose[1] and fixed[2] == pose[2]  # across the corridor the matcher's value stays
-    # A teammate that itself drove far unconstrained counts for less.
-    _, weak = fix_along(pose, (1.0, 0.0), 4.0, (3.0, 0.0), centre, 6.0)
-    assert weak < gain
-
-
-def test_fix_along_refuses_outliers_and_waits_for_drift():
-    p = MateFixParams()
-    pose = (1.0, 0.0, 0.0)
-    assert fix_along(pose, (1.0, 0.0), 4.0, (3.5, 0.0), (1.9, 0.0), 0.0, p) is None  # 0.6 m: not this mate
-    assert fix_along(pose, (1.0, 0.0), 0.1, (3.0, 0.0), (1.9, 0.0), 0.0, p) is None  # nothing to fix yet
-
-
 def _sightings(errors, mate_bias, p, mate_moves=None, u=(1.0, 0.0)):
     """A robot drives a corridor along +x past a still teammate truly at x = 3.0 whose beacon is off by
     ``mate_bias``; ``errors[k]`` is the robot's own odometry error added before sighting k (a random
@@ -84,9 +62,10 @@ def _sightings(errors, mate_bias, p, mate_moves=None, u=(1.0, 0.0)):
     return est_err, track
 
 
-def test_fix_tracked_first_sighting_weighs_like_fix_along():
-    # The robot believes x = 1.00 after 4 m of corridor and is at 1.10 (the setting of the test above).
-    p = MateFixParams(tracked=True)
+def test_fix_tracked_first_sighting_moves_only_along_the_weak_direction_and_weighs_the_travel():
+    # The robot believes x = 1.00 after 4 m of corridor and is at 1.10. A still teammate whose beacon
+    # says (3.0, 0.0) is seen 1.9 m ahead: the robot must be at 1.10 along the corridor.
+    p = MateFixParams()
     pose, centre = (1.00, 0.02, 0.0), (1.90, -0.02)
     fixed, gain, track = fix_tracked(None, pose, (1.0, 0.0), 4.0, (3.0, 0.0), centre, 0.0, p)
     # along x: the robot (1.5 cm)^2 per m x 4 m + its localised floor (1 cm)^2, the teammate (5 cm)^2, the fit (1 cm)^2
@@ -94,6 +73,12 @@ def test_fix_tracked_first_sighting_weighs_like_fix_along():
     assert fixed[1] == pose[1] and fixed[2] == pose[2]  # only along the weak direction
     assert gain == pytest.approx(1.0 - (0.0010 - 0.0010 ** 2 / 0.0036) / 0.0010)
     assert track.b[0] == pytest.approx(0.10 * 0.0025 / 0.0036)  # the teammate's share of the innovation
+    # A teammate that itself drove far unconstrained counts for less; one 0.6 m off is not this teammate;
+    # before the robot has travelled unconstrained there is nothing to fix.
+    _, weak, _ = fix_tracked(None, pose, (1.0, 0.0), 4.0, (3.0, 0.0), centre, 6.0, p)
+    assert 0.0 < weak < gain
+    assert fix_tracked(None, pose, (1.0, 0.0), 4.0, (3.5, 0.0), (1.9, 0.0), 0.0, p)[0] is None
+    assert fix_tracked(None, pose, (1.0, 0.0), 0.1, (3.0, 0.0), (1.9, 0.0), 0.0, p)[0] is None
 
 
 def test_fix_tracked_learns_a_teammates_error_while_localised_and_uses_it_in_the_corridor():
@@ -101,7 +86,7 @@ def test_fix_tracked_learns_a_teammates_error_while_localised_and_uses_it_in_the
     # (no weak direction: nothing is fixed). Then it drives 2 m along the corridor, its odometry losing
     # 6 cm, and sees the teammate again: it must come back to within 2 cm of the truth, where a fix that
     # trusts the beacon (and the untracked one, which starts afresh) would put it 8 cm off.
-    p = MateFixParams(tracked=True)
+    p = MateFixParams()
     track = None
     for _ in range(10):
         pose, gain, track = fix_tracked(track, (0.0, 0.0, 0.0), None, 0.0, (2.92, 0.0), (3.0, 0.0), 0.0, p)
@@ -120,7 +105,7 @@ def test_fix_tracked_learns_a_teammates_error_while_localised_and_uses_it_in_the
 def test_carried_forward_moves_a_driving_teammate_along_its_travel():
     from agents.yielding import Mate
     from agents.matefix import carried_forward, carried_var
-    p = MateFixParams(tracked=True, moving_mates=True)
+    p = MateFixParams()
     m = Mate(2, 1.0, 1.0, True, [], speed=0.2, t_est=10.0, heading=math.pi / 2)
     c = carried_forward(m, 10.5)
     assert (c.x, c.y) == pytest.approx((1.0, 1.1))
@@ -131,32 +116,22 @@ def test_carried_forward_moves_a_driving_teammate_along_its_travel():
 
 def test_fix_tracked_is_not_pulled_onto_a_displaced_teammate():
     # The teammate's beacon is 10 cm off (it re-localised onto its own displaced map); the robot is right.
-    # Fusing every sighting as new evidence walks the robot onto the teammate's error; the track does not.
-    p = MateFixParams(tracked=True)
+    # Fusing every sighting as new evidence would walk the robot onto the teammate's error; the track does not.
+    p = MateFixParams()
     err, track = _sightings([0.0] * 40, -0.10, p)
     assert abs(err) < 0.015
     assert track.b[0] == pytest.approx(-0.10, abs=0.02)
-    est_err, travel = 0.0, 1.0
-    pose_x = 0.0
-    for k in range(40):
-        pose_x += 0.04
-        travel += 0.04
-        r = fix_along((pose_x + est_err, 0.0, 0.0), (1.0, 0.0), travel, (2.9, 0.0), (3.0 - pose_x, 0.0), 0.0, p)
-        if r is not None:
-            est_err = r[0][0] - pose_x
-            travel *= 1.0 - r[1]
-    assert est_err < -0.04  # the untracked fix follows the teammate
 
 
 def test_fix_tracked_holds_the_robot_to_a_still_teammate_while_its_odometry_walks():
     # A robot whose odometry loses 3 mm per scan for 40 scans (12 cm) next to a well-placed teammate.
-    p = MateFixParams(tracked=True)
+    p = MateFixParams()
     err, _ = _sightings([-0.003] * 40, 0.0, p)
     assert abs(err) < 0.03  # without the teammate: -0.12 m
 
 
 def test_fix_tracked_widens_a_teammate_that_moved():
-    p = MateFixParams(tracked=True)
+    p = MateFixParams()
     _, still = _sightings([0.0] * 20, -0.05, p)
     _, moved = _sightings([0.0] * 20, -0.05, p, mate_moves={19: 0.5})
     assert moved.P[2, 2] > 1.15 * still.P[2, 2]  # what the robot knew of its error is worth less

@@ -1,4 +1,6 @@
 """The robot's behaviour modes (agents/modes.py) as pure transitions: no Zenoh, no map, no navigator."""
+import dataclasses
+
 import pytest
 
 from agents import deadlines
@@ -8,6 +10,15 @@ from agents.modes import START, Act, Mode, Modes, Tick
 REFUGE = (2.0, 3.0)
 FRONTIER = (1.5, -1.0)
 GOAL = (5.0, 1.0)
+
+
+def _robot_config(**changes):
+    """A RobotConfig with the scenario's default deadlines."""
+    from protocol.messages import RobotConfig
+    from world.scenario import DeadlinesSpec
+
+    base = RobotConfig(1, 0.2, 0.26, 1.82, 360, 3.5, 0.1, True, **dataclasses.asdict(DeadlinesSpec()))
+    return dataclasses.replace(base, **changes)
 
 
 def facts(t, xy=(1.0, 1.0), linked=True, blocking=False, placed=True):
@@ -72,10 +83,13 @@ def test_goal_deadline_fails_the_goal():
 
 
 def test_goal_deadline_follows_the_distance():
-    assert deadlines.goal_deadline(10.0, 1.0, 0.2) == 10.0 + deadlines.GOAL_MIN_S
-    assert deadlines.goal_deadline(10.0, 40.0, 0.2) == 10.0 + 4.0 * 40.0 / 0.2 + 60.0
-    assert deadlines.drive_deadline(10.0, 1.0, 0.2) == 10.0 + deadlines.DRIVE_MIN_S
-    assert deadlines.drive_deadline(10.0, 40.0, 0.2) == 10.0 + 4.0 * 40.0 / 0.2 + 30.0
+    cfg = _robot_config(max_v=0.2)
+    assert deadlines.goal_deadline(10.0, 1.0, cfg) == 10.0 + 120.0
+    assert deadlines.goal_deadline(10.0, 40.0, cfg) == 10.0 + 4.0 * 40.0 / 0.2 + 60.0
+    assert deadlines.drive_deadline(10.0, 1.0, cfg) == 10.0 + 60.0
+    assert deadlines.drive_deadline(10.0, 40.0, cfg) == 10.0 + 4.0 * 40.0 / 0.2 + 30.0
+    tight = dataclasses.replace(cfg, goal_min_s=5.0, goal_slack_s=1.0, goal_travel_factor=1.0)
+    assert deadlines.goal_deadline(10.0, 2.0, tight) == 10.0 + 2.0 / 0.2 + 1.0
 
 
 @pytest.mark.parametrize("start", ["idle", "goal", "return", "wait"])

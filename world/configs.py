@@ -35,9 +35,11 @@ def max_map_side_m(scenario) -> float:
 
 
 def robot_config(scenario, world, robot: int) -> RobotConfig:
-    """What robot ``robot`` is told: its hardware, and whether it may take position fixes from teammates."""
+    """What robot ``robot`` is told: its hardware, whether it may take position fixes from teammates, and
+    its deadlines."""
     return RobotConfig(robot, scenario.robot.radius, scenario.robot.max_v, scenario.robot.max_w,
-                       scenario.lidar.beams, scenario.lidar.range_max, world.dt, scenario.slam.teammate_fixes)
+                       scenario.lidar.beams, scenario.lidar.range_max, world.dt, scenario.slam.teammate_fixes,
+                       **dataclasses.asdict(scenario.deadlines))
 
 
 def with_overrides(scenario, args):
