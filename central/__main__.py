@@ -7,12 +7,13 @@ import sys
 from pathlib import Path
 
 from central.station import Station
-from protocol.cli import add_common, positive_float, setup_logging
+from protocol.access import CENTRAL, user_for
+from protocol.cli import add_common, own_credentials, positive_float, setup_logging
 from protocol.messages import MissionConfig
 from protocol.node import serve
 
 
-def parse_args(argv=None):
+def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m central", description=__doc__)
     p.add_argument("--out", type=Path, default=None, help="save the merged map here (map.yaml + map.pgm)")
     p.add_argument("--config-timeout", type=positive_float, default=120.0,
@@ -20,19 +21,21 @@ def parse_args(argv=None):
     p.add_argument("--merge", choices=["known", "features"], default=None,
                    help="merge with the known start poses or from map features alone (default: the mission's)")
     add_common(p)
-    return p.parse_args(argv)
+    return p
 
 
 def main(argv=None) -> int:
-    args = parse_args(argv)
+    p = parser()
+    args = p.parse_args(argv)
+    credentials = own_credentials(p, args.credentials, user_for(CENTRAL))
     setup_logging(args.log_level, "central")
     def station(mission: MissionConfig) -> Station:
         if args.merge is not None:
             mission = dataclasses.replace(mission, merge=args.merge)
         return Station(mission, args.out)
 
-    return serve("python -m central", args.connect, 0, MissionConfig, station, robot=False,
-                 config_timeout_s=args.config_timeout)
+    return serve("python -m central", args.connect, CENTRAL, MissionConfig, station, robot=False,
+                 config_timeout_s=args.config_timeout, credentials=credentials)
 
 
 if __name__ == "__main__":

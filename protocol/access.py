@@ -119,6 +119,9 @@ def _node_rules(node: int) -> list[dict]:
         receives |= {keys.sensors(node)}
     return [
         _rule(f"{u}-put", ["put"], puts),
+        # a client's declared publisher sends only where it knows of a subscriber: the router must be
+        # allowed to tell it of the world's one subscriber, on relaymap/** (a declaration, not data)
+        _rule(f"{u}-put-routes", ["declare_subscriber"], [keys.PREFIX + "/**"], flows=("egress",)),
         _rule(f"{u}-alive", ["liveliness_token"], [keys.alive(node)]),
         _rule(f"{u}-subscribe", ["declare_subscriber"], receives),
         _rule(f"{u}-receive", ["put"], receives, flows=("egress",)),

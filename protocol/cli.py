@@ -5,6 +5,9 @@ import argparse
 import logging
 import math
 
+from pathlib import Path
+
+from protocol.access import CREDENTIALS_ENV, Credentials, CredentialsError, credentials_from
 from protocol.session import DEFAULT_ENDPOINT, validate_endpoint
 
 
@@ -60,8 +63,24 @@ def add_common(parser: argparse.ArgumentParser, connect: bool = True) -> None:
     if connect:
         parser.add_argument("--connect", type=endpoint, default=DEFAULT_ENDPOINT, metavar="ENDPOINT",
                             help=f"Zenoh router to connect to (default {DEFAULT_ENDPOINT})")
+    parser.add_argument("--credentials", type=Path, default=None, metavar="FILE",
+                        help=f"this process's user:password file for the router (default: the file named by "
+                             f"${CREDENTIALS_ENV}; relaymap run makes one per process, relaymap credentials "
+                             f"makes a set)")
     parser.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
                         help="log verbosity (default INFO)")
+
+
+def own_credentials(parser: argparse.ArgumentParser, path: Path | None, user: str) -> Credentials | None:
+    """The credentials given by --credentials or the environment, which must be ``user``'s; a bad file
+    stops the process with a message naming the flag (exit 2). None when none are given."""
+    try:
+        creds = credentials_from(path)
+    except CredentialsError as e:
+        parser.error(f"argument --credentials: {e}")
+    if creds is not None and creds.user != user:
+        parser.error(f"argument --credentials: these are {creds.user}'s credentials, not {user}'s")
+    return creds
 
 
 def setup_logging(level: str, who: str) -> None:

@@ -28,6 +28,10 @@ from protocol.messages import (MAX_FRAME_BYTES, Cmd, EvalStats, Frame, RxBatch, 
 
 log = logging.getLogger("protocol.node")
 
+# ticks whose inputs a node holds before it has all of one: the world sends one tick at a time, so more
+# than a few is a flood
+MAX_PENDING_TICKS = 64
+
 
 @dataclass
 class TickInput:
@@ -112,12 +116,30 @@ class LockstepNode:
             if kind == "shutdown":
                 self.shutdown_reason = msg.reason
                 break
-            if msg.tick <= self._last_tick:
+            reason = self._unexpected(kind, msg)
+            if reason is not None:
+                self.rejects.reject(self._input_key(kind), reason)
                 continue
             p = self._pending.setdefault(msg.tick, _Pending())
             setattr(p, kind, msg)
             if p.tick is not None and p.rx is not None and (p.sensors is not None or not self.robot):
                 self._process(p)
+
+    def _unexpected(self, kind: str, msg) -> str | None:
+        """Why an input for ``msg.tick`` is not the one this node expects, or None: only ticks after the
+        last one processed count (a node that stalled resumes at whatever tick the world is at), once
+        each, and only so many ticks ahead are held."""
+        if msg.tick <= self._last_tick:
+            return f"{kind} for a tick already processed"
+        p = self._pending.get(msg.tick)
+        if p is not None and getattr(p, kind) is not None:
+            return f"second {kind} for a tick"
+        if p is None and len(self._pending) >= MAX_PENDING_TICKS:
+            return f"{kind} too far ahead"
+        return None
+
+    def _input_key(self, kind: str) -> str:
+        return {"tick": keys.CLOCK, "rx": keys.radio_rx(self.id), "sensors": keys.sensors(self.id)}[kind]
 
     def _process(self, p: _Pending) -> None:
         k = p.tick.tick
@@ -204,7 +226,7 @@ def stats_message(node_id: int, handler) -> tuple[str, bytes]:
 
 
 def serve(prog: str, connect: str, node_id: int, config_type, make_handler, robot: bool,
-          config_timeout_s: float) -> int:
+          config_timeout_s: float, credentials=None) -> int:
     """The whole life of a lockstep node process: connect, fetch this node's configuration from the
     world, run the handler until shutdown, close. Returns the process exit code."""
     import signal
@@ -215,7 +237,7 @@ def serve(prog: str, connect: str, node_id: int, config_type, make_handler, robo
 
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     try:
-        session = open_client(connect)
+        session = open_client(connect, credentials=credentials)
     except ConnectionError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 1

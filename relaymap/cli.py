@@ -57,6 +57,19 @@ def _in_process(scenario, args) -> int:
     return 0
 
 
+def _credentials(robots: int, out: Path) -> int:
+    """``relaymap credentials``: fresh credentials for the world, central and ``robots`` robots."""
+    from protocol import access
+
+    paths = access.write_run_credentials(out, access.new_credentials(range(1, robots + 1)))
+    print(f"relaymap credentials: the router's dictionary {paths.pop('dictionary')}, and for each process its own "
+          f"file: {', '.join(str(p) for p in paths.values())}")
+    print(f"  python -m world --users {out / 'users.txt'} --credentials {out / 'world.cred'} ...; "
+          f"python -m central --credentials {out / 'central.cred'} ...; "
+          f"python -m agents --id K --credentials {out}/robotK.cred ...")
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="relaymap", description="Communication-constrained multi-robot exploration")
     sub = p.add_subparsers(dest="command", required=True)
@@ -88,7 +101,13 @@ def main(argv=None) -> int:
     ip.add_argument("--range", dest="range_m", type=positive_float, default=None, help="radio range in metres")
     ip.add_argument("--seed", type=non_negative_int, default=1, help="random seed (default 1)")
     ip.add_argument("--out", type=Path, default=None, help="write result.json, final.png and map.yaml here")
+    cr = sub.add_parser("credentials", help="make a set of credentials for running the processes by hand or in"
+                                            " containers: the router's dictionary and one file per process")
+    cr.add_argument("--robots", type=positive_int, required=True, help="number of robots")
+    cr.add_argument("--out", type=Path, required=True, help="folder for users.txt and <user>.cred (made 0700)")
     args = p.parse_args(argv)
+    if args.command == "credentials":
+        return _credentials(args.robots, args.out)
 
     from world.scenario import ScenarioError, load_scenario
 

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+from protocol import access
 from relaymap.outcome import EXIT_ABNORMAL, EXIT_INTERRUPTED, EXIT_NO_RESULT, EXIT_OK, judge
 
 CAP_FLAGS = ("--max-sim-time", "--max-iterations")
@@ -88,17 +89,22 @@ class Launcher:
             raise KeyboardInterrupt
 
         old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-        t0 = time.monotonic()
+        # fresh credentials for this run, one user per process, each process handed only its own
+        creds = access.write_run_credentials(self.out / "credentials",
+                                             access.new_credentials(range(1, self.robots + 1)))
         try:
-            world = self._spawn("world", "world", [*self.world_args, "--listen", endpoint, "--out", str(self.out)],
-                                capture=True)
+            world = self._spawn("world", "world", [*self.world_args, "--listen", endpoint, "--out", str(self.out),
+                                                   "--users", str(creds["dictionary"]),
+                                                   "--credentials", str(creds[access.WORLD_USER])], capture=True)
             if not wait_port(self.port, world, 60.0):
                 self.print(f"relaymap: the world did not start; see {self.out / 'logs' / 'world.log'}")
                 self._echo_world(world)
                 return EXIT_NO_RESULT
-            self._spawn("central", "central", ["--connect", endpoint, "--out", str(self.out)])
+            self._spawn("central", "central", ["--connect", endpoint, "--out", str(self.out),
+                                               "--credentials", str(creds[access.user_for(0)])])
             for i in range(1, self.robots + 1):
-                self._spawn(f"robot{i}", "agents", ["--id", str(i), "--connect", endpoint])
+                self._spawn(f"robot{i}", "agents", ["--id", str(i), "--connect", endpoint,
+                                                    "--credentials", str(creds[access.user_for(i)])])
             self._echo_world(world)
             rc = world.wait()
             if rc != 0:

@@ -1,7 +1,8 @@
 """End to end: real processes, real Zenoh sessions, real radio frames through the world.
 
 A corridor longer than the radio range forces relaying: the far robot's map must reach central through the
-other robot. A garbage injector publishes junk on every key the processes subscribe to while they run.
+other robot. While it runs, a process without credentials is refused, and one with robot 1's puts junk on
+every key: the world counts what lands on robot 1's own keys, and the router lets nothing else through.
 """
 import json
 import os
@@ -49,27 +50,46 @@ def corridor_scenario(tmp: Path) -> Path:
     return path
 
 
-def inject_garbage(port: int, stop: threading.Event, counts: dict):
+BURST_ROUNDS = 20
+JUNK = [b"\xc1\xc1\xc1", b"", b"\x93\x01\x02\x03", bytes(range(64)),
+        __import__("msgpack").packb({"_v": 1, "_t": "tick", "tick": "x", "t": 0})]
+
+
+def inject_garbage(out: Path, port: int, stop: threading.Event, counts: dict):
+    """What a process on this machine can do during the run: without credentials, nothing (the router
+    refuses it); with robot 1's (a compromised robot), put junk on robot 1's own keys, which the world
+    reads and must count, and try every other key, which the router must refuse."""
     import zenoh
+
+    from protocol.access import read_credentials
     from protocol.session import open_client
 
-    s = open_client(f"tcp/127.0.0.1:{port}", timeout_s=60)
+    cred = out / "credentials" / "robot1.cred"
+    while not cred.exists() and not stop.wait(0.1):
+        pass
+    s = open_client(f"tcp/127.0.0.1:{port}", timeout_s=60, credentials=read_credentials(cred))
+    try:  # the router is up: a session without credentials must not open
+        open_client(f"tcp/127.0.0.1:{port}", timeout_s=2).close()
+        counts["unauthenticated"] = "connected"
+    except ConnectionError:
+        counts["unauthenticated"] = "refused"
+    own = [keys.radio_tx(1), keys.cmd(1), keys.eval_estimate(1), keys.eval_stats(1)]
+    others = [keys.CLOCK, keys.CONTROL_SHUTDOWN, keys.CONTROL_END, keys.EVAL_MAP, keys.EVAL_ITERATION,
+              keys.eval_stats(0), keys.radio_rx(0), keys.radio_rx(1), keys.radio_rx(2), keys.radio_tx(0),
+              keys.radio_tx(2), keys.sensors(1), keys.sensors(2), keys.cmd(2)]
+    ticks = []
+    clock = s.declare_subscriber(keys.CLOCK, lambda sample: ticks.append(1))  # robot 1 may read the clock
     try:
-        targets = [keys.CLOCK, keys.CONTROL_SHUTDOWN, keys.CONTROL_END, keys.EVAL_MAP, keys.EVAL_ITERATION,
-                   keys.eval_stats(0)]
-        for n in range(0, 3):
-            targets += [keys.radio_rx(n), keys.radio_tx(n)]
-        for n in range(1, 3):
-            targets += [keys.sensors(n), keys.cmd(n)]
-        junk = [b"\xc1\xc1\xc1", b"", b"\x93\x01\x02\x03", os.urandom(64),
-                __import__("msgpack").packb({"_v": 1, "_t": "tick", "tick": "x", "t": 0})]
-        # keep at it for the whole run, so every node is hit while it is up
-        while not stop.wait(0.5):
-            for k in targets:
-                for j in junk:
-                    s.put(k, j)
-                    counts["sent"] = counts.get("sent", 0) + 1
+        # a burst once the lockstep runs (the world reads by then), well before the run ends
+        while len(ticks) < 50 and not stop.wait(0.1):
+            pass
+        for _ in range(BURST_ROUNDS):
+            for k in own + others:
+                for j in JUNK:
+                    s.put(k, j, congestion_control=zenoh.CongestionControl.BLOCK)
+                    counts["own" if k in own else "others"] = counts.get("own" if k in own else "others", 0) + 1
     finally:
+        clock.undeclare()
         s.close()
 
 
@@ -82,7 +102,7 @@ def corridor_run(tmp_path_factory):
     port = free_port()
     stop = threading.Event()
     counts = {}
-    th = threading.Thread(target=inject_garbage, args=(port, stop, counts), daemon=True)
+    th = threading.Thread(target=inject_garbage, args=(out, port, stop, counts), daemon=True)
     th.start()
     t0 = time.monotonic()
     proc = subprocess.run(
@@ -90,7 +110,7 @@ def corridor_run(tmp_path_factory):
          "--seed", "3", "--out", str(out), "--port", str(port)],
         cwd=ROOT, capture_output=True, text=True, timeout=1200)
     stop.set()
-    th.join(10)
+    th.join(60)
     result = json.loads((out / "result.json").read_text()) if (out / "result.json").exists() else None
     return proc, result, out, counts, time.monotonic() - t0
 
@@ -120,10 +140,14 @@ def test_out_of_range_frames_were_dropped(corridor_run):
 
 def test_garbage_is_counted_and_crashes_nothing(corridor_run):
     proc, result, out, counts, _ = corridor_run
-    assert counts.get("sent", 0) > 0
+    assert counts["unauthenticated"] == "refused"
+    assert counts.get("own", 0) > 0 and counts.get("others", 0) > 0
     rej = result["rejected_frames"]
-    for node in ("central", "1", "2", "world"):
-        assert rej.get(node, 0) > 0, rej
+    # every junk message on robot 1's own keys reached the world and was counted there, each once; nothing
+    # on the keys robot 1 may not put on reached anyone
+    assert rej["world"] == counts["own"], (rej, counts)
+    for node in ("central", "1", "2"):
+        assert rej.get(node, 0) == 0, rej
     for name in ("world", "central", "robot1", "robot2"):
         log = (out / "logs" / f"{name}.log").read_text()
         assert "Traceback" not in log, f"{name} crashed:\n{log[-2000:]}"

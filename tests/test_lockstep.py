@@ -97,6 +97,40 @@ def test_a_cmd_older_than_the_last_one_is_ignored(house):
     assert engine.world.robots[1].path_m > 0.0
 
 
+def test_only_replies_to_the_current_tick_count_once_each(house):
+    """The attacks of a far-future Cmd (taking over a robot's motors) and of a batch for another tick: both
+    rejected and counted; the first reply to the tick is the one that counts."""
+    engine = started(house)
+    engine.inputs()
+    rej = engine.world.rejects.by_reason
+    assert engine.handle("cmd", keys.cmd(1), Cmd(2 ** 62, 0.9, 0.0)) is None
+    assert engine.handle("tx", keys.radio_tx(1), TxBatch(5, [])) is None
+    assert rej["command for another tick"] == 1 and rej["transmit batch for another tick"] == 1
+    assert engine.handle("cmd", keys.cmd(1), Cmd(0, 0.2, 0.0)) == 1  # robot 1's own reply
+    assert engine.handle("cmd", keys.cmd(1), Cmd(0, 0.9, 0.0)) is None
+    assert engine.handle("tx", keys.radio_tx(1), TxBatch(0, [])) == 1
+    assert engine.handle("tx", keys.radio_tx(1), TxBatch(0, [])) is None
+    assert rej["second command for a tick"] == 1 and rej["second transmit batch for a tick"] == 1
+    assert engine.cmds[1] == (0.2, 0.0)
+    answer(engine, (0, 2))
+    engine.advance()
+    engine.inputs()
+    answer(engine, (0, 1, 2), v=0.1)  # tick 1 is taken as usual: nothing of the future Cmd is left
+    assert engine.cmds[1] == (0.1, 0.0)
+
+
+def test_real_time_pacing_takes_late_replies(house):
+    world = World(house, seed=1)
+    engine = Lockstep(world, Recorder(house, world, 1), accept_late=True)
+    for n in (0, 1, 2):
+        engine.handle("alive", keys.alive(n), True)
+    engine.start()
+    engine.inputs()
+    engine.advance()  # nobody answered tick 0 in time
+    assert engine.handle("tx", keys.radio_tx(1), TxBatch(0, [])) == 1  # its frames go out with tick 1's
+    assert engine.handle("cmd", keys.cmd(1), Cmd(3, 0.1, 0.0)) is None  # a future tick still is not
+
+
 def test_central_s_end_ends_the_run_after_its_tick(house):
     engine = started(house)
     engine.inputs()

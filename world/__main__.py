@@ -6,11 +6,11 @@ import signal
 import sys
 from pathlib import Path
 
-from protocol import keys
-from protocol.cli import add_common, non_negative_int, point, positive_float, positive_int, setup_logging
+from protocol import access, keys
+from protocol.cli import (add_common, endpoint, non_negative_int, own_credentials, point, positive_float, positive_int,
+                          setup_logging)
 from protocol.codec import encode
-from protocol.session import DEFAULT_ENDPOINT, open_client, open_router
-from protocol.cli import endpoint
+from protocol.session import DEFAULT_ENDPOINT, RouterSecurity, open_client, open_router
 from world.configs import mission_config, robot_config, with_overrides
 from world.recorder import Recorder
 from world.scenario import ScenarioError, load_scenario
@@ -18,7 +18,7 @@ from world.server import WorldServer
 from world.sim import World
 
 
-def parse_args(argv=None):
+def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m world", description=__doc__)
     p.add_argument("--scenario", default="house",
                    help="built-in scenario name (house, office), a scenario YAML, or a map_server YAML (needs --source)")
@@ -46,12 +46,42 @@ def parse_args(argv=None):
                    help="wall seconds to wait for every node to come up (default 180)")
     p.add_argument("--max-sim-time", type=positive_float, default=None, help="override the scenario's sim-time cap (s)")
     p.add_argument("--max-iterations", type=positive_int, default=None, help="override the scenario's iteration cap")
+    p.add_argument("--users", type=Path, default=None, metavar="FILE",
+                   help="the router's user:password dictionary, one line per process (relaymap credentials makes "
+                        "it); the router admits these users only, each with its role's rights")
+    p.add_argument("--no-auth", action="store_true",
+                   help="an open router: any process that reaches the port may join, read the ground truth and "
+                        "forge messages (protocol experiments only)")
     add_common(p, connect=False)
-    return p.parse_args(argv)
+    return p
+
+
+def parse_args(argv=None):
+    return parser().parse_args(argv)
+
+
+def router_security(p: argparse.ArgumentParser, args, robots) -> RouterSecurity | None:
+    """What the world's router enforces: the users of --users, the world's own --credentials, and each
+    node's rights (protocol/access.py). Stops with a message when authentication is neither set up nor
+    explicitly turned off."""
+    if args.no_auth:
+        if args.users is not None:
+            p.error("argument --no-auth: not with --users")
+        return None
+    if args.users is None:
+        p.error("the router requires authentication: give --users FILE and --credentials FILE "
+                "(relaymap credentials makes them), or --no-auth for an open router")
+    if not args.users.is_file():
+        p.error(f"argument --users: no such file: {args.users}")
+    own = own_credentials(p, args.credentials, access.WORLD_USER)
+    if own is None:
+        p.error("argument --credentials: the router needs the world's own credentials with --users")
+    return RouterSecurity(args.users, own, access.access_control(robots))
 
 
 def main(argv=None) -> int:
-    args = parse_args(argv)
+    p = parser()
+    args = p.parse_args(argv)
     setup_logging(args.log_level, "world")
     try:
         scenario = load_scenario(args.scenario, robots=args.robots, range_m=args.range_m, seed=args.seed,
@@ -60,9 +90,20 @@ def main(argv=None) -> int:
         print(f"python -m world: error: {e}", file=sys.stderr)
         return 2
     scenario = with_overrides(scenario, args)
+    robots = range(1, scenario.n_robots + 1)  # World numbers its robots so
+    if args.connect:
+        own = own_credentials(p, args.credentials, access.WORLD_USER)
+    else:
+        security = router_security(p, args, robots)
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     world = World(scenario, seed=args.seed)
-    session = open_client(args.connect) if args.connect else open_router(args.listen)
+    if args.connect:
+        session = open_client(args.connect, credentials=own)
+    else:
+        if security is None:
+            print("world: WARNING: the router is open (--no-auth): any local process can join and forge messages",
+                  file=sys.stderr, flush=True)
+        session = open_router(args.listen, security)
     try:
         mission = encode(mission_config(scenario, world))
         robot_cfg = {i: encode(robot_config(scenario, world, i)) for i in world.robots}

@@ -41,11 +41,17 @@ ROUTES = (
 
 
 class Lockstep:
-    """One run's lockstep state: who is up and in the lockstep, what tick k has received, how it ends."""
+    """One run's lockstep state: who is up and in the lockstep, what tick k has received, how it ends.
 
-    def __init__(self, world: World, recorder: Recorder):
+    It trusts no message: a node's TxBatch and Cmd count only for the tick it is waiting for, once each;
+    anything else is rejected and counted. With ``accept_late`` (real-time pacing, where the world does
+    not wait) a reply to an earlier tick is taken too, and its frames go out with the next delivery.
+    """
+
+    def __init__(self, world: World, recorder: Recorder, accept_late: bool = False):
         self.world = world
         self.rec = recorder
+        self.accept_late = accept_late
         self.expected = {CENTRAL, *world.robots}
         self.alive: set[int] = set()  # liveliness token seen
         self.live: set[int] = set()  # in the lockstep and on the radio
@@ -74,8 +80,14 @@ class Lockstep:
         if decoded is not None:
             self.handle(*decoded)
 
-    def handle(self, kind: str, key: str, msg) -> None:
-        """Act on one decoded message; ``kind`` "alive" carries True (token put) or False (token gone)."""
+    def _this_tick(self, tick: int) -> bool:
+        k = self.world.tick
+        return tick == k or (self.accept_late and tick < k)
+
+    def handle(self, kind: str, key: str, msg) -> int | None:
+        """Act on one decoded message; ``kind`` "alive" carries True (token put) or False (token gone).
+        Returns the node whose reply to the current tick this was (a TxBatch or a Cmd), else None: only
+        that resets the node's liveness timer."""
         node = keys.node_from_key(key)
         if kind == "alive":
             if node is None:
@@ -93,14 +105,24 @@ class Lockstep:
         elif kind == "tx":
             if node not in self.expected:
                 self.world.rejects.reject(key, "transmit key of an unknown node")
+            elif not self._this_tick(msg.tick):
+                self.world.rejects.reject(key, "transmit batch for another tick")
+            elif node in self.tx.get(msg.tick, {}):
+                self.world.rejects.reject(key, "second transmit batch for a tick")
             else:
                 self.tx.setdefault(msg.tick, {})[node] = self.world.parse_tx(node, msg.frames)
+                return node
         elif kind == "cmd":
             if node not in self.world.robots:
                 self.world.rejects.reject(key, "command for an unknown robot")
-            elif msg.tick >= self.cmd_tick.get(node, -1):
+            elif not self._this_tick(msg.tick):
+                self.world.rejects.reject(key, "command for another tick")
+            elif msg.tick <= self.cmd_tick.get(node, -1):
+                self.world.rejects.reject(key, "second command for a tick")
+            else:
                 self.cmds[node] = (msg.v, msg.w)
                 self.cmd_tick[node] = msg.tick
+                return node
         elif kind == "end":
             if self.end is None:
                 self.end = msg

@@ -31,7 +31,7 @@ class WorldServer:
         self.s = session
         self.world = world
         self.rec = recorder
-        self.engine = Lockstep(world, recorder)
+        self.engine = Lockstep(world, recorder, accept_late=rtf is not None)
         self.out_dir = out_dir
         self.liveness_s = liveness_s
         self.startup_s = startup_s
@@ -39,6 +39,8 @@ class WorldServer:
         self.progress_every_s = progress_every_s
         self.print = print_fn
         self.q: queue.SimpleQueue = queue.SimpleQueue()
+        self.last_reply: dict[int, float] = {}  # node -> wall time of its last reply to the tick then current
+        self.joining: set[str] = set()  # liveliness keys of nodes up whose subscriptions are not routed yet
 
     # ---------------------------------------------------------------- callbacks (enqueue only)
 
@@ -91,14 +93,39 @@ class WorldServer:
             kind, key, msg = self.q.get(timeout=max(timeout, 0.0))
         except queue.Empty:
             return False
-        self.engine.handle(kind, key, msg)
+        if kind == "alive":
+            if msg:  # admitted at the next tick's start, once its subscriptions are routed
+                self.joining.add(key)
+                return True
+            self.joining.discard(key)
+        replied = self.engine.handle(kind, key, msg)
+        if replied is not None:
+            self.last_reply[replied] = time.monotonic()
         return True
+
+    def _subscribed(self, node: int | None) -> bool:
+        """Whether the router routes ``node``'s inputs to it yet. A node declares its subscriptions before
+        its liveliness token, but the router may see the token first (with access control, always): a
+        tick sent then would be lost, and the lockstep would wait for an answer that never comes."""
+        if node not in self.engine.expected:
+            return True  # not the world's to admit; the engine decides what to make of it
+        wanted = [keys.radio_rx(node)] + ([keys.sensors(node)] if node in self.world.robots else [])
+        return all(self.pubs[k].matching_status.matching for k in wanted)
+
+    def _admit_joining(self) -> None:
+        """Nodes whose token is up join the lockstep between ticks, once the router routes their inputs:
+        a node let in during a tick would be waited for without having had that tick's inputs."""
+        for key in sorted(self.joining):
+            if self._subscribed(keys.node_from_key(key)):
+                self.joining.discard(key)
+                self.engine.handle("alive", key, True)
 
     def _wait_for_nodes(self) -> bool:
         deadline = time.monotonic() + self.startup_s
         self.print(f"world: waiting for central and {len(self.world.robots)} robots "
                    f"(nodes {sorted(self.engine.expected)})", flush=True)
         while not self.engine.all_up():
+            self._admit_joining()
             if time.monotonic() > deadline:
                 missing = sorted(self.engine.expected - self.engine.alive)
                 self.print(f"world: nodes {missing} did not come up within {self.startup_s:.0f} s", flush=True)
@@ -111,6 +138,7 @@ class WorldServer:
         w = self.world
         next_progress = self.progress_every_s
         while True:
+            self._admit_joining()
             self._put(self.engine.inputs())
             self._await_replies(t_wall0)
             self._put(self.engine.advance())
@@ -131,15 +159,17 @@ class WorldServer:
             while time.monotonic() < deadline:
                 self._drain(deadline - time.monotonic())
             return
-        last_progress = time.monotonic()
+        # a node's timer runs from the later of this tick's start and its own last reply: nothing else
+        # it or anyone else sends resets it
+        asked = time.monotonic()
         while True:
             waiting = self.engine.waiting()
             if not waiting:
                 return
-            if self._drain(0.5):
-                last_progress = time.monotonic()
-            elif time.monotonic() - last_progress > self.liveness_s:
-                for n in sorted(waiting):
+            self._drain(0.5)
+            now = time.monotonic()
+            for n in sorted(self.engine.waiting()):
+                if now - max(asked, self.last_reply.get(n, asked)) > self.liveness_s:
                     log.warning("node %d silent for %.0f s at tick %d: dropped from lockstep", n, self.liveness_s,
                                 w.tick)
                     self.print(f"world: node {n} stopped answering; continuing without it", flush=True)
