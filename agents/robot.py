@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import logging
 import math
-import zlib
 
 import numpy as np
 
@@ -22,7 +21,7 @@ from agents.navigator import Navigator
 from agents.slam import PoseTracker, SlamConfig, compose, relative
 from agents.yielding import Mate, in_the_way, refuge, upcoming
 from protocol import keys
-from protocol.codec import RejectLog, encode
+from protocol.codec import RejectLog, deflate_cells, encode
 from protocol.codec import FrameError, decode
 from protocol.messages import (BeaconInfo, Completion, EvalEstimate, FrontierList, MapUpdate, PassDown, Placement,
                                RobotConfig)
@@ -355,7 +354,7 @@ class Robot:
             return
         self.map_version += 1
         msg = MapUpdate(self.id, self.map_version, t, grid.shape[0], grid.shape[1], meta.resolution,
-                        (meta.origin_x, meta.origin_y), zlib.compress(np.ascontiguousarray(grid, np.int8).tobytes(), 6))
+                        (meta.origin_x, meta.origin_y), deflate_cells(grid))
         self.router.send(CENTRAL, "map", encode(msg), key="map")
         self.map_dirty = False
         self.next_map_t = t + self.MAP_PERIOD_S

@@ -49,6 +49,7 @@ class Station:
         self.tick = 0
         self.merged = None
         self.map_hops: dict[int, int] = {}
+        self.map_sent_t: dict[int, float] = {}  # robot -> sim time its newest accepted map says it was sent
         self.last_order: list[int] = []
         self.reachable_at: dict[int, float] = {}
         self.all_start_streak = 0
@@ -96,8 +97,9 @@ class Station:
             if msg.robot != d.origin or msg.robot not in self.m.robots:
                 self.rejects.reject(key, "map from a robot not in the mission")
                 return
-            if msg.version > self.tick + 1:  # a robot sends at most one map a tick: this one is forged
-                self.rejects.reject(key, "map version ahead of the clock")
+            reason = self._implausible_version(msg)
+            if reason is not None:
+                self.rejects.reject(key, reason)
                 return
             try:
                 grid = inflate_map(msg.cells, msg.rows, msg.cols, msg.resolution, self.m.max_map_side_m)
@@ -107,6 +109,7 @@ class Station:
             old = self.maps.get(msg.robot)
             if old is None or msg.version > old[2]:
                 self.maps[msg.robot] = (grid, GridMeta(msg.resolution, msg.origin[0], msg.origin[1]), msg.version)
+                self.map_sent_t[msg.robot] = msg.t
             self.map_hops[msg.robot] = max(self.map_hops.get(msg.robot, 0), d.hops)
         elif d.ptype == "completion":
             msg = self.rejects.decode(key, d.payload, Completion)
@@ -114,6 +117,22 @@ class Station:
                 self.completions[msg.robot] = msg
         else:
             self.rejects.reject(key, f"unexpected payload type {d.ptype!r}")
+
+    def _implausible_version(self, msg: MapUpdate) -> str | None:
+        """Why a map's version (or send time) cannot be a robot's own, or None. A robot numbers its maps
+        1, 2, ... and sends at most one a tick, so a version may lead the newest accepted one by no more
+        than the ticks since that one was sent, and no map is sent after now: a forged far-ahead version
+        would otherwise shut the robot's real maps out for the rest of the run."""
+        if msg.t > self.t + 1e-6:
+            return "map sent after now"
+        old = self.maps.get(msg.robot)
+        if old is None:
+            lead, since = 0, self.t
+        else:
+            lead, since = old[2], self.t - self.map_sent_t[msg.robot]
+        if msg.version > lead + int(round(since / self.m.dt)) + 1:
+            return "map version ahead of the clock"
+        return None
 
     # ------------------------------------------------------------------ placement
 

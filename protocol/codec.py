@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import threading
 import zlib
 from typing import Any, Callable
 
@@ -222,21 +223,30 @@ def inflate_map(cells: bytes, rows: int, cols: int, resolution: float, max_side_
 
 
 class RejectLog:
-    """Counts rejected frames by reason; logs the first ``log_first`` of each reason, then every 1000th."""
+    """Counts rejected frames by reason and by key; logs the first ``log_first`` of each reason, then every
+    1000th. Keys beyond ``MAX_KEYS`` distinct ones are counted together under "other". Safe to call from
+    a transport's callback thread and the node's own loop at once."""
+
+    MAX_KEYS = 256
 
     def __init__(self, who: str, logger: logging.Logger | None = None, log_first: int = 3):
         self.who = who
         self.log = logger or logging.getLogger(who)
         self.log_first = log_first
         self.by_reason: dict[str, int] = {}
+        self.by_key: dict[str, int] = {}
+        self._lock = threading.Lock()
 
     @property
     def total(self) -> int:
         return sum(self.by_reason.values())
 
     def reject(self, key: str, reason: str) -> None:
-        n = self.by_reason.get(reason, 0) + 1
-        self.by_reason[reason] = n
+        with self._lock:
+            n = self.by_reason.get(reason, 0) + 1
+            self.by_reason[reason] = n
+            k = key if key in self.by_key or len(self.by_key) < self.MAX_KEYS else "other"
+            self.by_key[k] = self.by_key.get(k, 0) + 1
         if n <= self.log_first or n % 1000 == 0:
             self.log.warning("%s rejected a frame on %s: %s (%d so far for this reason)", self.who, key, reason, n)
 

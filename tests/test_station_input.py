@@ -13,8 +13,9 @@ MISSION = MissionConfig((0.0, 0.0), [1, 2], {1: (0.5, 0.0, 0.0), 2: (1.0, 0.0, 0
                         "known", 0.1, 1.0, 1.0, max_map_side_m=30.0)
 
 
-def _map_frame(seq: int, version: int, cells: bytes, rows: int = 40, cols: int = 40, res: float = 0.05) -> Frame:
-    msg = MapUpdate(2, version, 1.0, rows, cols, res, (-1.0, -1.0), cells)
+def _map_frame(seq: int, version: int, cells: bytes, rows: int = 40, cols: int = 40, res: float = 0.05,
+               sent_t: float = 1.0) -> Frame:
+    msg = MapUpdate(2, version, sent_t, rows, cols, res, (-1.0, -1.0), cells)
     return Frame(2, 0, KIND_DATA, 2, 0, seq, 16, 1, "map", encode(msg))
 
 
@@ -36,3 +37,15 @@ def test_forged_versions_and_bombs_are_refused_and_counted():
                                     "map larger than the mission allows": 1, "map resolution below 1 cm": 1}
     _tick(st, 11, [_map_frame(5, 6, deflate_cells(grid))])                 # the robot's real map gets in
     assert st.maps[2][2] == 6 and st.maps[2][0].shape == (40, 40)
+
+
+def test_a_version_may_lead_the_last_one_only_by_the_ticks_since_it_was_sent():
+    st = Station(MISSION)
+    grid = deflate_cells(np.zeros((40, 40), np.int8))
+    _tick(st, 10, [_map_frame(1, 3, grid, sent_t=0.5)])
+    assert st.maps[2][2] == 3
+    # at tick 12, 7 ticks after version 3 was sent at tick 5: up to version 3 + 7 + 1
+    _tick(st, 12, [_map_frame(2, 12, grid, sent_t=1.1), _map_frame(3, 4, grid, sent_t=1.3)])
+    assert st.rejects.by_reason == {"map version ahead of the clock": 1, "map sent after now": 1}
+    _tick(st, 13, [_map_frame(4, 10, grid, sent_t=1.1)])  # relayed late, still plausible
+    assert st.maps[2][2] == 10

@@ -132,6 +132,7 @@ class Recorder:
                              if k.startswith("map_max_hops_")},
             "bytes_by_type": bytes_by_type,
             "rejected_frames": rejected,
+            "rejected_at_world": dict(sorted(self.world.rejects.by_key.items())),
             "ate": ate,
             "ate_odometry": ate_odom,
             "map_quality": quality,
