@@ -6,7 +6,7 @@ import sys
 
 from agents.robot import Robot
 from protocol.access import user_for
-from protocol.cli import add_common, own_credentials, positive_float, positive_int, setup_logging
+from protocol.cli import add_common, own_credentials, own_tls, positive_float, positive_int, setup_logging
 from protocol.messages import RobotConfig
 from protocol.node import serve
 
@@ -24,9 +24,10 @@ def main(argv=None) -> int:
     p = parser()
     args = p.parse_args(argv)
     credentials = own_credentials(p, args.credentials, user_for(args.id))
+    tls = own_tls(p, args.tls, user_for(args.id), args.connect)
     setup_logging(args.log_level, f"robot{args.id}")
     return serve("python -m agents", args.connect, args.id, RobotConfig, Robot, robot=True,
-                 config_timeout_s=args.config_timeout, credentials=credentials)
+                 config_timeout_s=args.config_timeout, credentials=credentials, tls=tls)
 
 
 if __name__ == "__main__":

@@ -76,19 +76,26 @@ def fuzz(node: int, out: Path, port: int, per_key: int, sent: dict, stop: thread
         pass
     s = open_client(f"tcp/127.0.0.1:{port}", timeout_s=60, credentials=read_credentials(cred))
     ticks: list[int] = []
-    clock = s.declare_subscriber(keys.CLOCK, lambda sample: ticks.append(1))
+    over = threading.Event()
+    subs = [s.declare_subscriber(keys.CLOCK, lambda sample: ticks.append(1)),
+            s.declare_subscriber(keys.CONTROL_SHUTDOWN, lambda sample: over.set())]  # both a node's inputs
     try:
         while len(ticks) < 50 and not stop.wait(0.05):  # the lockstep runs: the world reads by now
             pass
         rng = random.Random(node)
-        for key in role_keys(node):
-            pub = s.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
-            for i in range(per_key):
+        pubs = {key: s.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
+                for key in role_keys(node)}
+        for i in range(per_key):  # every key in turn, so that all get as far if the run ends first
+            if over.is_set() or stop.is_set():
+                break
+            for key, pub in pubs.items():
                 pub.put(junk(rng, key, i))
-            sent[key] = per_key
+                sent[key] = sent.get(key, 0) + 1
+        for pub in pubs.values():
             pub.undeclare()
     finally:
-        clock.undeclare()
+        for sub in subs:
+            sub.undeclare()
         s.close()
 
 
@@ -143,6 +150,10 @@ def main() -> int:
           f"{args.per_key} messages per key ({time.monotonic() - t0:.0f} s wall)")
     print(f"  exit codes: clean {rc_clean}, fuzzed {rc}")
     print(f"  {'key':34s} {'sent':>8s} {'counted':>8s}")
+    short = [k for k in sent if sent[k] < args.per_key]
+    if short:
+        ok = False
+        print(f"  the run ended before {len(short)} keys had their {args.per_key} messages: use a longer run")
     for key in sorted(sent):
         mark = "" if counted.get(key, 0) == sent[key] else "   <- NOT ALL COUNTED"
         ok &= not mark

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from central.station import Station
 from protocol.access import CENTRAL, user_for
-from protocol.cli import add_common, own_credentials, positive_float, setup_logging
+from protocol.cli import add_common, own_credentials, own_tls, positive_float, setup_logging
 from protocol.messages import MissionConfig
 from protocol.node import serve
 
@@ -28,6 +28,7 @@ def main(argv=None) -> int:
     p = parser()
     args = p.parse_args(argv)
     credentials = own_credentials(p, args.credentials, user_for(CENTRAL))
+    tls = own_tls(p, args.tls, user_for(CENTRAL), args.connect)
     setup_logging(args.log_level, "central")
     def station(mission: MissionConfig) -> Station:
         if args.merge is not None:
@@ -35,7 +36,7 @@ def main(argv=None) -> int:
         return Station(mission, args.out)
 
     return serve("python -m central", args.connect, CENTRAL, MissionConfig, station, robot=False,
-                 config_timeout_s=args.config_timeout, credentials=credentials)
+                 config_timeout_s=args.config_timeout, credentials=credentials, tls=tls)
 
 
 if __name__ == "__main__":

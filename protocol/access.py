@@ -130,15 +130,16 @@ def _node_rules(node: int) -> list[dict]:
     ]
 
 
-def access_control(robots) -> dict:
+def access_control(robots, certificates: bool = False) -> dict:
     """The router's ``access_control`` section for a run of central and ``robots``: deny by default,
-    each node's user allowed its own keys only."""
+    each node's user allowed its own keys only. With ``certificates`` (mutual TLS), a user's rights hold
+    only on a link whose certificate names the same node (protocol/certificates.py)."""
     rules, subjects, policies = [], [], []
     for node in (CENTRAL, *sorted(robots)):
         u = user_for(node)
         node_rules = _node_rules(node)
         rules += node_rules
-        subjects.append({"id": u, "usernames": [u]})
+        subjects.append({"id": u, "usernames": [u], **({"cert_common_names": [u]} if certificates else {})})
         policies.append({"id": f"{u}-policy", "rules": [r["id"] for r in node_rules], "subjects": [u]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}

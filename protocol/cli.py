@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 from protocol.access import CREDENTIALS_ENV, Credentials, CredentialsError, credentials_from
+from protocol.certificates import NodeTls
 from protocol.session import DEFAULT_ENDPOINT, validate_endpoint
 
 
@@ -67,6 +68,10 @@ def add_common(parser: argparse.ArgumentParser, connect: bool = True) -> None:
                         help=f"this process's user:password file for the router (default: the file named by "
                              f"${CREDENTIALS_ENV}; relaymap run makes one per process, relaymap credentials "
                              f"makes a set)")
+    parser.add_argument("--tls", type=Path, default=None, metavar="FOLDER",
+                        help="mutual TLS with the deployment's certificates in FOLDER (relaymap certificates "
+                             "makes them: ca.pem, and NAME.pem and NAME.key for this process); the endpoint "
+                             "must then be tls/HOST:PORT")
     parser.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
                         help="log verbosity (default INFO)")
 
@@ -81,6 +86,21 @@ def own_credentials(parser: argparse.ArgumentParser, path: Path | None, user: st
     if creds is not None and creds.user != user:
         parser.error(f"argument --credentials: these are {creds.user}'s credentials, not {user}'s")
     return creds
+
+
+def own_tls(parser: argparse.ArgumentParser, folder: Path | None, name: str, endpoint: str) -> NodeTls | None:
+    """This process's TLS files from --tls, checked: all there, and a tls/ endpoint to use them on."""
+    if folder is None:
+        if endpoint.startswith("tls/"):
+            parser.error(f"a tls/ endpoint ({endpoint}) needs --tls FOLDER with the deployment's certificates")
+        return None
+    tls = NodeTls.in_folder(folder, name)
+    missing = tls.missing()
+    if missing:
+        parser.error(f"argument --tls: missing {', '.join(str(p) for p in missing)}")
+    if not endpoint.startswith("tls/"):
+        parser.error(f"argument --tls: the endpoint must be tls/HOST:PORT, got {endpoint}")
+    return tls
 
 
 def setup_logging(level: str, who: str) -> None:

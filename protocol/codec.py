@@ -150,9 +150,11 @@ def encode(msg) -> bytes:
     return msgpack.packb(body, use_bin_type=True)
 
 
-def decode(data: bytes, *expected: type):
-    """Parse and validate ``data``; if ``expected`` classes are given the type must be one of them."""
-    if not isinstance(data, (bytes, bytearray, memoryview)):
+def decode(data, *expected: type):
+    """Parse and validate ``data`` (bytes, or a transport's payload that has a length and converts to
+    bytes, such as a Zenoh ZBytes: its size is checked before it is copied); if ``expected`` classes are
+    given the type must be one of them."""
+    if not isinstance(data, (bytes, bytearray, memoryview)) and not hasattr(data, "__bytes__"):
         raise FrameError("not bytes")
     if len(data) > MAX_MESSAGE_BYTES:
         raise FrameError("oversized")

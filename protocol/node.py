@@ -73,7 +73,7 @@ class LockstepNode:
     def _on(self, kind: str, expected):
         def cb(sample):
             key = str(sample.key_expr)
-            msg = self.rejects.decode(key, sample.payload.to_bytes(), expected)
+            msg = self.rejects.decode(key, sample.payload, expected)  # sized before it is copied
             if msg is not None:
                 self._q.put((kind, msg))
         return cb
@@ -226,7 +226,7 @@ def stats_message(node_id: int, handler) -> tuple[str, bytes]:
 
 
 def serve(prog: str, connect: str, node_id: int, config_type, make_handler, robot: bool,
-          config_timeout_s: float, credentials=None) -> int:
+          config_timeout_s: float, credentials=None, tls=None) -> int:
     """The whole life of a lockstep node process: connect, fetch this node's configuration from the
     world, run the handler until shutdown, close. Returns the process exit code."""
     import signal
@@ -237,7 +237,7 @@ def serve(prog: str, connect: str, node_id: int, config_type, make_handler, robo
 
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     try:
-        session = open_client(connect, credentials=credentials)
+        session = open_client(connect, credentials=credentials, tls=tls)
     except ConnectionError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 1

@@ -14,6 +14,7 @@ from pathlib import Path
 import zenoh
 
 from protocol.access import Credentials
+from protocol.certificates import NodeTls
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 log = logging.getLogger("protocol.session")
@@ -37,9 +38,20 @@ class RouterSecurity:
     access_control: dict
 
 
-def router_config(listen: str = DEFAULT_ENDPOINT, security: RouterSecurity | None = None) -> zenoh.Config:
+def _tls(conf: zenoh.Config, tls: NodeTls | None, side: str) -> None:
+    """Mutual TLS on ``tls/`` endpoints: the deployment's CA, this process's certificate and key."""
+    if tls is None:
+        return
+    conf.insert_json5("transport/link/tls", json.dumps({
+        "root_ca_certificate": str(tls.ca_certificate), f"{side}_certificate": str(tls.certificate),
+        f"{side}_private_key": str(tls.private_key), "enable_mtls": True}))
+
+
+def router_config(listen: str = DEFAULT_ENDPOINT, security: RouterSecurity | None = None,
+                  tls: NodeTls | None = None) -> zenoh.Config:
     conf = _base("router")
     conf.insert_json5("listen/endpoints", json.dumps([listen]))
+    _tls(conf, tls, "listen")
     if security is not None:
         conf.insert_json5("transport/auth/usrpwd", json.dumps({
             "user": security.own.user, "password": security.own.password,
@@ -49,9 +61,10 @@ def router_config(listen: str = DEFAULT_ENDPOINT, security: RouterSecurity | Non
 
 
 def client_config(connect: str = DEFAULT_ENDPOINT, lease_ms: int | None = None,
-                  credentials: Credentials | None = None) -> zenoh.Config:
+                  credentials: Credentials | None = None, tls: NodeTls | None = None) -> zenoh.Config:
     conf = _base("client")
     conf.insert_json5("connect/endpoints", json.dumps([connect]))
+    _tls(conf, tls, "connect")
     if lease_ms:
         conf.insert_json5("transport/link/tx/lease", json.dumps(int(lease_ms)))
     if credentials is not None:
@@ -71,12 +84,13 @@ def validate_endpoint(endpoint: str) -> str:
     return endpoint
 
 
-def open_router(listen: str = DEFAULT_ENDPOINT, security: RouterSecurity | None = None) -> zenoh.Session:
-    return zenoh.open(router_config(listen, security))
+def open_router(listen: str = DEFAULT_ENDPOINT, security: RouterSecurity | None = None,
+                tls: NodeTls | None = None) -> zenoh.Session:
+    return zenoh.open(router_config(listen, security, tls))
 
 
 def open_client(connect: str = DEFAULT_ENDPOINT, timeout_s: float = 30.0,
-                credentials: Credentials | None = None) -> zenoh.Session:
+                credentials: Credentials | None = None, tls: NodeTls | None = None) -> zenoh.Session:
     """Open a client session, retrying while the router is not up yet (a client fails at once otherwise).
 
     A router that refuses the credentials looks the same as one that is not up: both fail to connect."""
@@ -84,7 +98,7 @@ def open_client(connect: str = DEFAULT_ENDPOINT, timeout_s: float = 30.0,
     delay = 0.05
     while True:
         try:
-            return zenoh.open(client_config(connect, credentials=credentials))
+            return zenoh.open(client_config(connect, credentials=credentials, tls=tls))
         except Exception as e:  # zenoh raises ZError when the router is not reachable
             if time.monotonic() > deadline:
                 refused = f" that accepts user {credentials.user!r}" if credentials is not None else ""

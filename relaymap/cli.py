@@ -83,6 +83,9 @@ def main(argv=None) -> int:
                      help="tick at this real-time factor instead of lockstep (demos; not reproducible)")
     run.add_argument("--port", type=positive_int, default=None, help="Zenoh router port (default: a free one)")
     run.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    run.add_argument("--no-auth", action="store_true",
+                     help="an open router without credentials or access control (to measure what they cost; "
+                          "any local process may then join the run)")
     sw = sub.add_parser("sweep", help="one scenario over team sizes, ranges and seeds: a run each, and a summary")
     _scenario_flags(sw)
     sw.add_argument("--robots", type=positive_int, nargs="+", default=None,
@@ -105,9 +108,23 @@ def main(argv=None) -> int:
                                             " containers: the router's dictionary and one file per process")
     cr.add_argument("--robots", type=positive_int, required=True, help="number of robots")
     cr.add_argument("--out", type=Path, required=True, help="folder for users.txt and <user>.cred (made 0700)")
+    ce = sub.add_parser("certificates", help="make a deployment's TLS certificate authority and a key and"
+                                             " certificate per process, for mutual TLS across hosts")
+    ce.add_argument("--robots", type=positive_int, required=True, help="number of robots")
+    ce.add_argument("--out", type=Path, required=True, help="folder for ca.pem and NAME.pem / NAME.key (made 0700)")
+    ce.add_argument("--host", action="append", default=None,
+                    help="a host name or IP address the processes are reached at (repeatable; default "
+                         "localhost and 127.0.0.1)")
     args = p.parse_args(argv)
     if args.command == "credentials":
         return _credentials(args.robots, args.out)
+    if args.command == "certificates":
+        from protocol.certificates import make_deployment
+
+        made = make_deployment(args.out, args.robots, hosts=args.host or ("localhost", "127.0.0.1"))
+        print(f"relaymap certificates: CA {args.out / 'ca.pem'}; for {', '.join(made)}: NAME.pem and NAME.key in "
+              f"{args.out}; give each process --tls {args.out} and tls/HOST:PORT endpoints (docs/security.md)")
+        return 0
 
     from world.scenario import ScenarioError, load_scenario
 
@@ -161,7 +178,7 @@ def main(argv=None) -> int:
     print(f"relaymap: {scenario.name}, {len(scenario.start_poses)} robots, range {scenario.radio.range_m} m, "
           f"seed {args.seed}; results go to {out}", flush=True)
     return Launcher(world_args, len(scenario.start_poses), out, port=args.port, log_level=args.log_level,
-                    print_fn=lambda *a, **k: print(*a, flush=True)).run()
+                    print_fn=lambda *a, **k: print(*a, flush=True), auth=not args.no_auth).run()
 
 
 if __name__ == "__main__":

@@ -37,8 +37,9 @@ def wait_port(port: int, proc: subprocess.Popen, timeout_s: float) -> bool:
 
 class Launcher:
     def __init__(self, world_args: list[str], robots: int, out_dir: Path, port: int | None = None,
-                 log_level: str = "INFO", print_fn=print):
+                 log_level: str = "INFO", print_fn=print, auth: bool = True):
         self.world_args = world_args
+        self.auth = auth
         self.robots = robots
         self.out = out_dir
         self.port = port or free_port()
@@ -89,22 +90,17 @@ class Launcher:
             raise KeyboardInterrupt
 
         old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-        # fresh credentials for this run, one user per process, each process handed only its own
-        creds = access.write_run_credentials(self.out / "credentials",
-                                             access.new_credentials(range(1, self.robots + 1)))
+        own = self._credentials()
         try:
             world = self._spawn("world", "world", [*self.world_args, "--listen", endpoint, "--out", str(self.out),
-                                                   "--users", str(creds["dictionary"]),
-                                                   "--credentials", str(creds[access.WORLD_USER])], capture=True)
+                                                   *own["world"]], capture=True)
             if not wait_port(self.port, world, 60.0):
                 self.print(f"relaymap: the world did not start; see {self.out / 'logs' / 'world.log'}")
                 self._echo_world(world)
                 return EXIT_NO_RESULT
-            self._spawn("central", "central", ["--connect", endpoint, "--out", str(self.out),
-                                               "--credentials", str(creds[access.user_for(0)])])
+            self._spawn("central", "central", ["--connect", endpoint, "--out", str(self.out), *own[0]])
             for i in range(1, self.robots + 1):
-                self._spawn(f"robot{i}", "agents", ["--id", str(i), "--connect", endpoint,
-                                                    "--credentials", str(creds[access.user_for(i)])])
+                self._spawn(f"robot{i}", "agents", ["--id", str(i), "--connect", endpoint, *own[i]])
             self._echo_world(world)
             rc = world.wait()
             if rc != 0:
@@ -126,6 +122,17 @@ class Launcher:
             self.stop_all()
             for s, h in old.items():
                 signal.signal(s, h)
+
+    def _credentials(self) -> dict:
+        """Each process's authentication flags: fresh credentials for this run in OUT/credentials, one
+        user per process, each process handed only its own; with ``auth`` off, an open router."""
+        nodes = range(0, self.robots + 1)
+        if not self.auth:
+            return {"world": ["--no-auth"], **{n: [] for n in nodes}}
+        creds = access.write_run_credentials(self.out / "credentials",
+                                             access.new_credentials(range(1, self.robots + 1)))
+        return {"world": ["--users", str(creds["dictionary"]), "--credentials", str(creds[access.WORLD_USER])],
+                **{n: ["--credentials", str(creds[access.user_for(n)])] for n in nodes}}
 
     def _echo_world(self, world: subprocess.Popen) -> None:
         """Pass the world's stdout (progress lines) through while it runs."""

@@ -7,8 +7,8 @@ import sys
 from pathlib import Path
 
 from protocol import access, keys
-from protocol.cli import (add_common, endpoint, non_negative_int, own_credentials, point, positive_float, positive_int,
-                          setup_logging)
+from protocol.cli import (add_common, endpoint, non_negative_int, own_credentials, own_tls, point, positive_float,
+                          positive_int, setup_logging)
 from protocol.codec import encode
 from protocol.session import DEFAULT_ENDPOINT, RouterSecurity, open_client, open_router
 from world.configs import mission_config, robot_config, with_overrides
@@ -60,7 +60,7 @@ def parse_args(argv=None):
     return parser().parse_args(argv)
 
 
-def router_security(p: argparse.ArgumentParser, args, robots) -> RouterSecurity | None:
+def router_security(p: argparse.ArgumentParser, args, robots, certificates: bool) -> RouterSecurity | None:
     """What the world's router enforces: the users of --users, the world's own --credentials, and each
     node's rights (protocol/access.py). Stops with a message when authentication is neither set up nor
     explicitly turned off."""
@@ -76,7 +76,7 @@ def router_security(p: argparse.ArgumentParser, args, robots) -> RouterSecurity 
     own = own_credentials(p, args.credentials, access.WORLD_USER)
     if own is None:
         p.error("argument --credentials: the router needs the world's own credentials with --users")
-    return RouterSecurity(args.users, own, access.access_control(robots))
+    return RouterSecurity(args.users, own, access.access_control(robots, certificates))
 
 
 def main(argv=None) -> int:
@@ -91,19 +91,20 @@ def main(argv=None) -> int:
         return 2
     scenario = with_overrides(scenario, args)
     robots = range(1, scenario.n_robots + 1)  # World numbers its robots so
+    tls = own_tls(p, args.tls, access.WORLD_USER, args.connect or args.listen)
     if args.connect:
         own = own_credentials(p, args.credentials, access.WORLD_USER)
     else:
-        security = router_security(p, args, robots)
+        security = router_security(p, args, robots, certificates=tls is not None)
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     world = World(scenario, seed=args.seed)
     if args.connect:
-        session = open_client(args.connect, credentials=own)
+        session = open_client(args.connect, credentials=own, tls=tls)
     else:
         if security is None:
             print("world: WARNING: the router is open (--no-auth): any local process can join and forge messages",
                   file=sys.stderr, flush=True)
-        session = open_router(args.listen, security)
+        session = open_router(args.listen, security, tls)
     try:
         mission = encode(mission_config(scenario, world))
         robot_cfg = {i: encode(robot_config(scenario, world, i)) for i in world.robots}

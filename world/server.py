@@ -48,7 +48,7 @@ class WorldServer:
     # messages in the order it sent them (separate subscribers each get their own thread, and then a
     # central's End could overtake its last TxBatch and make the run end a tick late)
     def _on_sample(self, sample) -> None:
-        decoded = self.engine.decode(str(sample.key_expr), sample.payload.to_bytes())
+        decoded = self.engine.decode(str(sample.key_expr), sample.payload)  # sized before it is copied
         if decoded is not None:
             self.q.put(decoded)
 
