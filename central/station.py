@@ -120,9 +120,9 @@ class Station:
 
     def _implausible_version(self, msg: MapUpdate) -> str | None:
         """Why a map's version (or send time) cannot be a robot's own, or None. A robot numbers its maps
-        1, 2, ... and sends at most one a tick, so a version may lead the newest accepted one by no more
-        than the ticks since that one was sent, and no map is sent after now: a forged far-ahead version
-        would otherwise shut the robot's real maps out for the rest of the run."""
+        1, 2, ... and sends at most one a tick, in order: a newer version was sent no earlier than the
+        newest accepted one and no later than now, and leads it by no more than the ticks since that one
+        was sent. A forged far-ahead version would otherwise shut the robot's real maps out for good."""
         if msg.t > self.t + 1e-6:
             return "map sent after now"
         old = self.maps.get(msg.robot)
@@ -130,6 +130,8 @@ class Station:
             lead, since = 0, self.t
         else:
             lead, since = old[2], self.t - self.map_sent_t[msg.robot]
+            if msg.version > lead and msg.t < self.map_sent_t[msg.robot]:
+                return "map sent before the newest one"
         if msg.version > lead + int(round(since / self.m.dt)) + 1:
             return "map version ahead of the clock"
         return None

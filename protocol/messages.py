@@ -302,8 +302,8 @@ class MissionConfig:
     dt: float
     w_r: float
     w_n: float
-    max_frontier_points: int = 40
-    gather_wait_s: float = 90.0
-    end_streak: int = 5
-    iteration_timeout_s: float = 420.0
-    max_map_side_m: float = 100.0
+    max_frontier_points: int
+    gather_wait_s: float
+    end_streak: int
+    iteration_timeout_s: float
+    max_map_side_m: float

@@ -56,41 +56,37 @@ def test_ctrl_c_stops_every_process(tmp_path):
     assert _pids(f"127.0.0.1:{port}") == []
 
 
-def test_a_crashed_robot_does_not_stop_the_run(tmp_path):
+def _kill_mid_run(tmp_path, who: str):
+    """A run with ``who`` (a process's command-line start, e.g. "agents --id 2") killed 4 s in; returns
+    (exit code, what the launcher printed, result.json), after checking no process is left."""
     port = free_port()
     proc = _start(tmp_path, port, "--rtf", "4", "--max-sim-time", "120")
     _wait_for(proc, "world: waiting for central")
     time.sleep(4.0)
-    victims = _pids(f"agents --id 2 --connect tcp/127.0.0.1:{port}")
+    victims = _pids(f"{who} --connect tcp/127.0.0.1:{port}")
     assert victims
     for pid in victims:
         os.kill(pid, signal.SIGKILL)
     out, _ = proc.communicate(timeout=600)
-    assert proc.returncode == 3, out  # the run went on, but its figures are not a clean run's
+    assert _pids(f"127.0.0.1:{port}") == []
+    return proc.returncode, out, json.loads((tmp_path / "out" / "result.json").read_text())
+
+
+def test_a_crashed_robot_does_not_stop_the_run(tmp_path):
+    code, out, result = _kill_mid_run(tmp_path, "agents --id 2")
+    assert code == 3, out  # the run went on, but its figures are not a clean run's
     assert "robot2" in out  # the launcher names the failed process
-    result = json.loads((tmp_path / "out" / "result.json").read_text())
     assert result["iterations"] >= 1
     assert result["outcome"] == {"ok": False, "problems": ["robot2 exited with code -9"]}
-    assert _pids(f"127.0.0.1:{port}") == []
 
 
 def test_a_killed_central_makes_the_run_fail(tmp_path):
-    port = free_port()
-    proc = _start(tmp_path, port, "--rtf", "4", "--max-sim-time", "120")
-    _wait_for(proc, "world: waiting for central")
-    time.sleep(4.0)
-    victims = _pids(f"central --connect tcp/127.0.0.1:{port}")
-    assert victims
-    for pid in victims:
-        os.kill(pid, signal.SIGKILL)
-    out, _ = proc.communicate(timeout=300)
-    assert proc.returncode == 3, out
-    result = json.loads((tmp_path / "out" / "result.json").read_text())
+    code, out, result = _kill_mid_run(tmp_path, "central")
+    assert code == 3, out
     assert result["end_reason"] == "central is gone"
     assert result["outcome"]["ok"] is False
     assert "central exited with code -9" in result["outcome"]["problems"]
     assert "not a valid result" in out
-    assert _pids(f"127.0.0.1:{port}") == []
 
 
 def test_a_run_the_world_caps_is_judged_on_central_s_final_map(tmp_path):

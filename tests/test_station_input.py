@@ -10,7 +10,8 @@ from protocol.messages import KIND_DATA, Frame, MapUpdate, MissionConfig
 from protocol.node import TickInput
 
 MISSION = MissionConfig((0.0, 0.0), [1, 2], {1: (0.5, 0.0, 0.0), 2: (1.0, 0.0, 0.0)}, 4.0, 40, 3600.0, 8, 0.2,
-                        "known", 0.1, 1.0, 1.0, max_map_side_m=30.0)
+                        "known", 0.1, 1.0, 1.0, max_frontier_points=40, gather_wait_s=90.0, end_streak=5,
+                        iteration_timeout_s=420.0, max_map_side_m=30.0)
 
 
 def _map_frame(seq: int, version: int, cells: bytes, rows: int = 40, cols: int = 40, res: float = 0.05,
@@ -49,3 +50,8 @@ def test_a_version_may_lead_the_last_one_only_by_the_ticks_since_it_was_sent():
     assert st.rejects.by_reason == {"map version ahead of the clock": 1, "map sent after now": 1}
     _tick(st, 13, [_map_frame(4, 10, grid, sent_t=1.1)])  # relayed late, still plausible
     assert st.maps[2][2] == 10
+    # a newer version claiming to be sent long ago would stretch the bound for the next one: refused;
+    # an older version arriving late is no forgery, just stale
+    _tick(st, 14, [_map_frame(5, 11, grid, sent_t=-1e6), _map_frame(6, 9, grid, sent_t=0.9)])
+    assert st.rejects.by_reason["map sent before the newest one"] == 1 and st.maps[2][2] == 10
+    assert sum(st.rejects.by_reason.values()) == 3
