@@ -43,7 +43,7 @@ def face_masks(grid: np.ndarray, occ_threshold: float = 0.6, free_threshold: flo
     """Occupied cells per quadrant of beam direction (4, H, W) bool, as used by ``directional_fields``.
 
     An occupied cell is a face with outward normal +x, -x, +y or -y when a free cell lies within ``reach``
-    cells on that side (1, the robots' value since session 3: with 2 the cell behind a face counted too,
+    cells on that side (1, the robots' value: with 2 the cell behind a face counted too,
     and the office maps were worse, docs/slam.md "Team bench"). Quadrant q of beam direction
     (sign x, sign y) = (+,+), (-,+), (-,-), (+,-) only sees faces a beam of that direction can hit from
     free space: normal -x or -y for (+,+), and so on.

@@ -1,5 +1,5 @@
 """The jump support test: does the map support moving the estimate from the prior to the match?
-(docs/slam.md, sessions 6 and 7)
+(docs/slam.md, "Method")
 
 Along a weakly constrained direction the point-to-line finish can jump several centimetres on
 millimetre map errors, and such a jump is not a better fit than staying put: on the office runs most
@@ -8,8 +8,8 @@ best pose that keeps the prior's position along the jump, while the snaps that b
 back lower it by 12 to 170. This is a likelihood-ratio test of the correction's direction u: ``refine``
 re-solves the pose with the translation along u pinned at the prior's (the perpendicular translation
 and the heading free), and the support is ``robust_cost`` there minus at the match. The threshold
-(``MatchParams.jump_min_support``, 50) was chosen in closed loop: 30 over six runs in session 6, 50 in
-session 7 (sixteen runs: the same map quality, better ATE tails).
+(``MatchParams.jump_min_support``, 50) was chosen in closed loop: 50 against 30 over sixteen runs gave the
+same map quality and better ATE tails.
 """
 from __future__ import annotations
 

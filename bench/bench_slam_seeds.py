@@ -1,7 +1,7 @@
 """Closed-loop SLAM variants over seeds: whole exploration runs, each robot driving its own path.
 
 A replay (bench_slam_team.py) compares variants on one recorded path; in a run a variant drives its own
-path, and which drift events that path meets can decide more than the variant (docs/slam.md, session 4).
+path, and which drift events that path meets can decide more than the variant (docs/slam.md, "Tools").
 This bench runs the scenario to the end for every seed and variant, in process (relaymap/inprocess.py: the
 same World, Station and Robot logic as ``relaymap run``, which gives the same figures), with the robots'
 trackers built with the variant (``SlamConfig`` fields, as in bench_slam_team.py; the default is what
@@ -55,7 +55,7 @@ def run_one(scenario: str, robots: int, range_m: float, seed: int, variant: dict
 def seed_summary(base: list, runs: list) -> str:
     """A variant's occupied precision against the default's, seed by seed: the mean difference with its
     standard error, and on how many seeds it is better or worse by more than 0.002. One closed-loop run
-    swings by up to 0.05 with its path alone (docs/slam.md, sessions 4 to 8), so a mean difference within
+    swings by up to 0.05 with its path alone (docs/slam.md, "Measured and not taken"), so a mean difference within
     two standard errors is not a change."""
     d = np.array([(r["occupied_precision"] or 0.0) - (b["occupied_precision"] or 0.0) for b, r in zip(base, runs)])
     se = float(d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else math.nan

@@ -25,7 +25,7 @@ the occupied / free precision of the robot's own map and of the merge of all of 
 poses (world.evaluate.map_quality), and the matcher's median time per scan. With several recordings
 it also prints, per variant, the paired difference to the default over all of them: a closed-loop run
 drives its own path and single runs swing by several hundredths; paired replays over many recorded
-paths remove that spread, though not the variant's effect on the path (docs/slam.md, session 5).
+paths remove that spread, though not the variant's effect on the path (docs/slam.md, "Tools").
 """
 from __future__ import annotations
 

@@ -11,7 +11,7 @@ world frame:
     python bench/slam_trace.py /tmp/office5.npz --corrections
         every correction of 1.5 cm or more that the jump support test judged, for every robot, as
         "right" (the error shrank by over 1 cm), "wrong" (it grew by over 1 cm) or "-", and a summary:
-        how many of each were refused, and the support of those that passed (docs/slam.md, session 7).
+        how many of each were refused, and the support of those that passed (docs/slam.md, "Tools").
 
 The tracker never sees the truth; it is only compared with it here.
 """

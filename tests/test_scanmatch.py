@@ -225,7 +225,7 @@ CORRIDOR = [(-10.0, -0.6, 10.0, -0.6), (10.0, 0.6, -10.0, 0.6)]
 def test_refine_pairs_points_with_a_corner_element_only_when_close():
     # One point element (a corner) at the origin, on a 1 m window. Points 6 cm from it are most likely
     # the unmapped continuation of a wall, not the corner: with the robots' 5 cm corner reach they do not
-    # pull (with the 10 cm of session 2 they did).
+    # pull (with a 10 cm reach they did).
     meta = GridMeta(0.05, -0.5, -0.5)
     surf = sm.Surfels(np.zeros((1, 20, 20), np.int32), np.array([0.0]), np.array([0.0]),
                       np.array([np.nan]), np.array([np.nan]), meta)
