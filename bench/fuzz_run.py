@@ -85,6 +85,9 @@ def fuzz(node: int, out: Path, port: int, per_key: int, sent: dict, stop: thread
         rng = random.Random(node)
         pubs = {key: s.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
                 for key in role_keys(node)}
+        # a publisher sends only once the router has told it of the world's subscriber
+        while not all(p.matching_status.matching for p in pubs.values()) and not stop.wait(0.02):
+            pass
         for i in range(per_key):  # every key in turn, so that all get as far if the run ends first
             if over.is_set() or stop.is_set():
                 break

@@ -89,6 +89,7 @@ class LockstepNode:
             subs.append(s.declare_subscriber(keys.sensors(self.id), self._on("sensors", Sensors)))
         self._tx = s.declare_publisher(keys.radio_tx(self.id), congestion_control=zenoh.CongestionControl.BLOCK)
         self._cmd = s.declare_publisher(keys.cmd(self.id), congestion_control=zenoh.CongestionControl.BLOCK)
+        self._await_route([self._tx, self._cmd] if self.robot else [self._tx])
         token = s.liveliness().declare_token(keys.alive(self.id))
         log.info("node %d up, waiting for the world's clock", self.id)
         try:
@@ -101,6 +102,14 @@ class LockstepNode:
             for sub in subs:
                 sub.undeclare()
         return self.shutdown_reason or "unknown"
+
+    def _await_route(self, publishers, timeout_s: float = 10.0) -> None:
+        """Wait until the router has told each publisher of the world's subscriber: a publisher sends only
+        where it knows of one, so a reply put before then would be lost and the lockstep would wait for
+        it. Only then does the node announce itself (its liveliness token). Wall clock, start-up only."""
+        deadline = time.monotonic() + timeout_s
+        while not all(p.matching_status.matching for p in publishers) and time.monotonic() < deadline:
+            time.sleep(0.02)
 
     def _loop(self) -> None:
         last_input = time.monotonic()
