@@ -32,9 +32,10 @@ from protocol import keys  # noqa: E402
 from protocol.access import read_credentials, user_for  # noqa: E402
 from protocol.codec import MAX_MESSAGE_BYTES, encode  # noqa: E402
 from protocol.messages import Cmd, EvalMap, Tick, TxBatch  # noqa: E402
-from protocol.session import open_client  # noqa: E402
+from protocol.session import client_config  # noqa: E402
 from relaymap.launcher import free_port  # noqa: E402
 
+BLOCK_WAIT_S = 600.0
 SAME = ("iterations", "completion_pct", "completion_per_iteration", "map_quality", "radio", "ate", "end_reason")
 
 
@@ -74,7 +75,18 @@ def fuzz(node: int, out: Path, port: int, per_key: int, sent: dict, stop: thread
     cred = out / "credentials" / f"{user_for(node)}.cred"
     while not cred.exists() and not stop.wait(0.1):
         pass
-    s = open_client(f"tcp/127.0.0.1:{port}", timeout_s=60, credentials=read_credentials(cred))
+    while True:  # the router may not be up yet
+        conf = client_config(f"tcp/127.0.0.1:{port}", credentials=read_credentials(cred))
+        # Zenoh closes a link whose blocking puts cannot be queued for a while (the world, the receiver,
+        # is busy with the run): the fuzzer waits instead, so that every message it counts as sent arrives
+        conf.insert_json5("transport/link/tx/queue/congestion_control/block/wait_before_close",
+                          json.dumps(int(BLOCK_WAIT_S * 1e6)))
+        try:
+            s = zenoh.open(conf)
+            break
+        except zenoh.ZError:
+            if stop.wait(0.2):
+                return
     ticks: list[int] = []
     over = threading.Event()
     subs = [s.declare_subscriber(keys.CLOCK, lambda sample: ticks.append(1)),
