@@ -89,11 +89,14 @@ def fuzz(node: int, out: Path, port: int, per_key: int, sent: dict, stop: thread
                 return
     ticks: list[int] = []
     over = threading.Event()
-    subs = [s.declare_subscriber(keys.CLOCK, lambda sample: ticks.append(1)),
-            s.declare_subscriber(keys.CONTROL_SHUTDOWN, lambda sample: over.set())]  # both a node's inputs
+    clock = s.declare_subscriber(keys.CLOCK, lambda sample: ticks.append(1))
+    done = s.declare_subscriber(keys.CONTROL_SHUTDOWN, lambda sample: over.set())  # both a node's inputs
     try:
         while len(ticks) < 50 and not stop.wait(0.05):  # the lockstep runs: the world reads by now
             pass
+        # the clock is not heard any more: a fuzzer busy putting would read it slowly, the world's
+        # blocking clock puts to it would stall, and the world would close the link with what it queued
+        clock.undeclare()
         rng = random.Random(node)
         pubs = {key: s.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
                 for key in role_keys(node)}
@@ -106,11 +109,13 @@ def fuzz(node: int, out: Path, port: int, per_key: int, sent: dict, stop: thread
             for key, pub in pubs.items():
                 pub.put(junk(rng, key, i))
                 sent[key] = sent.get(key, 0) + 1
+        # the session stays open until the run ends: closing it could drop what is still queued on the link
+        while not over.is_set() and not stop.wait(0.1):
+            pass
         for pub in pubs.values():
             pub.undeclare()
     finally:
-        for sub in subs:
-            sub.undeclare()
+        done.undeclare()
         s.close()
 
 
@@ -148,6 +153,7 @@ def run(args, out: Path, fuzzed: bool) -> tuple[int, dict, dict, float]:
 
 
 def main() -> int:
+    zenoh.init_log_from_env_or("warn")  # a link Zenoh closes under the fuzzers is worth seeing
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", default="house")
     ap.add_argument("--robots", type=int, default=3)
