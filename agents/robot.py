@@ -12,7 +12,6 @@ import math
 import numpy as np
 
 from agents import deadlines
-from agents.choice import FrontierPoint, choose
 from agents.mapping import LogOddsGrid
 from agents.matefix import MateFixParams, carried_forward, carried_var, fit_disc, fix_tracked
 from agents.local_explore import pick_local_goal
@@ -23,9 +22,11 @@ from agents.yielding import Mate, in_the_way, refuge, upcoming
 from protocol import keys
 from protocol.codec import RejectLog, deflate_cells, encode
 from protocol.codec import FrameError, decode
-from protocol.messages import (BeaconInfo, Completion, EvalEstimate, FrontierList, MapUpdate, PassDown, Placement,
-                               RobotConfig)
+from protocol.hierarchy import choose_from, handed_on
+from protocol.messages import (BeaconInfo, Completion, EvalEstimate, EvalTeamEvent, FrontierList, MapUpdate, PassDown,
+                               Placement, RobotConfig)
 from protocol.node import TickInput, TickOutput
+from protocol.presence import Presence
 from protocol.routing import Router
 
 log = logging.getLogger("agents")
@@ -44,26 +45,6 @@ def from_frame(T, x, y):
     tx, ty, th = T
     c, s = math.cos(th), math.sin(th)
     return (tx + c * x - s * y, ty + s * x + c * y)
-
-
-def decode_points(points) -> list[FrontierPoint]:
-    out = []
-    for p in points:
-        if len(p) < 4 or len(p) % 2:
-            continue
-        path = [(p[i], p[i + 1]) for i in range(4, len(p), 2)]
-        out.append(FrontierPoint(p[0], p[1], int(p[2]), None if p[3] < 0 else p[3], path))
-    return out
-
-
-def encode_points(points: list[FrontierPoint]) -> list[list[float]]:
-    out = []
-    for fp in points:
-        row = [fp.x, fp.y, float(fp.size), -1.0 if fp.geo_dist is None else fp.geo_dist]
-        for x, y in fp.path:
-            row += [x, y]
-        out.append(row)
-    return out
 
 
 class Robot:
@@ -91,13 +72,17 @@ class Robot:
         self.map_dirty = False
         self.next_map_t = 0.0
         self.iteration = 0
-        self.inbox: dict[int, dict[str, object]] = {}
+        self.plan = (0, 0)  # (iteration, revision) of the hierarchy lists it last chose from
+        self.inbox: dict[tuple[int, int], dict[str, object]] = {}
         self.goal_iteration = None
         self.goal_kind = ""
         self.goal_common = (0.0, 0.0)
         self.transform = None
         self.last_choice = None
         self.modes = Modes()  # what it drives to around and between goals (agents/modes.py)
+        # teammates and central it has heard, and which of them have gone silent (for the evaluator; the
+        # routing re-chains around a lost relay by itself, and central re-plans the hierarchy)
+        self.presence = Presence(self.id, (CENTRAL,), cfg.lost_after_s)
 
     # ------------------------------------------------------------------ tick
 
@@ -107,6 +92,8 @@ class Robot:
         for f in inp.frames:
             for d in self.router.receive(f, t):
                 self._on_payload(d, t)
+        for e in self.presence.update(self.router.heard, t):
+            out.publish.append((keys.eval_team(self.id), encode(EvalTeamEvent(self.id, t, e.about, e.event, ""))))
         odom = tuple(inp.odom) if inp.odom is not None else None
         if odom is not None and self.odom_at_estimate is not None:
             # between scans: the last SLAM estimate moved on by odometry
@@ -290,14 +277,10 @@ class Robot:
 
     def _on_payload(self, d, t) -> None:
         key = f"radio/rx/{self.id} from {d.origin}"
-        if d.ptype == "frontiers":
-            msg = self.rejects.decode(key, d.payload, FrontierList)
-            if msg is not None and msg.iteration > self.iteration:
-                self.inbox.setdefault(msg.iteration, {})["frontiers"] = msg
-        elif d.ptype == "passdown":
-            msg = self.rejects.decode(key, d.payload, PassDown)
-            if msg is not None and msg.iteration > self.iteration:
-                self.inbox.setdefault(msg.iteration, {})["passdown"] = msg
+        if d.ptype in ("frontiers", "passdown"):
+            msg = self.rejects.decode(key, d.payload, FrontierList if d.ptype == "frontiers" else PassDown)
+            if msg is not None and (msg.iteration, msg.revision) > self.plan:
+                self.inbox.setdefault((msg.iteration, msg.revision), {})[d.ptype] = msg
         elif d.ptype == "placement":
             msg = self.rejects.decode(key, d.payload, Placement)
             if msg is not None and self.id in msg.transforms:
@@ -306,32 +289,34 @@ class Robot:
             self.rejects.reject(key, f"unexpected payload type {d.ptype!r}")
 
     def _maybe_choose(self, t) -> None:
-        ready = [it for it, m in self.inbox.items() if "frontiers" in m and "passdown" in m]
+        """Algorithm 6 on the newest complete (FrontierList, PassDown) pair: choose, hand the rest down to
+        the next robot of the order, drive to the choice. A re-plan of the iteration (a higher revision,
+        central/replan.py) replaces the goal of an earlier revision."""
+        ready = [plan for plan, m in self.inbox.items() if "frontiers" in m and "passdown" in m]
         if not ready:
             return
-        it = max(ready)
-        fl: FrontierList = self.inbox[it]["frontiers"]
-        pd: PassDown = self.inbox[it]["passdown"]
-        self.inbox = {k: v for k, v in self.inbox.items() if k > it}
+        plan = max(ready)
+        fl: FrontierList = self.inbox[plan]["frontiers"]
+        pd: PassDown = self.inbox[plan]["passdown"]
+        self.inbox = {k: v for k, v in self.inbox.items() if k > plan}
         if self.id not in fl.order or self.id not in fl.transforms:
             self.rejects.reject("frontiers", "robot not in the hierarchy order")
             return
+        it = fl.iteration
+        self.plan = plan
         self.iteration = it
         self.transform = fl.transforms[self.id]
-        idx = fl.order.index(self.id)
-        below = len(fl.order) - idx - 1
-        start_common = (self.transform[0], self.transform[1])
-        choice = choose(decode_points(fl.points), [tuple(p) for p in pd.poses], tuple(fl.source), fl.range_m,
-                        below, start_common, w_r=fl.w_r, w_n=fl.w_n)
+        choice = choose_from(fl, pd, self.id)
         self.last_choice = choice
-        log.info("robot %d iteration %d: %s goal (%.2f, %.2f), %d relays passed down", self.id, it, choice.kind,
-                 choice.pose[0], choice.pose[1], len(choice.passdown))
-        if below > 0:
+        log.info("robot %d iteration %d%s: %s goal (%.2f, %.2f), %d relays passed down", self.id, it,
+                 f" (re-plan {fl.revision})" if fl.revision else "", choice.kind, choice.pose[0], choice.pose[1],
+                 len(choice.passdown))
+        idx = fl.order.index(self.id)
+        if idx + 1 < len(fl.order):
             nxt = fl.order[idx + 1]
-            fl2 = FrontierList(it, fl.order, fl.source, fl.range_m, encode_points(choice.frontiers), fl.transforms,
-                               fl.w_r, fl.w_n)
+            fl2, pd2 = handed_on(fl, choice)
             self.router.send(nxt, "frontiers", encode(fl2))
-            self.router.send(nxt, "passdown", encode(PassDown(it, [tuple(p) for p in choice.passdown])))
+            self.router.send(nxt, "passdown", encode(pd2))
         self.goal_iteration = it
         self.goal_kind = choice.kind
         self.goal_common = tuple(choice.pose)

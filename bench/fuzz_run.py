@@ -16,6 +16,7 @@ import argparse
 import json
 import os
 import random
+import socket
 import subprocess
 import sys
 import threading
@@ -43,8 +44,8 @@ def role_keys(node: int) -> list[str]:
     """Every key a node's role may put on (protocol/access.py), all of which the world reads."""
     if node == 0:
         return [keys.radio_tx(0), keys.CONTROL_END, keys.EVAL_MAP, keys.EVAL_ITERATION, keys.EVAL_PLACEMENT,
-                keys.eval_stats(0)]
-    return [keys.radio_tx(node), keys.cmd(node), keys.eval_estimate(node), keys.eval_stats(node)]
+                keys.eval_stats(0), keys.eval_team(0)]
+    return [keys.radio_tx(node), keys.cmd(node), keys.eval_estimate(node), keys.eval_stats(node), keys.eval_team(node)]
 
 
 def junk(rng: random.Random, key: str, i: int) -> bytes:
@@ -75,7 +76,13 @@ def fuzz(node: int, out: Path, port: int, per_key: int, sent: dict, stop: thread
     cred = out / "credentials" / f"{user_for(node)}.cred"
     while not cred.exists() and not stop.wait(0.1):
         pass
-    while True:  # the router may not be up yet
+    while not stop.is_set():  # the router may not be up yet: wait for its port before Zenoh tries it
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1.0).close()
+            break
+        except OSError:
+            stop.wait(0.2)
+    while True:
         conf = client_config(f"tcp/127.0.0.1:{port}", credentials=read_credentials(cred))
         # Zenoh closes a link whose blocking puts cannot be queued for a while (the world, the receiver,
         # is busy with the run): the fuzzer waits instead, so that every message it counts as sent arrives

@@ -14,12 +14,14 @@ import numpy as np
 from central import featuremerge
 from central.merge import merge_known
 from central.planning import frontier_points
+from central.replan import Plan, replan
 from protocol import keys
 from mapcore.grid import GridMeta
 from protocol.codec import FrameError, RejectLog, deflate_cells, encode, inflate_map
-from protocol.messages import (Completion, End, EvalIteration, EvalMap, EvalPlacement, FrontierList, MapUpdate,
-                               MissionConfig, PassDown, Placement)
+from protocol.messages import (Completion, End, EvalIteration, EvalMap, EvalPlacement, EvalTeamEvent, FrontierList,
+                               MapUpdate, MissionConfig, PassDown, Placement)
 from protocol.node import TickInput, TickOutput
+from protocol.presence import Presence
 from mapcore.poses import compose, wrap_angle
 from protocol.routing import Router
 
@@ -32,7 +34,6 @@ class Station:
     BLACKLIST_M = 0.6  # frontier points this close to a goal failed twice are dropped
     BLACKLIST_TRIES = 2  # failures
     BLACKLIST_VISITS = 3  # arrivals or failures: a frontier that survives three visits cannot be seen
-    UNREACHABLE_S = 60.0  # a robot without a route this long is not waited for (it may be dead)
 
     def __init__(self, mission: MissionConfig, out_dir=None):
         self.m = mission
@@ -51,7 +52,9 @@ class Station:
         self.map_hops: dict[int, int] = {}
         self.map_sent_t: dict[int, float] = {}  # robot -> sim time its newest accepted map says it was sent
         self.last_order: list[int] = []
-        self.reachable_at: dict[int, float] = {}
+        self.plan: Plan | None = None  # what the head of the iteration's current order was handed
+        # robots not heard for lost_after_s are lost: not waited for, and re-planned around
+        self.presence = Presence(0, mission.robots, mission.lost_after_s)
         self.all_start_streak = 0
         self.tried: list[tuple[float, float]] = []  # frontier goals robots failed to reach
         self.visited: list[tuple[float, float]] = []  # frontier goals robots completed (either way)
@@ -174,24 +177,22 @@ class Station:
         if not self._placement_reported:
             out.publish.append((keys.EVAL_PLACEMENT, encode(EvalPlacement(t, dict(self.transforms)))))
             self._placement_reported = True
-        for r in robots:
-            if self.router.next_hop(r, t) is not None:
-                self.reachable_at[r] = t
+        self._watch_team(t, out)
         if self.state == "initial":
             ready = len(self.maps) == len(robots) and len(self.transforms) == len(robots)
             if (ready or t - self.state_t > self.INITIAL_WAIT_S) and self.anchor in self.maps:
                 self._start_iteration(t, out)
         elif self.state == "running":
-            # a robot cut off for long (dead, or stranded) is not waited for; its completion may still come
-            lost = {r for r in self.last_order if t - self.reachable_at.get(r, t) > self.UNREACHABLE_S}
-            done = all(r in self.completions or r in lost for r in self.last_order)
+            # a lost robot (dead, or cut off) is not waited for; its completion may still come
+            done = all(r in self.completions or r in self.presence.lost for r in self.last_order)
             if done or t - self.state_t > self.m.iteration_timeout_s:
                 if not done:
                     log.warning("iteration %d timed out waiting for robots %s", self.iteration,
                                 [r for r in self.last_order if r not in self.completions])
                 self.state, self.state_t = "settle", t
         elif self.state == "gather":
-            together = all(r in self.transforms and self.router.next_hop(r, t) is not None for r in robots)
+            together = all(r in self.transforms and self.router.next_hop(r, t) is not None
+                           for r in self.presence.present())
             if together or t - self.state_t > self.m.gather_wait_s:
                 self._start_iteration(t, out)
         elif self.state == "settle":
@@ -239,13 +240,35 @@ class Station:
         self.iteration += 1
         self.completions = {}
         self.last_order = order
-        fl = FrontierList(self.iteration, order, self.m.source, self.m.range_m, points,
+        fl = FrontierList(self.iteration, 0, order, self.m.source, self.m.range_m, points,
                           {r: tuple(self.transforms[r]) for r in order}, self.m.w_r, self.m.w_n)
-        self.router.send(order[0], "frontiers", encode(fl))
-        self.router.send(order[0], "passdown", encode(PassDown(self.iteration, [])))
+        self._hand(Plan(fl, PassDown(self.iteration, 0, [])))
         self.state, self.state_t = "running", t
         log.info("iteration %d: %d frontier points sent to robot %d", self.iteration, len(points), order[0])
         out.publish.append((keys.EVAL_ITERATION, encode(EvalIteration(self.iteration, t, len(points), {}))))
+
+    def _hand(self, plan: Plan) -> None:
+        """Send ``plan``'s lists to the head of its order."""
+        self.plan = plan
+        self.router.send(plan.order[0], "frontiers", encode(plan.frontiers))
+        self.router.send(plan.order[0], "passdown", encode(plan.passdown))
+
+    def _watch_team(self, t: float, out: TickOutput) -> None:
+        """Who is lost or back (protocol/presence.py), reported to the evaluator; a robot lost in the middle
+        of an iteration it had not completed has the robots below it re-planned (central/replan.py)."""
+        for e in self.presence.update(self.router.heard, t):
+            log.warning("sim %.1f s: robot %d %s", t, e.about, "lost" if e.event == "lost" else "heard again")
+            out.publish.append((keys.eval_team(0), encode(EvalTeamEvent(0, t, e.about, e.event, ""))))
+            if e.event != "lost" or self.state != "running" or e.about in self.completions or self.plan is None:
+                continue
+            new = replan(self.plan, e.about, self.presence.lost, set(self.completions))
+            if new is None:
+                continue
+            self._hand(new)
+            detail = (f"iteration {self.iteration} revision {new.frontiers.revision}: robots {new.order} "
+                      f"handed what robot {e.about} was")
+            log.info("sim %.1f s: %s", t, detail)
+            out.publish.append((keys.eval_team(0), encode(EvalTeamEvent(0, t, e.about, "replan", detail))))
 
     def _blacklisted(self, x: float, y: float) -> bool:
         """explore_lite's remedy for unreachable goals: a spot robots failed to reach twice is dropped."""

@@ -110,7 +110,7 @@ def _node_rules(node: int) -> list[dict]:
     """What lockstep node ``node`` may do, seen from the router: ingress is what it sends, egress what
     the router forwards to it."""
     u = user_for(node)
-    puts = {keys.radio_tx(node), keys.eval_stats(node)}
+    puts = {keys.radio_tx(node), keys.eval_stats(node), keys.eval_team(node)}
     receives = {keys.CLOCK, keys.radio_rx(node), keys.CONTROL_SHUTDOWN}
     if node == CENTRAL:
         puts |= {keys.CONTROL_END, keys.EVAL_MAP, keys.EVAL_ITERATION, keys.EVAL_PLACEMENT}

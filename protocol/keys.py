@@ -54,6 +54,11 @@ def eval_estimate(node: int) -> str:
     return f"{PREFIX}/eval/estimate/{node}"
 
 
+def eval_team(node: int) -> str:
+    """What ``node`` noticed of its team (teammates lost and back, re-plans), for the evaluator."""
+    return f"{PREFIX}/eval/team/{node}"
+
+
 def node_from_key(key: str) -> int | None:
     """The trailing node id of a per-node key, or None if it is not a non-negative integer."""
     tail = str(key).rsplit("/", 1)[-1]

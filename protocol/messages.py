@@ -2,10 +2,11 @@
 
 Sim plane: Tick, RxBatch, Sensors, Cmd, TxBatch. Radio plane: Frame (link layer) carrying one of
 MapUpdate, FrontierList, PassDown, Completion, Ack as payload. Eval/control plane: EvalMap,
-EvalIteration, EvalStats, EvalEstimate, End, Shutdown.
+EvalIteration, EvalStats, EvalEstimate, EvalTeamEvent, End, Shutdown.
 """
 from __future__ import annotations
 
+from mapcore.choice import FrontierPoint
 from protocol.codec import (BOOL, BYTES, FINITE, FLOAT, INT, STR, dict_of, floats, list_of, message,
                             optional)
 
@@ -103,13 +104,38 @@ class MapUpdate:
 FRONTIER_POINT = list_of(FLOAT, 4096)  # [x, y, size, geo_dist (-1 unknown), px0, py0, px1, py1, ...]
 
 
-@message("frontiers", iteration=INT, order=list_of(INT, 1024), source=floats(2), range_m=FINITE,
+def points_from_rows(rows) -> list[FrontierPoint]:
+    """A FrontierList's ``points`` as Algorithm 6's frontier points (rows too short or odd are skipped)."""
+    out = []
+    for p in rows:
+        if len(p) < 4 or len(p) % 2:
+            continue
+        path = [(p[i], p[i + 1]) for i in range(4, len(p), 2)]
+        out.append(FrontierPoint(p[0], p[1], int(p[2]), None if p[3] < 0 else p[3], path))
+    return out
+
+
+def rows_from_points(points: list[FrontierPoint]) -> list[list[float]]:
+    """Frontier points as a FrontierList's ``points`` rows (the inverse of ``points_from_rows``)."""
+    out = []
+    for fp in points:
+        row = [fp.x, fp.y, float(fp.size), -1.0 if fp.geo_dist is None else fp.geo_dist]
+        for x, y in fp.path:
+            row += [x, y]
+        out.append(row)
+    return out
+
+
+@message("frontiers", iteration=INT, revision=INT, order=list_of(INT, 1024), source=floats(2), range_m=FINITE,
          points=list_of(FRONTIER_POINT, 4096), transforms=dict_of(INT, floats(3)), w_r=FINITE,
          w_n=FINITE)
 class FrontierList:
-    """Algorithm 6 input: the frontier list (common frame), the hierarchy order and robot transforms."""
+    """Algorithm 6 input: the frontier list (common frame), the hierarchy order and robot transforms.
+    ``revision`` counts central's re-plans of the iteration after a robot of its order was lost
+    (central/replan.py); a robot takes the newest revision of the newest iteration."""
 
     iteration: int
+    revision: int
     order: list
     source: tuple
     range_m: float
@@ -119,11 +145,13 @@ class FrontierList:
     w_n: float
 
 
-@message("passdown", iteration=INT, poses=list_of(floats(2), 1024))
+@message("passdown", iteration=INT, revision=INT, poses=list_of(floats(2), 1024))
 class PassDown:
-    """Algorithm 6/7: the PassDownPathList for the next robot (common frame)."""
+    """Algorithm 6/7: the PassDownPathList for the next robot (common frame), of the same revision as
+    the FrontierList it goes with."""
 
     iteration: int
+    revision: int
     poses: list
 
 
@@ -200,6 +228,19 @@ class EvalIteration:
     choices: dict
 
 
+@message("eval_team", node=INT, t=FINITE, about=INT, event=STR, detail=STR)
+class EvalTeamEvent:
+    """What a node noticed of its team, for the evaluator's ``faults``: ``event`` "lost" (``about`` not
+    heard for the loss timeout), "back" (heard again) or "replan" (central re-planned an iteration;
+    ``detail`` says how)."""
+
+    node: int
+    t: float
+    about: int
+    event: str
+    detail: str
+
+
 @message("eval_stats", node=INT, rejected=dict_of(STR, INT), max_hops=INT, delivered=INT,
          extra=dict_of(STR, FLOAT))
 class EvalStats:
@@ -258,8 +299,9 @@ class Shutdown:
 
 
 @message("robot_config", robot=INT, radius=FINITE, max_v=FINITE, max_w=FINITE, lidar_beams=INT,
-         lidar_range_max=FINITE, dt=FINITE, teammate_fixes=BOOL, goal_min_s=FINITE, goal_slack_s=FINITE,
-         goal_travel_factor=FINITE, drive_min_s=FINITE, drive_slack_s=FINITE, drive_travel_factor=FINITE)
+         lidar_range_max=FINITE, dt=FINITE, teammate_fixes=BOOL, lost_after_s=FINITE, goal_min_s=FINITE,
+         goal_slack_s=FINITE, goal_travel_factor=FINITE, drive_min_s=FINITE, drive_slack_s=FINITE,
+         drive_travel_factor=FINITE)
 class RobotConfig:
     """What a robot's own hardware description would say: footprint, speed limits, lidar; whether its
     SLAM may take position fixes from teammates it sees (docs/slam.md, "Method", step 7); and when it
@@ -273,6 +315,7 @@ class RobotConfig:
     lidar_range_max: float
     dt: float
     teammate_fixes: bool
+    lost_after_s: float  # a teammate not heard this long is lost (protocol/presence.py)
     goal_min_s: float
     goal_slack_s: float
     goal_travel_factor: float
@@ -284,7 +327,8 @@ class RobotConfig:
 @message("mission_config", source=floats(2), robots=list_of(INT, 1024), start_poses=dict_of(INT, floats(3)),
          range_m=FINITE, max_iterations=INT, max_sim_time_s=FINITE, min_frontier_cells=INT,
          robot_radius=FINITE, merge=STR, dt=FINITE, w_r=FINITE, w_n=FINITE, max_frontier_points=INT,
-         gather_wait_s=FINITE, end_streak=INT, iteration_timeout_s=FINITE, max_map_side_m=FINITE)
+         gather_wait_s=FINITE, end_streak=INT, iteration_timeout_s=FINITE, max_map_side_m=FINITE,
+         lost_after_s=FINITE)
 class MissionConfig:
     """What central's mission file says: where it stands, the team, known start poses, radio range, caps,
     and the timing of its iterations (the scenario's ``hierarchy`` section). ``max_map_side_m`` bounds a
@@ -307,3 +351,4 @@ class MissionConfig:
     end_streak: int
     iteration_timeout_s: float
     max_map_side_m: float
+    lost_after_s: float  # a robot not heard this long is lost (protocol/presence.py)

@@ -28,8 +28,8 @@ from protocol.messages import (MAX_FRAME_BYTES, Cmd, EvalStats, Frame, RxBatch, 
 
 log = logging.getLogger("protocol.node")
 
-# ticks whose inputs a node holds before it has all of one: the world sends one tick at a time, so more
-# than a few is a flood
+# incomplete ticks a node holds: the world sends one tick at a time, so more than a few are stale (the
+# clock ticks a dropped node hears without their radio batches)
 MAX_PENDING_TICKS = 64
 
 
@@ -137,14 +137,16 @@ class LockstepNode:
     def _unexpected(self, kind: str, msg) -> str | None:
         """Why an input for ``msg.tick`` is not the one this node expects, or None: only ticks after the
         last one processed count (a node that stalled resumes at whatever tick the world is at), once
-        each, and only so many ticks ahead are held."""
+        each; at most MAX_PENDING_TICKS incomplete ticks are held, the oldest dropped first."""
         if msg.tick <= self._last_tick:
             return f"{kind} for a tick already processed"
         p = self._pending.get(msg.tick)
         if p is not None and getattr(p, kind) is not None:
             return f"second {kind} for a tick"
         if p is None and len(self._pending) >= MAX_PENDING_TICKS:
-            return f"{kind} too far ahead"
+            # the oldest incomplete tick gives way: a node the world dropped hears the clock without its
+            # radio batch, and must still take the tick it is let back in at
+            del self._pending[min(self._pending)]
         return None
 
     def _input_key(self, kind: str) -> str:

@@ -65,7 +65,7 @@ def test_acl_denies_by_default_and_names_each_node():
     assert {s["id"] for s in acl["subjects"]} == {"central", "robot1", "robot2", "robot3"}
     rules = {r["id"]: r for r in acl["rules"]}
     assert set(rules["robot2-put"]["key_exprs"]) == {keys.radio_tx(2), keys.cmd(2), keys.eval_stats(2),
-                                                     keys.eval_estimate(2)}
+                                                     keys.eval_estimate(2), keys.eval_team(2)}
     assert keys.CONTROL_END in rules["central-put"]["key_exprs"]
     assert not any(k.startswith(keys.PREFIX + "/eval") for r in acl["rules"] if r["id"].endswith("subscribe")
                    for k in r["key_exprs"])
@@ -111,9 +111,9 @@ def test_robot2_may_do_only_what_robot2_does(secured_router):
                           keys.PREFIX + "/eval/**")]
         tokens = [s.liveliness().declare_token(keys.alive(2)), s.liveliness().declare_token(keys.alive(3))]
         time.sleep(0.5)
-        allowed = [keys.radio_tx(2), keys.cmd(2), keys.eval_estimate(2), keys.eval_stats(2)]
+        allowed = [keys.radio_tx(2), keys.cmd(2), keys.eval_estimate(2), keys.eval_stats(2), keys.eval_team(2)]
         denied = [keys.radio_tx(3), keys.cmd(3), keys.radio_rx(3), keys.CLOCK, keys.CONTROL_END, keys.EVAL_MAP,
-                  keys.eval_estimate(3)]
+                  keys.eval_estimate(3), keys.eval_team(3)]
         for k in allowed + denied:
             s.put(k, b"x")
         replies = {n: [r for r in s.get(keys.config(n), timeout=2.0) if r.ok is not None] for n in (2, 3)}

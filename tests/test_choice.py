@@ -1,4 +1,4 @@
-"""Algorithms 6 and 7 (agents.choice) on the situations of thesis figure 3.3 and their edge cases."""
+"""Algorithms 6 and 7 (mapcore.choice) on the situations of thesis figure 3.3 and their edge cases."""
 from __future__ import annotations
 
 import math
@@ -6,7 +6,7 @@ import random
 
 import pytest
 
-from agents.choice import Choice, FrontierPoint, backup, choose, relay_poses
+from mapcore.choice import Choice, FrontierPoint, backup, choose, relay_poses
 
 SOURCE = (0.0, 0.0)
 START = (0.2, -0.1)

@@ -1,4 +1,4 @@
-"""A brute-force oracle for Algorithm 6 (agents.choice.choose, empty PassDownPathList).
+"""A brute-force oracle for Algorithm 6 (mapcore.choice.choose, empty PassDownPathList).
 
 choose()'s contract (its docstring): a frontier point is valid when a chain of
 frontier points leads from it to the source with every hop <= r and at most ``robots_below`` relays; the
@@ -21,7 +21,7 @@ import random
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from agents.choice import FrontierPoint, choose
+from mapcore.choice import FrontierPoint, choose
 
 SOURCE = (0.0, 0.0)
 START = (0.2, -0.1)

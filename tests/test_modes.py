@@ -17,7 +17,7 @@ def _robot_config(**changes):
     from protocol.messages import RobotConfig
     from world.scenario import DeadlinesSpec
 
-    base = RobotConfig(1, 0.2, 0.26, 1.82, 360, 3.5, 0.1, True, **dataclasses.asdict(DeadlinesSpec()))
+    base = RobotConfig(1, 0.2, 0.26, 1.82, 360, 3.5, 0.1, True, 5.0, **dataclasses.asdict(DeadlinesSpec()))
     return dataclasses.replace(base, **changes)
 
 

@@ -23,7 +23,7 @@ def mission_config(scenario, world) -> MissionConfig:
                          scenario.limits.max_iterations, scenario.limits.max_sim_time_s,
                          scenario.frontiers.min_size_cells, scenario.robot.radius, scenario.merge, world.dt, h.w_r,
                          h.w_n, h.max_frontier_points, h.gather_wait_s, h.end_streak, h.iteration_timeout_s,
-                         max_map_side_m(scenario))
+                         max_map_side_m(scenario), h.lost_after_s)
 
 
 def max_map_side_m(scenario) -> float:
@@ -39,7 +39,7 @@ def robot_config(scenario, world, robot: int) -> RobotConfig:
     its deadlines."""
     return RobotConfig(robot, scenario.robot.radius, scenario.robot.max_v, scenario.robot.max_w,
                        scenario.lidar.beams, scenario.lidar.range_max, world.dt, scenario.slam.teammate_fixes,
-                       **dataclasses.asdict(scenario.deadlines))
+                       scenario.hierarchy.lost_after_s, **dataclasses.asdict(scenario.deadlines))
 
 
 def with_overrides(scenario, args):

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from protocol import keys
 from protocol.codec import encode
-from protocol.messages import (Cmd, End, EvalEstimate, EvalIteration, EvalMap, EvalPlacement, EvalStats, EvalTruth,
+from protocol.messages import (Cmd, End, EvalEstimate, EvalIteration, EvalMap, EvalPlacement, EvalStats, EvalTeamEvent, EvalTruth,
                                RxBatch, Sensors, Shutdown, Tick, TxBatch)
 from world.recorder import Recorder
 from world.sim import CENTRAL, World
@@ -37,6 +37,7 @@ ROUTES = (
     (keys.EVAL_PLACEMENT, "placement", EvalPlacement),
     (keys.eval_stats(0).rsplit("/", 1)[0] + "/", "stats", EvalStats),
     (keys.eval_estimate(0).rsplit("/", 1)[0] + "/", "estimate", EvalEstimate),
+    (keys.eval_team(0).rsplit("/", 1)[0] + "/", "team", EvalTeamEvent),
 )
 
 
@@ -97,11 +98,13 @@ class Lockstep:
                 if node in self.expected and self.world.tick > 0 and node not in self.live:
                     log.info("node %d joined at tick %d", node, self.world.tick)
                     self.live.add(node)
+                    self.rec.faults.on_up(node, self.world.t)
             else:
                 self.alive.discard(node)
-                if node in self.live:
+                if node in self.live and self.over is None:
                     log.warning("node %d left (liveliness lost) at sim %.1f s", node, self.world.t)
                     self.live.discard(node)
+                    self.rec.faults.on_down(node, self.world.t, "its liveliness token vanished")
         elif kind == "tx":
             if node not in self.expected:
                 self.world.rejects.reject(key, "transmit key of an unknown node")
@@ -139,6 +142,9 @@ class Lockstep:
         elif kind == "stats":
             if node is not None and node == msg.node:
                 self.rec.on_stats(msg)
+        elif kind == "team":
+            if node is not None and node == msg.node:
+                self.rec.on_team_event(msg)
 
     # ---------------------------------------------------------------- the tick
 
@@ -174,7 +180,9 @@ class Lockstep:
 
     def drop(self, node: int) -> None:
         """Take ``node`` out of the lockstep and the radio (it stopped answering)."""
-        self.live.discard(node)
+        if node in self.live:
+            self.live.discard(node)
+            self.rec.faults.on_down(node, self.world.t, "it stopped answering")
 
     def advance(self) -> list[tuple[str, bytes]]:
         """Close the current tick: deliver its frames, apply the commands, step physics, and decide whether

@@ -16,6 +16,7 @@ from protocol import keys
 from protocol.codec import FrameError, inflate_map
 from world import evaluate
 from world.configs import max_map_side_m
+from world.fault_log import FaultLog
 
 log = logging.getLogger("world.recorder")
 
@@ -43,6 +44,7 @@ class Recorder:
         self.odom: dict[int, dict[int, tuple]] = {i: {} for i in world.robots}
         self.estimate: dict[int, dict[int, tuple]] = {i: {} for i in world.robots}
         self.merge: dict[int, dict] = {}
+        self.faults = FaultLog()
 
     def on_sense(self, tick: int) -> None:
         """Before tick ``tick``'s inputs go out: what the robots' estimates will be compared with."""
@@ -92,6 +94,9 @@ class Recorder:
         self.choices.append({"iteration": msg.iteration, "t": msg.t, "frontiers": msg.frontiers,
                              "choices": {str(k): v for k, v in sorted(msg.choices.items())}})
 
+    def on_team_event(self, msg) -> None:
+        self.faults.on_team_event(msg)
+
     def on_stats(self, msg) -> None:
         self.stats[msg.node] = {"rejected": msg.rejected, "max_hops": msg.max_hops, "delivered": msg.delivered,
                                 **msg.extra}
@@ -133,6 +138,7 @@ class Recorder:
             "bytes_by_type": bytes_by_type,
             "rejected_frames": rejected,
             "rejected_at_world": dict(sorted(self.world.rejects.by_key.items())),
+            "faults": self.faults.to_dict(),
             "ate": ate,
             "ate_odometry": ate_odom,
             "map_quality": quality,

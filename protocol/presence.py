@@ -1,0 +1,54 @@
+"""Who of the team is still there, as a node learns it from the radio alone.
+
+Every node floods an originator beacon every half second (protocol/routing.py), so a teammate that is
+alive and connected to us by any chain of links is heard several times a second. ``Presence`` calls a
+teammate *lost* once nothing of it has been heard for ``timeout_s`` sim seconds, and *back* as soon as it
+is heard again. A robot that drove out of every chain looks the same as a dead one: a real team cannot
+tell them apart either, and treats both alike (docs/algorithms.md, "Losing a robot").
+
+Pure: it reads the router's ``heard`` table (origin -> (beacon payload, sim time heard)) and sim time.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+DEFAULT_TIMEOUT_S = 5.0
+
+
+@dataclass(frozen=True)
+class PresenceEvent:
+    t: float  # sim time the change was noticed
+    about: int  # the teammate
+    event: str  # "lost" | "back"
+
+
+class Presence:
+    def __init__(self, me: int, expected=(), timeout_s: float = DEFAULT_TIMEOUT_S, since: float = 0.0):
+        """Watch the ``expected`` teammates, and every other node once it has been heard; an expected one
+        never heard counts from ``since`` (the start of the run)."""
+        self.me = me
+        self.timeout_s = float(timeout_s)
+        self.since = float(since)
+        self.teammates = sorted(set(expected) - {me})
+        self.lost: set[int] = set()
+
+    def update(self, heard: dict, t: float) -> list[PresenceEvent]:
+        """The changes at sim time ``t``: teammates newly lost or newly back."""
+        new = set(heard) - set(self.teammates) - {self.me}
+        if new:
+            self.teammates = sorted(set(self.teammates) | new)
+        events = []
+        for n in self.teammates:
+            entry = heard.get(n)
+            last = self.since if entry is None else entry[1]
+            silent = t - last > self.timeout_s
+            if silent and n not in self.lost:
+                self.lost.add(n)
+                events.append(PresenceEvent(t, n, "lost"))
+            elif not silent and n in self.lost:
+                self.lost.discard(n)
+                events.append(PresenceEvent(t, n, "back"))
+        return events
+
+    def present(self) -> list[int]:
+        return [n for n in self.teammates if n not in self.lost]
