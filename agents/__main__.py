@@ -6,7 +6,7 @@ import sys
 
 from agents.robot import Robot
 from protocol.access import user_for
-from protocol.cli import add_common, own_credentials, own_tls, positive_float, positive_int, setup_logging
+from protocol.cli import add_common, add_state, check_state, own_credentials, own_tls, positive_float, positive_int, setup_logging
 from protocol.messages import RobotConfig
 from protocol.node import serve
 
@@ -17,17 +17,20 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--config-timeout", type=positive_float, default=120.0,
                    help="wall seconds to wait for this robot's configuration from the world (default 120)")
     add_common(p)
+    add_state(p)
     return p
 
 
 def main(argv=None) -> int:
     p = parser()
     args = p.parse_args(argv)
+    check_state(p, args)
     credentials = own_credentials(p, args.credentials, user_for(args.id))
     tls = own_tls(p, args.tls, user_for(args.id), args.connect)
     setup_logging(args.log_level, f"robot{args.id}")
     return serve("python -m agents", args.connect, args.id, RobotConfig, Robot, robot=True,
-                 config_timeout_s=args.config_timeout, credentials=credentials, tls=tls)
+                 config_timeout_s=args.config_timeout, credentials=credentials, tls=tls,
+                 state_path=args.state, resume=args.resume, handler_type=Robot)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world, world_to_cell
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world, crop_box, uncrop, world_to_cell
 
 __all__ = ["LogOddsGrid"]
 
@@ -50,6 +50,15 @@ class LogOddsGrid:
         # Bounding box of every cell ever updated, so known_bbox only scans that window instead of
         # the whole 1280 x 1280 array. (r0, r1, c0, c1) inclusive, or None before the first update.
         self._touched: tuple[int, int, int, int] | None = None
+
+    def __getstate__(self):  # saved with the robot (protocol/snapshot.py): only the observed window
+        state = dict(self.__dict__)
+        state["logodds"] = crop_box(self.logodds, self._touched)
+        return state
+
+    def __setstate__(self, state):
+        state["logodds"] = uncrop(state["logodds"], np.float32)
+        self.__dict__.update(state)
 
     # ------------------------------------------------------------------ update
     def update(
@@ -135,11 +144,7 @@ class LogOddsGrid:
         win += delta
         np.clip(win, -self.l_max, self.l_max, out=win)
 
-        if self._touched is None:
-            self._touched = (r0, r1, c0, c1)
-        else:
-            a, b, c, d = self._touched
-            self._touched = (min(a, r0), max(b, r1), min(c, c0), max(d, c1))
+        self._touch(r0, r1, c0, c1)
 
     # ----------------------------------------------------------------- queries
     def _ternary(self, lo: np.ndarray) -> np.ndarray:
@@ -165,6 +170,14 @@ class LogOddsGrid:
         cols = np.flatnonzero(known.any(axis=0))
         return a + int(rows[0]), a + int(rows[-1]), c + int(cols[0]), c + int(cols[-1])
 
+    def _touch(self, r0: int, r1: int, c0: int, c1: int) -> None:
+        """Widen the box of updated cells by rows r0..r1, columns c0..c1 (inclusive)."""
+        if self._touched is None:
+            self._touched = (r0, r1, c0, c1)
+        else:
+            a, b, c, d = self._touched
+            self._touched = (min(a, r0), max(b, r1), min(c, c0), max(d, c1))
+
     def clear_disc(self, x: float, y: float, radius: float) -> None:
         """Mark the cells within ``radius`` of (x, y) free: the robot stands there, and its lidar cannot
         see the floor under itself (nor can teammates, who leave it out of their scans)."""
@@ -180,6 +193,7 @@ class LogOddsGrid:
         inside = np.hypot(cx - x, cy - y) <= radius
         win = self.logodds[r0:r1, c0:c1]
         win[inside] = np.minimum(win[inside], -self.l_max)
+        self._touch(r0, r1 - 1, c0, c1 - 1)
 
     def crop_known(self, margin: int = 0):
         """The ternary grid cropped to the known bbox grown by ``margin`` cells, with its GridMeta.

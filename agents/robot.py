@@ -49,6 +49,7 @@ def from_frame(T, x, y):
 
 class Robot:
     MAP_PERIOD_S = 2.0
+    SAVE_EVERY_S = 2.0  # sim seconds between saves of its state (protocol/snapshot.py)
     TEAMMATE_MASK_M = 0.45  # lidar hits this close to a teammate's beaconed position are the teammate
     TEAMMATE_FRESH_S = 1.5
     MATE_FIX = MateFixParams()
@@ -83,11 +84,30 @@ class Robot:
         # teammates and central it has heard, and which of them have gone silent (for the evaluator; the
         # routing re-chains around a lost relay by itself, and central re-plans the hierarchy)
         self.presence = Presence(self.id, (CENTRAL,), cfg.lost_after_s)
+        self.t = 0.0
+        self.next_save_t = 0.0
 
     # ------------------------------------------------------------------ tick
 
+    @property
+    def node_id(self) -> int:
+        return self.id
+
+    def snapshot_due(self) -> bool:
+        """Whether the state after this tick is to be saved (every SAVE_EVERY_S)."""
+        if self.t + 1e-9 < self.next_save_t:
+            return False
+        self.next_save_t = self.t + self.SAVE_EVERY_S
+        return True
+
+    def resumed(self) -> None:
+        """This robot was restored from its saved state by a restarted process."""
+        self.router.after_restart()
+        self.presence.restart()
+
     def step(self, inp: TickInput) -> TickOutput:
         t = inp.t
+        self.t = t
         out = TickOutput()
         for f in inp.frames:
             for d in self.router.receive(f, t):

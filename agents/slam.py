@@ -27,7 +27,7 @@ import numpy as np
 from agents import scanmatch
 from agents.mapping import LogOddsGrid
 from agents.slam_config import SlamConfig
-from mapcore.grid import GridMeta
+from mapcore.grid import GridMeta, crop_box, uncrop
 from mapcore.poses import compose, relative, wrap_angle
 
 __all__ = ["PoseTracker", "SlamConfig", "compose", "relative"]
@@ -68,6 +68,16 @@ class PoseTracker:
         # weigh the estimate's drift by.
         self._unconstrained_m = 0.0
         self._weak_now = None  # weak direction of this scan's match, when it was degenerate with one
+
+    def __getstate__(self):  # saved with the robot (protocol/snapshot.py): the hits' observed window, no cache
+        state = dict(self.__dict__)
+        state["_hits"] = crop_box(self._hits, self.grid._touched)  # hits end beams: inside
+        state["_field"] = None
+        return state
+
+    def __setstate__(self, state):
+        state["_hits"] = uncrop(state["_hits"], np.float32)
+        self.__dict__.update(state)
 
     # ------------------------------------------------------------------ state
     @property

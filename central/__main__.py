@@ -8,7 +8,7 @@ from pathlib import Path
 
 from central.station import Station
 from protocol.access import CENTRAL, user_for
-from protocol.cli import add_common, own_credentials, own_tls, positive_float, setup_logging
+from protocol.cli import add_common, add_state, check_state, own_credentials, own_tls, positive_float, setup_logging
 from protocol.messages import MissionConfig
 from protocol.node import serve
 
@@ -21,12 +21,14 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--merge", choices=["known", "features"], default=None,
                    help="merge with the known start poses or from map features alone (default: the mission's)")
     add_common(p)
+    add_state(p)
     return p
 
 
 def main(argv=None) -> int:
     p = parser()
     args = p.parse_args(argv)
+    check_state(p, args)
     credentials = own_credentials(p, args.credentials, user_for(CENTRAL))
     tls = own_tls(p, args.tls, user_for(CENTRAL), args.connect)
     setup_logging(args.log_level, "central")
@@ -36,7 +38,8 @@ def main(argv=None) -> int:
         return Station(mission, args.out)
 
     return serve("python -m central", args.connect, CENTRAL, MissionConfig, station, robot=False,
-                 config_timeout_s=args.config_timeout, credentials=credentials, tls=tls)
+                 config_timeout_s=args.config_timeout, credentials=credentials, tls=tls,
+                 state_path=args.state, resume=args.resume, handler_type=Station)
 
 
 if __name__ == "__main__":

@@ -66,8 +66,22 @@ class Station:
         self._relative: dict[int, tuple] = {}
         self._next_place_t = 0.0
         self._placement_reported = False
+        self._changed = True
         if not self.features:
             self._set_transforms({r: tuple(p) for r, p in mission.start_poses.items()})
+
+    node_id = 0
+
+    def snapshot_due(self) -> bool:
+        """Whether this tick changed what a restarted central must know (protocol/snapshot.py): a map, a
+        completion, an iteration, a plan or a placement."""
+        due, self._changed = self._changed, False
+        return due
+
+    def resumed(self) -> None:
+        """Central was restored from its saved state by a restarted process."""
+        self.router.after_restart()
+        self.presence.restart()
 
     def stats(self) -> dict:
         st = dict(self.router.stats)
@@ -113,11 +127,13 @@ class Station:
             if old is None or msg.version > old[2]:
                 self.maps[msg.robot] = (grid, GridMeta(msg.resolution, msg.origin[0], msg.origin[1]), msg.version)
                 self.map_sent_t[msg.robot] = msg.t
+                self._changed = True
             self.map_hops[msg.robot] = max(self.map_hops.get(msg.robot, 0), d.hops)
         elif d.ptype == "completion":
             msg = self.rejects.decode(key, d.payload, Completion)
             if msg is not None and msg.robot == d.origin and msg.iteration == self.iteration:
                 self.completions[msg.robot] = msg
+                self._changed = True
         else:
             self.rejects.reject(key, f"unexpected payload type {d.ptype!r}")
 
@@ -154,6 +170,7 @@ class Station:
                 self.router.send(r, "placement", encode(Placement({r: tuple(T)})), key="placement")
         self.transforms = dict(new)
         self._placement_reported = False
+        self._changed = True
 
     def _place(self, t: float) -> None:
         """Feature mode: estimate every robot map's transform from the maps alone (central.featuremerge).
@@ -189,7 +206,7 @@ class Station:
                 if not done:
                     log.warning("iteration %d timed out waiting for robots %s", self.iteration,
                                 [r for r in self.last_order if r not in self.completions])
-                self.state, self.state_t = "settle", t
+                self._to("settle", t)
         elif self.state == "gather":
             together = all(r in self.transforms and self.router.next_hop(r, t) is not None
                            for r in self.presence.present())
@@ -221,7 +238,7 @@ class Station:
         merged = self._merged()
         if merged is None:
             if t < self.m.max_sim_time_s:
-                self.state, self.state_t = "initial", t
+                self._to("initial", t)
                 return
             return self._end(t, out, "no robot map reached central")
         grid, meta = merged
@@ -234,7 +251,7 @@ class Station:
         order = [r for r in sorted(self.m.robots)
                  if r in self.transforms and self.router.next_hop(r, t) is not None]
         if not order:
-            self.state, self.state_t = "initial", t
+            self._to("initial", t)
             log.warning("no robot reachable at sim %.1f s; waiting", t)
             return
         self.iteration += 1
@@ -243,13 +260,18 @@ class Station:
         fl = FrontierList(self.iteration, 0, order, self.m.source, self.m.range_m, points,
                           {r: tuple(self.transforms[r]) for r in order}, self.m.w_r, self.m.w_n)
         self._hand(Plan(fl, PassDown(self.iteration, 0, [])))
-        self.state, self.state_t = "running", t
+        self._to("running", t)
         log.info("iteration %d: %d frontier points sent to robot %d", self.iteration, len(points), order[0])
         out.publish.append((keys.EVAL_ITERATION, encode(EvalIteration(self.iteration, t, len(points), {}))))
+
+    def _to(self, state: str, t: float) -> None:
+        self.state, self.state_t = state, t
+        self._changed = True
 
     def _hand(self, plan: Plan) -> None:
         """Send ``plan``'s lists to the head of its order."""
         self.plan = plan
+        self._changed = True
         self.router.send(plan.order[0], "frontiers", encode(plan.frontiers))
         self.router.send(plan.order[0], "passdown", encode(plan.passdown))
 
@@ -296,10 +318,11 @@ class Station:
                 return self._end(t, out, "every robot defaulted to its start")
         else:
             self.all_start_streak = 0
-        self.state, self.state_t = "gather", t
+        self._to("gather", t)
 
     def _end(self, t: float, out: TickOutput, reason: str) -> None:
         self.ended = reason
+        self._changed = True
         log.info("run ends at sim %.1f s after %d iterations: %s", t, self.iteration, reason)
         if self.merged is None:
             self._merged()

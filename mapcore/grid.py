@@ -58,3 +58,22 @@ def nearest_true(mask: np.ndarray, cell) -> tuple[int, int] | None:
     # integer arithmetic keeps the tie-break exact; argmin returns the first, the smallest flat index
     i = int(np.argmin((rows - r) ** 2 + (cols - c) ** 2))
     return int(rows[i]), int(cols[i])
+
+
+
+def crop_box(a: np.ndarray, box):
+    """A mostly empty array as (shape, offset, window): only ``box`` (r0, r1, c0, c1 inclusive, of its
+    last two axes, or None for nothing) holds non-zero cells. For saving a robot's 1280 x 1280 map,
+    which is mostly unobserved, compactly."""
+    if box is None:
+        return a.shape, (0, 0), a[..., :0, :0].copy()
+    r0, r1, c0, c1 = box
+    return a.shape, (int(r0), int(c0)), a[..., r0:r1 + 1, c0:c1 + 1].copy()
+
+
+def uncrop(cropped, dtype) -> np.ndarray:
+    """The array ``crop_box`` saved."""
+    shape, (r0, c0), window = cropped
+    a = np.zeros(shape, dtype=dtype)
+    a[..., r0:r0 + window.shape[-2], c0:c0 + window.shape[-1]] = window
+    return a

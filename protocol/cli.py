@@ -76,6 +76,23 @@ def add_common(parser: argparse.ArgumentParser, connect: bool = True) -> None:
                         help="log verbosity (default INFO)")
 
 
+def add_state(parser: argparse.ArgumentParser) -> None:
+    """--state and --resume, for the lockstep nodes (central and the robots)."""
+    parser.add_argument("--state", type=Path, default=None, metavar="FILE",
+                        help="save this node's state here as it changes, so that a restarted process can "
+                             "resume (relaymap run gives OUT/state/NODE.pkl)")
+    parser.add_argument("--resume", action="store_true",
+                        help="start from the state saved in --state (a restart after a crash)")
+
+
+def check_state(parser: argparse.ArgumentParser, args) -> None:
+    """--resume needs --state, and the file must be there."""
+    if args.resume and args.state is None:
+        parser.error("argument --resume: needs --state FILE")
+    if args.resume and not args.state.exists():
+        parser.error(f"argument --resume: no saved state at {args.state}")
+
+
 def own_credentials(parser: argparse.ArgumentParser, path: Path | None, user: str) -> Credentials | None:
     """The credentials given by --credentials or the environment, which must be ``user``'s; a bad file
     stops the process with a message naming the flag (exit 2). None when none are given."""

@@ -239,6 +239,15 @@ class RejectLog:
         self.by_key: dict[str, int] = {}
         self._lock = threading.Lock()
 
+    def __getstate__(self):  # saved with its node (protocol/snapshot.py); the lock is the process's own
+        state = dict(self.__dict__)
+        del state["_lock"]
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._lock = threading.Lock()
+
     @property
     def total(self) -> int:
         return sum(self.by_reason.values())

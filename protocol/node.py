@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import zenoh
 
-from protocol import keys
+from protocol import keys, snapshot
 from protocol.codec import RejectLog, encode
 from protocol.messages import (MAX_FRAME_BYTES, Cmd, EvalStats, Frame, RxBatch, Sensors, Shutdown, Tick,
                                TxBatch)
@@ -57,8 +57,10 @@ class _Pending:
 
 
 class LockstepNode:
-    def __init__(self, session: zenoh.Session, node_id: int, handler, robot: bool, idle_timeout_s: float = 120.0):
+    def __init__(self, session: zenoh.Session, node_id: int, handler, robot: bool, idle_timeout_s: float = 120.0,
+                 state_path=None):
         self.session = session
+        self.state_path = state_path  # where the handler is saved when it asks (protocol/snapshot.py)
         self.id = node_id
         self.handler = handler
         self.robot = robot
@@ -159,7 +161,10 @@ class LockstepNode:
         self._last_tick = k
         inp = tick_input(self.id, self.rejects, p.tick, p.rx, p.sensors if self.robot else None)
         own = {keys.cmd(self.id): self._cmd, keys.radio_tx(self.id): self._tx}
-        for key, data in tick_replies(self.id, k, self.handler.step(inp), self.robot):
+        out = self.handler.step(inp)
+        if self.state_path is not None and self.handler.snapshot_due():
+            snapshot.save(self.state_path, self.handler)  # before the replies: what they acknowledge is kept
+        for key, data in tick_replies(self.id, k, out, self.robot):
             if key in own:
                 own[key].put(data)
             else:
@@ -237,9 +242,13 @@ def stats_message(node_id: int, handler) -> tuple[str, bytes]:
 
 
 def serve(prog: str, connect: str, node_id: int, config_type, make_handler, robot: bool,
-          config_timeout_s: float, credentials=None, tls=None) -> int:
+          config_timeout_s: float, credentials=None, tls=None, state_path=None, resume: bool = False,
+          handler_type=None) -> int:
     """The whole life of a lockstep node process: connect, fetch this node's configuration from the
-    world, run the handler until shutdown, close. Returns the process exit code."""
+    world, run the handler until shutdown, close. Returns the process exit code. With ``state_path`` the
+    handler is saved there as it asks; with ``resume`` it is loaded from there instead of made anew (a
+    restarted process goes on where the crashed one was; the configuration is still fetched, as a check
+    that the world knows this node)."""
     import signal
     import sys
 
@@ -247,6 +256,15 @@ def serve(prog: str, connect: str, node_id: int, config_type, make_handler, robo
     from protocol.session import fetch, open_client
 
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    handler = None
+    if resume:
+        try:
+            handler = snapshot.load(state_path, handler_type, node_id)
+        except snapshot.SnapshotError as e:
+            print(f"{prog}: error: --resume: {e}", file=sys.stderr)
+            return 1
+        handler.resumed()
+        log.info("node %d resumes from %s", node_id, state_path)
     try:
         session = open_client(connect, credentials=credentials, tls=tls)
     except ConnectionError as e:
@@ -258,7 +276,9 @@ def serve(prog: str, connect: str, node_id: int, config_type, make_handler, robo
         except (TimeoutError, FrameError) as e:
             print(f"{prog}: error: no valid configuration for node {node_id}: {e}", file=sys.stderr)
             return 1
-        reason = LockstepNode(session, node_id, make_handler(cfg), robot=robot).run()
+        if handler is None:
+            handler = make_handler(cfg)
+        reason = LockstepNode(session, node_id, handler, robot=robot, state_path=state_path).run()
         log.info("node %d exits: %s", node_id, reason)
         return 0
     except KeyboardInterrupt:

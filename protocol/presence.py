@@ -24,23 +24,31 @@ class PresenceEvent:
 
 class Presence:
     def __init__(self, me: int, expected=(), timeout_s: float = DEFAULT_TIMEOUT_S, since: float = 0.0):
-        """Watch the ``expected`` teammates, and every other node once it has been heard; an expected one
-        never heard counts from ``since`` (the start of the run)."""
+        """Watch the ``expected`` teammates, and every other node once it has been heard; silence counts
+        from ``since`` at the earliest (the start of the run)."""
         self.me = me
         self.timeout_s = float(timeout_s)
         self.since = float(since)
         self.teammates = sorted(set(expected) - {me})
         self.lost: set[int] = set()
+        self._restarted = False
+
+    def restart(self) -> None:
+        """This node was down for a while (a restarted process): what it heard before counts as heard at
+        its next update, so that a teammate is lost only after ``timeout_s`` of silence since then."""
+        self._restarted = True
 
     def update(self, heard: dict, t: float) -> list[PresenceEvent]:
         """The changes at sim time ``t``: teammates newly lost or newly back."""
+        if self._restarted:
+            self.since, self._restarted = t, False
         new = set(heard) - set(self.teammates) - {self.me}
         if new:
             self.teammates = sorted(set(self.teammates) | new)
         events = []
         for n in self.teammates:
             entry = heard.get(n)
-            last = self.since if entry is None else entry[1]
+            last = self.since if entry is None else max(entry[1], self.since)
             silent = t - last > self.timeout_s
             if silent and n not in self.lost:
                 self.lost.add(n)

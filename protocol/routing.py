@@ -89,6 +89,15 @@ class Router:
         self.stats = {"delivered": 0, "max_hops": 0, "forwarded": 0, "retransmissions": 0,
                       "duplicates": 0, "dropped_ttl": 0, "dropped_noroute": 0, "bad_ack": 0}
 
+    # sequence numbers a restarted node skips: more than it can have sent since its state was saved
+    RESTART_SEQ_GAP = 1 << 20
+
+    def after_restart(self) -> None:
+        """Restored from a saved state (protocol/snapshot.py): numbers it may have used after the save are
+        skipped, or receivers would take its new frames for duplicates and its beacons for old news."""
+        self._seq += self.RESTART_SEQ_GAP
+        self._beacon_seq += self.RESTART_SEQ_GAP
+
     # ------------------------------------------------------------ queries
 
     def next_hop(self, target: int, t: float) -> int | None:
