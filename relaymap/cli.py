@@ -21,6 +21,10 @@ def _scenario_flags(p: argparse.ArgumentParser) -> None:
                         " lidar only (default: the scenario's, else on)")
     p.add_argument("--max-sim-time", type=positive_float, default=None, help="cap on sim time (s)")
     p.add_argument("--max-iterations", type=positive_int, default=None, help="cap on iterations")
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="inject a fault: kill:robot2@120s (lost for good), restart:robot2@120s+10s, "
+                        "stop:robot2@200s+40s, kill:central@iteration2[+10s] (restarted); repeatable, added "
+                        "to the scenario's faults (docs/architecture.md, \"Faults\")")
 
 
 def _override_args(args) -> list[str]:
@@ -36,7 +40,20 @@ def _override_args(args) -> list[str]:
         out += ["--max-sim-time", str(args.max_sim_time)]
     if args.max_iterations is not None:
         out += ["--max-iterations", str(args.max_iterations)]
+    for f in getattr(args, "fault", []):
+        out += ["--fault", f]
     return out
+
+
+def _check_faults(p: argparse.ArgumentParser, args, robots: int) -> None:
+    """Each --fault must parse for a team of ``robots`` (world/faults.py), before anything starts."""
+    from world.faults import FaultError, parse
+
+    for f in getattr(args, "fault", []):
+        try:
+            parse(f, robots)
+        except FaultError as e:
+            p.error(f"argument --fault: {e}")
 
 
 def _in_process(scenario, args) -> int:
@@ -151,6 +168,8 @@ def main(argv=None) -> int:
             print(f"relaymap: error: {e}", file=sys.stderr)
             return 2
         robots = sorted({len(sc.start_poses) for sc in scenarios})
+        for n in robots:
+            _check_faults(p, args, n)
         ranges = sorted({sc.radio.range_m for sc in scenarios})
         out = args.out or Path("runs") / f"sweep-{scenarios[0].name}-{time.strftime('%Y%m%d-%H%M%S')}"
         runs = sweep.plan(robots, ranges, seeds)
@@ -165,7 +184,10 @@ def main(argv=None) -> int:
         print(f"relaymap: error: {e}", file=sys.stderr)
         return 2
     if args.command == "inprocess":
+        if getattr(args, "fault", []):
+            p.error("argument --fault: faults signal processes; use relaymap run")
         return _in_process(scenario, args)
+    _check_faults(p, args, len(scenario.start_poses))
     out = args.out or Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     world_args = ["--scenario", args.scenario, "--seed", str(args.seed), "--robots", str(len(scenario.start_poses))]
     if args.range_m is not None:

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from protocol import access
 from relaymap.outcome import EXIT_ABNORMAL, EXIT_INTERRUPTED, EXIT_NO_RESULT, EXIT_OK, judge
+from relaymap.supervisor import Supervisor, wait_all
 
 CAP_FLAGS = ("--max-sim-time", "--max-iterations")
 
@@ -45,31 +46,40 @@ class Launcher:
         self.port = port or free_port()
         self.log_level = log_level
         self.print = print_fn
-        self.procs: dict[str, subprocess.Popen] = {}
+        self.procs: dict[str, list[subprocess.Popen]] = {}  # every instance started, restarts included
+        self.supervisor = Supervisor(self._spawn, print_fn)
         self._logs = []
 
     def _spawn(self, name: str, module: str, args: list[str], capture: bool = False) -> subprocess.Popen:
         logs = self.out / "logs"
         logs.mkdir(parents=True, exist_ok=True)
-        log = open(logs / f"{name}.log", "w")
+        log = open(logs / f"{name}.log", "a" if name in self.procs else "w")  # a restart appends
         self._logs.append(log)
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         cmd = [sys.executable, "-m", module, *args, "--log-level", self.log_level]
+        # the world's stdout carries its progress and its fault requests; its stdin the supervisor's answers
         p = subprocess.Popen(cmd, stdout=subprocess.PIPE if capture else log, stderr=log, env=env,
-                             start_new_session=True, text=True)
-        self.procs[name] = p
+                             stdin=subprocess.PIPE if capture else subprocess.DEVNULL, start_new_session=True,
+                             text=True)
+        self.procs.setdefault(name, []).append(p)
         return p
 
+    def _all(self) -> list[subprocess.Popen]:
+        return [p for ps in self.procs.values() for p in ps]
+
     def stop_all(self, grace_s: float = 8.0) -> None:
-        """SIGTERM every child still running, then SIGKILL what is left: no orphans."""
-        for p in self.procs.values():
+        """SIGTERM every child still running (SIGCONT first, should a fault have stopped it), then SIGKILL
+        what is left: no orphans."""
+        self.supervisor.stop_watching()
+        for p in self._all():
             if p.poll() is None:
                 try:
+                    os.killpg(p.pid, signal.SIGCONT)
                     os.killpg(p.pid, signal.SIGTERM)
                 except ProcessLookupError:
                     pass
         deadline = time.monotonic() + grace_s
-        for p in self.procs.values():
+        for p in self._all():
             try:
                 p.wait(max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
@@ -93,24 +103,30 @@ class Launcher:
         own = self._credentials()
         try:
             world = self._spawn("world", "world", [*self.world_args, "--listen", endpoint, "--out", str(self.out),
-                                                   *own["world"]], capture=True)
+                                                   "--supervised", *own["world"]], capture=True)
             if not wait_port(self.port, world, 60.0):
                 self.print(f"relaymap: the world did not start; see {self.out / 'logs' / 'world.log'}")
                 self._echo_world(world)
                 return EXIT_NO_RESULT
-            self._spawn("central", "central", ["--connect", endpoint, "--out", str(self.out), *own[0]])
+            state = self.out / "state"
+            sup = self.supervisor
+            sup.start_node(0, "central", "central", ["--connect", endpoint, "--out", str(self.out),
+                                                     "--state", str(state / "central.pkl"), *own[0]],
+                           state / "central.pkl")
             for i in range(1, self.robots + 1):
-                self._spawn(f"robot{i}", "agents", ["--id", str(i), "--connect", endpoint, *own[i]])
+                sup.start_node(i, f"robot{i}", "agents", ["--id", str(i), "--connect", endpoint,
+                                                          "--state", str(state / f"robot{i}.pkl"), *own[i]],
+                               state / f"robot{i}.pkl")
+            sup.watch()
             self._echo_world(world)
             rc = world.wait()
+            sup.stop_watching()
             if rc != 0:
                 self.print(f"relaymap: the world exited with code {rc}; see {self.out / 'logs'}")
                 return rc
             # give the others a moment to exit on the world's shutdown message
-            deadline = time.monotonic() + 10.0
-            while time.monotonic() < deadline and any(p.poll() is None for p in self.procs.values()):
-                time.sleep(0.1)
-            failed = {n: p.returncode for n, p in self.procs.items() if p.poll() not in (None, 0)}
+            wait_all(sup.processes(), 10.0)
+            failed = sup.failed()
             if failed:
                 self.print(f"relaymap: these processes failed during the run: {', '.join(sorted(failed))} "
                            f"(logs in {self.out / 'logs'})")
@@ -135,10 +151,19 @@ class Launcher:
                 **{n: ["--credentials", str(creds[access.user_for(n)])] for n in nodes}}
 
     def _echo_world(self, world: subprocess.Popen) -> None:
-        """Pass the world's stdout (progress lines) through while it runs."""
-        assert world.stdout is not None
+        """Pass the world's stdout (progress lines) through while it runs, and carry out the faults it
+        asks for (relaymap/supervisor.py), answering on its stdin."""
+        assert world.stdout is not None and world.stdin is not None
         for line in world.stdout:
-            self.print(line.rstrip())
+            answer = self.supervisor.carry_out(line)
+            if answer is None:
+                self.print(line.rstrip())
+                continue
+            try:
+                world.stdin.write(answer)
+                world.stdin.flush()
+            except (BrokenPipeError, OSError):
+                pass
 
     def _summary(self, failed: dict[str, int]) -> int:
         """Print the run's figures, and judge whether they are a result (relaymap.outcome): the verdict
@@ -150,6 +175,7 @@ class Launcher:
         r = json.loads(path.read_text())
         outcome = judge(r.get("end_reason"), failed, {f for f in CAP_FLAGS if f in self.world_args})
         r["outcome"] = outcome.to_dict()
+        r["supervision"] = self.supervisor.record()
         tmp = path.with_name(path.name + ".tmp")
         tmp.write_text(json.dumps(r, indent=2) + "\n")
         os.replace(tmp, path)

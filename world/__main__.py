@@ -12,6 +12,8 @@ from protocol.cli import (add_common, endpoint, non_negative_int, own_credential
 from protocol.codec import encode
 from protocol.session import DEFAULT_ENDPOINT, RouterSecurity, open_client, open_router
 from world.configs import mission_config, robot_config, with_overrides
+from world.faults import FaultError, FaultSchedule
+from world.faults import parse as parse_fault
 from world.recorder import Recorder
 from world.scenario import ScenarioError, load_scenario
 from world.server import WorldServer
@@ -46,6 +48,12 @@ def parser() -> argparse.ArgumentParser:
                    help="wall seconds to wait for every node to come up (default 180)")
     p.add_argument("--max-sim-time", type=positive_float, default=None, help="override the scenario's sim-time cap (s)")
     p.add_argument("--max-iterations", type=positive_int, default=None, help="override the scenario's iteration cap")
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="a fault to inject, e.g. kill:robot2@120s, stop:robot2@200s+40s, kill:central@iteration2 "
+                        "(repeatable; added to the scenario's faults; needs --supervised)")
+    p.add_argument("--supervised", action="store_true",
+                   help="a supervisor (relaymap run) reads this process's fault requests on stdout and answers "
+                        "on stdin once it has sent the signal")
     p.add_argument("--users", type=Path, default=None, metavar="FILE",
                    help="the router's user:password dictionary, one line per process (relaymap credentials makes "
                         "it); the router admits these users only, each with its role's rights")
@@ -91,6 +99,13 @@ def main(argv=None) -> int:
         return 2
     scenario = with_overrides(scenario, args)
     robots = range(1, scenario.n_robots + 1)  # World numbers its robots so
+    try:
+        schedule = FaultSchedule([*scenario.faults, *(parse_fault(f, scenario.n_robots) for f in args.fault)])
+    except FaultError as e:
+        p.error(f"argument --fault: {e}")
+    if schedule.pending and not args.supervised:
+        p.error("faults need a supervisor to send the signals: run them with relaymap run --fault (or give "
+                "--supervised and answer the world's requests)")
     tls = own_tls(p, args.tls, access.WORLD_USER, args.connect or args.listen)
     if args.connect:
         own = own_credentials(p, args.credentials, access.WORLD_USER)
@@ -121,7 +136,8 @@ def main(argv=None) -> int:
               f"seed {args.seed}; router on {args.connect or args.listen}", flush=True)
         recorder = Recorder(scenario, world, args.seed)
         server = WorldServer(session, world, recorder, out_dir=args.out, liveness_s=args.liveness,
-                             startup_s=args.startup_timeout, rtf=args.rtf)
+                             startup_s=args.startup_timeout, rtf=args.rtf, faults=schedule,
+                             supervisor=sys.stdin if args.supervised else None)
         result = server.run()
         queryable.undeclare()
         if result is None:

@@ -62,6 +62,8 @@ class Lockstep:
         self.end: End | None = None
         self.rx_next: dict[int, list[bytes]] = {}
         self.over: str | None = None  # why the run is over, once it is
+        self.held_out: set[int] = set()  # nodes down by a fault and due back (world/faults.py)
+        self.central_gone_at: float | None = None  # sim time central left the lockstep
 
     # ---------------------------------------------------------------- incoming messages
 
@@ -178,6 +180,12 @@ class Lockstep:
         got = self.tx.get(k, {})
         return {n for n in self.live if n not in got or (n in self.world.robots and self.cmd_tick.get(n, -1) < k)}
 
+    def fault_down(self, node: int, spec: str) -> None:
+        """Take ``node`` out of the lockstep at this tick: a fault (world/faults.py) has just stopped it."""
+        if node in self.live:
+            self.live.discard(node)
+            self.rec.faults.on_down(node, self.world.t, f"fault {spec}")
+
     def drop(self, node: int) -> None:
         """Take ``node`` out of the lockstep and the radio (it stopped answering)."""
         if node in self.live:
@@ -207,10 +215,20 @@ class Lockstep:
         elif w.t >= limits.max_sim_time_s:
             self.rec.end_reason = f"sim time cap {limits.max_sim_time_s:.0f} s"
             self.over = self.rec.end_reason
-        elif CENTRAL not in self.live:
+        elif self._central_gone_for_good():
             self.rec.end_reason = "central is gone"
-            self.over = "central is gone; ending the run"
+            self.over = f"central has been gone for {limits.central_grace_s:g} s; ending the run"
         return out
+
+    def _central_gone_for_good(self) -> bool:
+        """Central out of the lockstep for longer than the scenario's grace (sim time), and not due back
+        from a fault: while it is away the robots finish their goals and hold their maps."""
+        if CENTRAL in self.live or CENTRAL in self.held_out:
+            self.central_gone_at = None
+            return False
+        if self.central_gone_at is None:
+            self.central_gone_at = self.world.t
+        return self.world.t - self.central_gone_at >= self.world.scenario.limits.central_grace_s
 
     # ---------------------------------------------------------------- the end
 

@@ -33,6 +33,7 @@ class Recorder:
         self.paths: dict[int, list[tuple[float, float]]] = {i: [r.pose[:2]] for i, r in world.robots.items()}
         self.completion_per_iteration: list[float] = []
         self.iterations = 0
+        self.iteration_started = 0
         self.last_map: tuple[np.ndarray, GridMeta] | None = None
         self.coverage = 0.0
         self.stats: dict[int, dict] = {}
@@ -91,6 +92,8 @@ class Recorder:
             self.iterations = max(self.iterations, msg.iteration)
 
     def on_iteration(self, msg) -> None:
+        if msg.frontiers >= 0:  # the message that starts an iteration (its end says -1)
+            self.iteration_started = max(self.iteration_started, msg.iteration)
         self.choices.append({"iteration": msg.iteration, "t": msg.t, "frontiers": msg.frontiers,
                              "choices": {str(k): v for k, v in sorted(msg.choices.items())}})
 

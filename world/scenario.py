@@ -19,6 +19,8 @@ from mapcore.geodesic import distance_field
 from mapcore.mapio import MapFormatError, load_map
 from mapcore.poses import wrap_angle
 from mapcore.traversability import clearance_m, reachable_free
+from world.faults import FaultError
+from world.faults import parse as parse_fault
 from world.odometry import OdometryNoise
 
 # Extra clearance (m) beyond the robot radius for start poses, so no robot starts touching a wall.
@@ -56,6 +58,7 @@ class LidarSpec:
 class Limits:
     max_iterations: int = 40
     max_sim_time_s: float = 3600.0
+    central_grace_s: float = 60.0  # the world ends a run whose central has been gone this long (sim time)
 
 
 @dataclass(frozen=True)
@@ -128,6 +131,7 @@ class Scenario:
     slam: SlamSpec = SlamSpec()
     hierarchy: HierarchySpec = HierarchySpec()
     deadlines: DeadlinesSpec = DeadlinesSpec()
+    faults: tuple = ()  # world.faults.Fault, injected by the world's supervisor (relaymap run)
 
     @property
     def n_robots(self) -> int:
@@ -158,6 +162,7 @@ class Scenario:
             "hierarchy": dataclasses.asdict(self.hierarchy),
             "deadlines": dataclasses.asdict(self.deadlines),
             "merge": self.merge,
+            "faults": [f.spec() for f in self.faults],
         }
 
     def public_dict(self) -> dict:
@@ -212,7 +217,7 @@ _SECTIONS = {
     "lidar": (LidarSpec, {"beams": _pos_int, "range_min": _nonneg_num, "range_max": _pos_num,
                           "rate_hz": _pos_num, "sigma": _nonneg_num}),
     "odometry": (OdometryNoise, {k.name: _nonneg_num for k in dataclasses.fields(OdometryNoise)}),
-    "limits": (Limits, {"max_iterations": _pos_int, "max_sim_time_s": _pos_num}),
+    "limits": (Limits, {"max_iterations": _pos_int, "max_sim_time_s": _pos_num, "central_grace_s": _pos_num}),
     "frontiers": (FrontierSpec, {"min_size_cells": _pos_int}),
     "slam": (SlamSpec, {"teammate_fixes": _bool}),
     "hierarchy": (HierarchySpec, {"max_frontier_points": _pos_int, "gather_wait_s": _nonneg_num, "end_streak": _pos_int,
@@ -220,7 +225,7 @@ _SECTIONS = {
                                   "lost_after_s": _pos_num}),
     "deadlines": (DeadlinesSpec, {k.name: _pos_num for k in dataclasses.fields(DeadlinesSpec)}),
 }
-_TOP_KEYS = {"name", "description", "map", "unknown_is_solid", "source", "robots", "merge", *_SECTIONS}
+_TOP_KEYS = {"name", "description", "map", "unknown_is_solid", "source", "robots", "merge", "faults", *_SECTIONS}
 MERGE_MODES = ("known", "features")
 
 
@@ -421,7 +426,22 @@ def load_scenario(name_or_path: str, robots: int | None = None, range_m: float |
 
     return Scenario(name=name, file=str(path), map_file=str(map_path), grid=grid, meta=meta,
                     unknown_is_solid=unknown_is_solid, source=src, robots=rspec, start_poses=starts, seed=seed,
-                    merge=merge, **sections)
+                    merge=merge, faults=_faults(ctx, doc.get("faults"), rspec.count), **sections)
+
+
+def _faults(ctx: _Ctx, raw, robots: int) -> tuple:
+    """The scenario's ``faults:`` list of fault specs (world/faults.py)."""
+    if raw is None:
+        return ()
+    if not isinstance(raw, list):
+        ctx.fail("faults", f"must be a list of fault specs such as kill:robot2@120s, got {raw!r}")
+    out = []
+    for i, spec in enumerate(raw):
+        try:
+            out.append(parse_fault(spec, robots))
+        except FaultError as e:
+            ctx.fail(f"faults[{i}]", str(e))
+    return tuple(out)
 
 
 def _robots(ctx: _Ctx, raw, grid: np.ndarray, meta: GridMeta) -> RobotsSpec:

@@ -11,12 +11,16 @@ from __future__ import annotations
 
 import logging
 import queue
+import sys
+import threading
 import time
 from pathlib import Path
 
 import zenoh
 
 from protocol import keys
+from world import faults as faultlib
+from world.faults import FaultSchedule
 from world.lockstep import Lockstep
 from world.recorder import Recorder
 from world.sim import World
@@ -27,7 +31,8 @@ log = logging.getLogger("world")
 class WorldServer:
     def __init__(self, session: zenoh.Session, world: World, recorder: Recorder, *, out_dir: Path | None,
                  liveness_s: float = 20.0, startup_s: float = 120.0, rtf: float | None = None,
-                 progress_every_s: float = 10.0, print_fn=print):
+                 progress_every_s: float = 10.0, print_fn=print, faults: FaultSchedule | None = None,
+                 supervisor=None):
         self.s = session
         self.world = world
         self.rec = recorder
@@ -41,6 +46,12 @@ class WorldServer:
         self.q: queue.SimpleQueue = queue.SimpleQueue()
         self.last_reply: dict[int, float] = {}  # node -> wall time of its last reply to the tick then current
         self.joining: set[str] = set()  # liveliness keys of nodes up whose subscriptions are not routed yet
+        # faults (world/faults.py): the schedule, and the supervisor's answers (lines on ``supervisor``,
+        # the world's stdin under relaymap run) to the signals asked of it
+        self.faults = faults or FaultSchedule([])
+        self.supervisor = supervisor
+        self.acks: set[int] = set()
+        self._fault_ids = 0
 
     # ---------------------------------------------------------------- callbacks (enqueue only)
 
@@ -55,8 +66,15 @@ class WorldServer:
     def _on_alive(self, sample) -> None:
         self.q.put(("alive", str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT))
 
+    def _read_supervisor(self) -> None:
+        for line in self.supervisor:
+            if line.startswith(faultlib.ACK) and line[len(faultlib.ACK):].strip().isdigit():
+                self.q.put(("ack", int(line[len(faultlib.ACK):]), None))
+
     def run(self) -> dict | None:
         s = self.s
+        if self.supervisor is not None:
+            threading.Thread(target=self._read_supervisor, daemon=True).start()
         subs = [
             s.declare_subscriber(keys.PREFIX + "/**", self._on_sample),
             s.liveliness().declare_subscriber(keys.ALIVE_ALL, self._on_alive, history=True),
@@ -93,6 +111,9 @@ class WorldServer:
             kind, key, msg = self.q.get(timeout=max(timeout, 0.0))
         except queue.Empty:
             return False
+        if kind == "ack":
+            self.acks.add(key)
+            return True
         if kind == "alive":
             if msg:  # admitted at the next tick's start, once its subscriptions are routed
                 self.joining.add(key)
@@ -115,8 +136,9 @@ class WorldServer:
     def _admit_joining(self) -> None:
         """Nodes whose token is up join the lockstep between ticks, once the router routes their inputs:
         a node let in during a tick would be waited for without having had that tick's inputs."""
+        held = self.faults.held_out()
         for key in sorted(self.joining):
-            if self._subscribed(keys.node_from_key(key)):
+            if keys.node_from_key(key) not in held and self._subscribed(keys.node_from_key(key)):
                 self.joining.discard(key)
                 self.engine.handle("alive", key, True)
 
@@ -138,6 +160,7 @@ class WorldServer:
         w = self.world
         next_progress = self.progress_every_s
         while True:
+            self._faults()
             self._admit_joining()
             self._put(self.engine.inputs())
             self._await_replies(t_wall0)
@@ -151,6 +174,48 @@ class WorldServer:
             if self.engine.over is not None:
                 self.print(f"world: {self.engine.over}", flush=True)
                 return
+
+    # ---------------------------------------------------------------- faults
+
+    def _faults(self) -> None:
+        """At the start of a tick: the faults due now take their node out, after the supervisor has sent
+        the signal; a node due back is waited for, the clock held, until it is in again."""
+        w = self.world
+        for f in self.faults.due(w.t, self.rec.iteration_started):
+            self.print(f"world: fault {f.spec()} at sim {w.t:.1f} s", flush=True)
+            self._signal(f, "stop" if f.action == "stop" else "kill")
+            self.engine.fault_down(f.node, f.spec())
+        self.engine.held_out = self.faults.held_out()
+        for f in self.faults.back(w.t):
+            if f.action == "stop":
+                self._signal(f, "cont")
+            self._await_back(f)
+        self.engine.held_out = self.faults.held_out()
+
+    def _signal(self, fault, signal: str) -> None:
+        """Ask the supervisor to send ``signal`` to ``fault``'s node, and wait (wall clock) until it has."""
+        self._fault_ids += 1
+        fid = self._fault_ids
+        self.print(faultlib.request(fid, signal, fault), flush=True)
+        deadline = time.monotonic() + self.startup_s
+        while fid not in self.acks and time.monotonic() < deadline:
+            self._drain(0.2)
+        if fid not in self.acks:
+            log.error("the supervisor did not carry out %s (%s) within %.0f s", fault.spec(), signal, self.startup_s)
+
+    def _await_back(self, fault) -> None:
+        """Hold the clock until ``fault``'s node is in the lockstep again (its token up and its inputs
+        routed), at most ``startup_s`` wall seconds: then it comes in whenever it comes."""
+        node, key = fault.node, keys.alive(fault.node)
+        deadline = time.monotonic() + self.startup_s
+        while time.monotonic() < deadline:
+            if node in self.engine.alive and self._subscribed(node):
+                self.joining.discard(key)
+                self.engine.handle("alive", key, True)
+                return
+            self._drain(0.2)
+        self.print(f"world: node {node} did not come back within {self.startup_s:.0f} s of {fault.spec()}; "
+                   f"going on without it", flush=True)
 
     def _await_replies(self, t_wall0: float) -> None:
         w = self.world
