@@ -151,13 +151,34 @@ def test_the_sim_time_cap_and_a_vanished_central_end_the_run(house):
         answer(capped, (0, 1, 2))
         capped.advance()
     assert capped.over == capped.rec.end_reason == "sim time cap 0 s"
-    engine = started(house)
+    graced = dataclasses.replace(house, limits=dataclasses.replace(house.limits, central_grace_s=0.5))
+    engine = started(graced)
     engine.inputs()
     engine.handle("alive", keys.alive(0), False)
     assert engine.waiting() == {1, 2}
-    answer(engine, (1, 2))
-    engine.advance()
-    assert engine.over == "central is gone; ending the run"
+    ticks = 0
+    while engine.over is None:  # the robots go on without central for its grace, then the run ends
+        answer(engine, (1, 2))
+        engine.advance()
+        engine.inputs()
+        ticks += 1
+    assert ticks == 6 and engine.world.t == pytest.approx(0.6)
+    assert engine.over == "central has been gone for 0.5 s; ending the run"
+    assert engine.rec.end_reason == "central is gone"
+    assert engine.rec.faults.to_dict()["outages"][0]["node"] == "central"
+
+
+def test_central_due_back_from_a_fault_does_not_end_the_run(house):
+    engine = started(dataclasses.replace(house, limits=dataclasses.replace(house.limits, central_grace_s=0.2)))
+    engine.inputs()
+    engine.fault_down(0, "kill:central@0s+10s")
+    engine.held_out = {0}
+    for _ in range(10):
+        answer(engine, (1, 2))
+        engine.advance()
+        engine.inputs()
+    assert engine.over is None
+    assert engine.rec.faults.to_dict()["outages"][0]["how"] == "fault kill:central@0s+10s"
 
 
 def test_what_the_world_does_not_accept_is_counted_as_rejected(house):
