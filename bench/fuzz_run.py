@@ -1,6 +1,7 @@
 """Fuzz a real run with every role's own credentials, and compare it with the same run left alone.
 
     python bench/fuzz_run.py [--scenario house --robots 3 --range 4 --seed 1] [--per-key 10000] [--out DIR]
+                             [--bombs-only]
 
 Runs the scenario twice through ``relaymap run``: once clean, once while one fuzzer per role (central and
 each robot, each with that process's credentials from the run folder) publishes ``--per-key`` messages on
@@ -72,7 +73,8 @@ BOMB_DECLARED_HUGE = encode(EvalMap(1, 1.0, 32768, 32768, 0.05, (0.0, 0.0), _GIB
 BOMB_DECLARED_SMALL = encode(EvalMap(1, 1.0, 100, 100, 0.05, (0.0, 0.0), _GIB, False))
 
 
-def fuzz(node: int, out: Path, port: int, per_key: int, sent: dict, stop: threading.Event) -> None:
+def fuzz(node: int, out: Path, port: int, per_key: int, sent: dict, stop: threading.Event,
+         bombs_only: bool = False) -> None:
     cred = out / "credentials" / f"{user_for(node)}.cred"
     while not cred.exists() and not stop.wait(0.1):
         pass
@@ -105,8 +107,8 @@ def fuzz(node: int, out: Path, port: int, per_key: int, sent: dict, stop: thread
         # blocking clock puts to it would stall, and the world would close the link with what it queued
         clock.undeclare()
         rng = random.Random(node)
-        pubs = {key: s.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
-                for key in role_keys(node)}
+        targets = ([keys.EVAL_MAP] if node == 0 else []) if bombs_only else role_keys(node)
+        pubs = {key: s.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK) for key in targets}
         # a publisher sends only once the router has told it of the world's subscriber
         while not all(p.matching_status.matching for p in pubs.values()) and not stop.wait(0.02):
             pass
@@ -114,7 +116,7 @@ def fuzz(node: int, out: Path, port: int, per_key: int, sent: dict, stop: thread
             if over.is_set() or stop.is_set():
                 break
             for key, pub in pubs.items():
-                pub.put(junk(rng, key, i))
+                pub.put((BOMB_DECLARED_HUGE if i % 2 else BOMB_DECLARED_SMALL) if bombs_only else junk(rng, key, i))
                 sent[key] = sent.get(key, 0) + 1
         # the session stays open until the run ends: closing it could drop what is still queued on the link
         while not over.is_set() and not stop.wait(0.1):
@@ -145,8 +147,8 @@ def run(args, out: Path, fuzzed: bool) -> tuple[int, dict, dict, float]:
     threads = [threading.Thread(target=peak_rss_mib, args=(f"world .*--listen tcp/127.0.0.1:{port}", stop, peak),
                                 daemon=True)]
     if fuzzed:
-        threads += [threading.Thread(target=fuzz, args=(n, out, port, args.per_key, sent, stop), daemon=True)
-                    for n in range(0, args.robots + 1)]
+        threads += [threading.Thread(target=fuzz, args=(n, out, port, args.per_key, sent, stop, args.bombs_only),
+                                     daemon=True) for n in range(0, args.robots + 1)]
     for t in threads:
         t.start()
     p = subprocess.run([sys.executable, "-m", "relaymap.cli", "run", "--scenario", args.scenario, "--robots",
@@ -168,6 +170,8 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--per-key", type=int, default=10_000)
     ap.add_argument("--out", type=Path, default=Path("runs/fuzz"))
+    ap.add_argument("--bombs-only", action="store_true",
+                    help="only map bombs, --per-key of them on eval/map, to see what they alone cost in memory")
     args = ap.parse_args()
     t0 = time.monotonic()
     rc_clean, clean, _, rss_clean = run(args, args.out / "clean", fuzzed=False)
