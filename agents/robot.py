@@ -148,6 +148,7 @@ class Robot:
 
     def stats(self) -> dict:
         st = dict(self.router.stats)
+        st.update(self.router.delivery_stats())
         st["map_version"] = self.map_version
         for k, v in self.tracker.stats.items():
             if isinstance(v, (int, float)):

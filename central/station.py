@@ -85,6 +85,7 @@ class Station:
 
     def stats(self) -> dict:
         st = dict(self.router.stats)
+        st.update(self.router.delivery_stats())
         st["iterations"] = self.iteration
         for r, h in self.map_hops.items():
             st[f"map_max_hops_{r}"] = h

@@ -88,6 +88,13 @@ class Router:
         self.heard: dict[int, tuple[bytes, float]] = {}
         self.stats = {"delivered": 0, "max_hops": 0, "forwarded": 0, "retransmissions": 0,
                       "duplicates": 0, "dropped_ttl": 0, "dropped_noroute": 0, "bad_ack": 0}
+        # what became of each reliable message, for the evaluator's ``delivery``: per (ptype, target) how
+        # many were sent, acknowledged, replaced by a newer one before their ack; per (ptype, origin) how
+        # many distinct ones this node received
+        self.sent: dict[tuple[str, int], int] = {}
+        self.acked: dict[tuple[str, int], int] = {}
+        self.superseded: dict[tuple[str, int], int] = {}
+        self.received: dict[tuple[str, int], int] = {}
 
     # sequence numbers a restarted node skips: more than it can have sent since its state was saved
     RESTART_SEQ_GAP = 1 << 20
@@ -116,6 +123,19 @@ class Router:
         """Reliable messages not yet acknowledged."""
         return len(self._outbox)
 
+    def delivery_stats(self) -> dict[str, int]:
+        """The reliable messages' fates as flat counters, ``<fate>/<ptype>/<node>``: sent, acked,
+        superseded and pending (unacknowledged now) per addressee, received per origin."""
+        pending: dict[tuple[str, int], int] = {}
+        for p in self._outbox.values():
+            _count(pending, (p.ptype, p.target))
+        out = {}
+        for fate, table in (("sent", self.sent), ("acked", self.acked), ("superseded", self.superseded),
+                            ("pending", pending), ("received", self.received)):
+            for (ptype, node), n in table.items():
+                out[f"{fate}/{ptype}/{node}"] = n
+        return out
+
     def _alive(self, node: int, t: float) -> bool:
         seen = self.neighbours.get(node)
         return seen is not None and t - seen <= self.neighbour_timeout
@@ -128,6 +148,8 @@ class Router:
         if key is not None:
             for s in [s for s, p in self._outbox.items() if p.key == key and p.target == target]:
                 del self._outbox[s]
+                _count(self.superseded, (ptype, target))
+        _count(self.sent, (ptype, target))
         self._seq += 1
         self._outbox[self._seq] = _Pending(target, ptype, payload, key)
         return self._seq
@@ -204,12 +226,14 @@ class Router:
             p = self._outbox.get(seq)
             if p is not None and p.target == f.origin:
                 del self._outbox[seq]
+                _count(self.acked, (p.ptype, p.target))
             return []
         self._send_unreliable(f.origin, PTYPE_ACK, encode(Ack(f.seq)), t, fallback=f.src)
         if self._is_duplicate(f.origin, f.seq):
             self.stats["duplicates"] += 1
             return []
         self.stats["delivered"] += 1
+        _count(self.received, (f.ptype, f.origin))
         return [Delivered(f.origin, f.ptype, f.payload, f.hops, f.seq)]
 
     def _on_beacon(self, f: Frame, t: float) -> None:
@@ -259,6 +283,10 @@ class Router:
             self._seen[origin] = {s for s in seen if s > new_floor}
             self._seen_floor[origin] = new_floor
         return False
+
+
+def _count(table: dict, key) -> None:
+    table[key] = table.get(key, 0) + 1
 
 
 def _relay(f: Frame, me: int, hop: int) -> Frame:

@@ -147,3 +147,24 @@ def test_beacon_payload_reaches_nodes_beyond_one_hop():
     net.step(20)
     payload, t_heard = net.routers[0].heard[3]
     assert payload == b"pose3" and net.t - t_heard < 1.0
+
+
+def test_every_reliable_message_is_counted_sent_acked_superseded_or_pending_and_received_once():
+    net = chain()
+    net.step(20)
+    r3, r0 = net.routers[3], net.routers[0]
+    r3.send(0, "map", b"v1", key="map")
+    r3.send(0, "map", b"v2", key="map")  # replaces v1 before it ever left: superseded
+    net.step(10)
+    r3.send(0, "map", b"v3", key="map")
+    r3.send(0, "completion", b"done")
+    net.step(10)
+    net.pos[3] = (30, 0)  # out of everyone's reach: what it sends now waits
+    net.step(20)
+    r3.send(0, "map", b"v4", key="map")
+    net.step(5)
+    d3, d0 = r3.delivery_stats(), r0.delivery_stats()
+    assert (d3["sent/map/0"], d3["superseded/map/0"], d3["acked/map/0"], d3["pending/map/0"]) == (4, 1, 2, 1)
+    assert d3["sent/completion/0"] == d3["acked/completion/0"] == 1
+    assert d0["received/map/3"] == 2 and d0["received/completion/3"] == 1
+    assert [d.payload for d in net.delivered[0] if d.ptype == "map"] == [b"v2", b"v3"]
