@@ -56,6 +56,7 @@ class Station:
         # robots not heard for lost_after_s are lost: not waited for, and re-planned around
         self.presence = Presence(0, mission.robots, mission.lost_after_s)
         self.all_start_streak = 0
+        self.idle = False  # the last iteration had nothing for anyone (every robot defaulted to its start)
         self.tried: list[tuple[float, float]] = []  # frontier goals robots failed to reach
         self.visited: list[tuple[float, float]] = []  # frontier goals robots completed (either way)
         # where each robot's frame sits in the common frame: known start poses, or found by feature
@@ -209,8 +210,10 @@ class Station:
                                 [r for r in self.last_order if r not in self.completions])
                 self._to("settle", t)
         elif self.state == "gather":
-            together = all(r in self.transforms and self.router.next_hop(r, t) is not None
-                           for r in self.presence.present())
+            # lost robots are not waited for, unless the team is idle (it had nothing to do): then there
+            # is time to wait for them to come back
+            awaited = self.m.robots if self.idle else self.presence.present()
+            together = all(r in self.transforms and self.router.next_hop(r, t) is not None for r in awaited)
             if together or t - self.state_t > self.m.gather_wait_s:
                 self._start_iteration(t, out)
         elif self.state == "settle":
@@ -310,12 +313,16 @@ class Station:
         kinds = {r: c.kind for r, c in self.completions.items()}
         out.publish.append((keys.EVAL_ITERATION, encode(EvalIteration(self.iteration, t, -1, kinds))))
         log.info("iteration %d done at sim %.1f s: %s", self.iteration, t, kinds)
-        if self.last_order and all(kinds.get(r) == "start" for r in self.last_order):
-            # Algorithm 7's last case for the whole team ends the run; with robots missing from the
-            # hierarchy (out of reach) it only ends after it has happened end_streak times in a row
+        self.idle = bool(self.last_order) and all(kinds.get(r) == "start" for r in self.last_order)
+        if self.idle:
+            # Algorithm 7's last case for the whole team ends the run. With robots missing from the
+            # hierarchy (out of reach, or lost), it ends once they have been lost for a whole gather
+            # wait, or after it has happened end_streak times in a row
             if len(self.transforms) == len(self.m.robots):  # unplaced robots may still join: no count
                 self.all_start_streak += 1
-            if set(self.last_order) == set(self.m.robots) or self.all_start_streak >= self.m.end_streak:
+            missing = set(self.m.robots) - set(self.last_order)
+            gone = all(t - self.presence.lost_at.get(r, t) >= self.m.gather_wait_s for r in missing)
+            if gone or self.all_start_streak >= self.m.end_streak:
                 return self._end(t, out, "every robot defaulted to its start")
         else:
             self.all_start_streak = 0

@@ -31,6 +31,7 @@ class Presence:
         self.since = float(since)
         self.teammates = sorted(set(expected) - {me})
         self.lost: set[int] = set()
+        self.lost_at: dict[int, float] = {}  # sim time each lost teammate was found lost
         self._restarted = False
 
     def restart(self) -> None:
@@ -52,9 +53,11 @@ class Presence:
             silent = t - last > self.timeout_s
             if silent and n not in self.lost:
                 self.lost.add(n)
+                self.lost_at[n] = t
                 events.append(PresenceEvent(t, n, "lost"))
             elif not silent and n in self.lost:
                 self.lost.discard(n)
+                del self.lost_at[n]
                 events.append(PresenceEvent(t, n, "back"))
         return events
 
