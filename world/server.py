@@ -209,7 +209,8 @@ class WorldServer:
         node, key = fault.node, keys.alive(fault.node)
         deadline = time.monotonic() + self.startup_s
         while time.monotonic() < deadline:
-            if node in self.engine.alive and self._subscribed(node):
+            up = key in self.joining or node in self.engine.alive  # a restarted node's new token, or the old one
+            if up and self._subscribed(node):
                 self.joining.discard(key)
                 self.engine.handle("alive", key, True)
                 return
