@@ -1,4 +1,4 @@
-"""Process management: Ctrl-C leaves no orphans; a robot that crashes does not stop the run."""
+"""Process management: Ctrl-C leaves no orphans; a crashed robot or central is restarted and stays on record."""
 import json
 import os
 import signal
@@ -72,21 +72,22 @@ def _kill_mid_run(tmp_path, who: str):
     return proc.returncode, out, json.loads((tmp_path / "out" / "result.json").read_text())
 
 
-def test_a_crashed_robot_does_not_stop_the_run(tmp_path):
+def test_a_crashed_robot_is_restarted_and_the_crash_stays_on_record(tmp_path):
     code, out, result = _kill_mid_run(tmp_path, "agents --id 2")
     assert code == 3, out  # the run went on, but its figures are not a clean run's
-    assert "robot2" in out  # the launcher names the failed process
+    assert "robot2 exited with code -9; restarting it from its saved state (1 of 3)" in out
     assert result["iterations"] >= 1
     assert result["outcome"] == {"ok": False, "problems": ["robot2 exited with code -9"]}
+    assert result["supervision"] == {"robot2": {"crashes": [-9], "fault_kills": 0, "lost": False}}
 
 
-def test_a_killed_central_makes_the_run_fail(tmp_path):
+def test_a_crashed_central_is_restarted_and_the_run_goes_on(tmp_path):
     code, out, result = _kill_mid_run(tmp_path, "central")
     assert code == 3, out
-    assert result["end_reason"] == "central is gone"
-    assert result["outcome"]["ok"] is False
+    assert "central exited with code -9; restarting it from its saved state" in out
+    assert result["end_reason"] != "central is gone"
     assert "central exited with code -9" in result["outcome"]["problems"]
-    assert "not a valid result" in out
+    assert (tmp_path / "out" / "map.yaml").exists()  # the restarted central wrote it
 
 
 def test_a_run_the_world_caps_is_judged_on_central_s_final_map(tmp_path):

@@ -66,3 +66,34 @@ def test_a_state_file_that_is_not_the_node_s_is_refused(tmp_path):
         snapshot.load(tmp_path / "torn.pkl", Robot, 1)
     with pytest.raises(snapshot.SnapshotError, match="no saved state"):
         snapshot.load(tmp_path / "missing.pkl", Robot, 1)
+
+
+def test_every_map_central_acknowledges_is_in_its_saved_state_first(tmp_path):
+    """What a central crashing right after any tick would restore holds every map version it had
+    acknowledged by then: it is saved after the tick's step, before the tick's acknowledgements leave."""
+    from protocol.codec import decode
+    from protocol.messages import Ack, MapUpdate
+
+    scenario = load_scenario(str(corridor_scenario(tmp_path)), robots=2, range_m=3.0, seed=1)
+    run = InProcessRun(scenario, 1)
+    station, original = run.station, run.station.step
+    saved: dict[int, int] = {}
+    checked = []
+
+    def step(inp):
+        out = original(inp)
+        if station.snapshot_due():  # what the node shell saves now, before the replies go out
+            saved.update({r: v for r, (_, _, v) in station.maps.items()})
+        for f in out.frames:
+            if f.ptype != "ack":
+                continue
+            pending = run.robots[f.target].router._outbox.get(decode(f.payload, Ack).seq) if f.target in run.robots else None
+            if pending is not None and pending.ptype == "map":
+                version = decode(pending.payload, MapUpdate).version
+                assert saved.get(f.target, 0) >= version
+                checked.append(version)
+        return out
+
+    station.step = step
+    run.run(until_s=40.0)
+    assert len(checked) >= 10  # maps were acknowledged, each one checked
