@@ -88,6 +88,8 @@ class Station:
         st = dict(self.router.stats)
         st.update(self.router.delivery_stats())
         st["iterations"] = self.iteration
+        for r, (_, _, version) in self.maps.items():
+            st[f"newest/map/{r}"] = version  # for delivery: versions below it that never came were superseded
         for r, h in self.map_hops.items():
             st[f"map_max_hops_{r}"] = h
         return st

@@ -7,7 +7,9 @@ ones it received. Per robot: the maps and completions it sent to central, and th
 pass-downs sent to it (by central or the robot above it in the hierarchy). ``delivered`` is what the
 addressee received; ``lost`` is what was neither delivered nor superseded by the end of the run (still
 queued, or gone with a process that died); ``in_flight`` is what the senders still held unacknowledged
-at the end. A robot killed for good reports nothing: its rows say so, and count what its addressees
+at the end. Maps are numbered 1, 2, ... by their robot, so central's newest version tells exactly which
+never came: those below it were superseded before delivery, those above it were lost. (A sender cannot
+tell: a map it replaced before the acknowledgement came may have arrived.) A robot killed for good reports nothing: its rows say so, and count what its addressees
 received.
 """
 from __future__ import annotations
@@ -28,13 +30,20 @@ def _row(stats: dict, ptype: str, senders, addressee: int) -> dict:
         delivered = sum(_get(stats, addressee, f"received/{ptype}/{s}") for s in senders)
     else:  # the addressee died: what it acknowledged, it received
         delivered = sum(_get(stats, s, f"acked/{ptype}/{addressee}") for s in senders)
-    row = {"sent": sent, "delivered": delivered, "superseded": superseded, "lost": max(0, sent - superseded - delivered),
-           "in_flight": in_flight}
+    newest = stats.get(addressee, {}).get(f"newest/{ptype}/{senders[0]}") if len(senders) == 1 else None
+    if newest is not None:  # numbered messages (maps): what never came below the newest was superseded
+        superseded = int(newest) - delivered
+        lost = sent - int(newest)
+    else:
+        lost = sent - superseded - delivered
+    row = {"sent": sent, "delivered": delivered, "superseded": superseded, "lost": max(0, lost), "in_flight": in_flight}
     silent = sorted(s for s in senders if s not in stats)
     if silent:  # a sender that died took its counts along: what it sent is not known
         row["no_counts_from"] = ["central" if s == 0 else str(s) for s in silent]
         if len(silent) == len(senders):
-            row.update(sent=None, superseded=None, lost=None, in_flight=None)
+            row.update(sent=None, lost=None, in_flight=None)
+            if newest is None:
+                row["superseded"] = None
     return row
 
 
