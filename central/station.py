@@ -318,12 +318,12 @@ class Station:
         self.idle = bool(self.last_order) and all(kinds.get(r) == "start" for r in self.last_order)
         if self.idle:
             # Algorithm 7's last case for the whole team ends the run. With robots missing from the
-            # hierarchy (out of reach, or lost), it ends once they have been lost for a whole gather
-            # wait, or after it has happened end_streak times in a row
+            # hierarchy (out of reach, or lost), it ends once they have been lost for missing_wait_s
+            # (they may be stalled, or rebooting), or after it has happened end_streak times in a row
             if len(self.transforms) == len(self.m.robots):  # unplaced robots may still join: no count
                 self.all_start_streak += 1
             missing = set(self.m.robots) - set(self.last_order)
-            gone = all(t - self.presence.lost_at.get(r, t) >= self.m.gather_wait_s for r in missing)
+            gone = all(t - self.presence.lost_at.get(r, t) >= self.m.missing_wait_s for r in missing)
             if gone or self.all_start_streak >= self.m.end_streak:
                 return self._end(t, out, "every robot defaulted to its start")
         else:
