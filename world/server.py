@@ -183,8 +183,8 @@ class WorldServer:
         w = self.world
         for f in self.faults.due(w.t, self.rec.iteration_started):
             self.print(f"world: fault {f.spec()} at sim {w.t:.1f} s", flush=True)
+            self.engine.fault_down(f.node, f.spec())  # first: its token vanishes while the signal is sent
             self._signal(f, "stop" if f.action == "stop" else "kill")
-            self.engine.fault_down(f.node, f.spec())
         self.engine.held_out = self.faults.held_out()
         for f in self.faults.back(w.t):
             if f.action == "stop":
