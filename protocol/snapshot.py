@@ -5,7 +5,9 @@ state is the object itself: it is pickled after a tick whose step changed what i
 (``snapshot_due``), *before* that tick's replies go out. What central acknowledges is therefore always
 on disk first. The file is written beside its final name and renamed over it (atomic on POSIX), with
 mode 0600 in the run's folder, which only the run's user can write: loading a pickle runs code, so a
-state file is trusted exactly as far as the credentials beside it (docs/security.md).
+state file is trusted exactly as far as the credentials beside it (docs/security.md). It is not
+fsynced: the kernel keeps what a killed process wrote, and the failures modelled are process crashes
+(a power cut may lose the last saves; an fsync per save cost 5 ms).
 """
 from __future__ import annotations
 
@@ -24,8 +26,6 @@ def save(path: Path, handler) -> None:
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "wb") as f:
         pickle.dump(handler, f, protocol=pickle.HIGHEST_PROTOCOL)
-        f.flush()
-        os.fsync(f.fileno())
     os.replace(tmp, path)
 
 
