@@ -29,6 +29,7 @@ log = logging.getLogger("central")
 
 
 class Station:
+    node_id = 0  # central is node 0 (protocol/snapshot.py checks a saved state against it)
     INITIAL_WAIT_S = 10.0
     SETTLE_TIMEOUT_S = 15.0
     BLACKLIST_M = 0.6  # frontier points this close to a goal failed twice are dropped
@@ -70,8 +71,6 @@ class Station:
         self._changed = True
         if not self.features:
             self._set_transforms({r: tuple(p) for r, p in mission.start_poses.items()})
-
-    node_id = 0
 
     def snapshot_due(self) -> bool:
         """Whether this tick changed what a restarted central must know (protocol/snapshot.py): a map, a
