@@ -83,3 +83,19 @@ def test_central_killed_is_restarted_from_its_saved_state_and_the_run_completes(
     assert r["end_reason"] in ("every robot defaulted to its start", "no frontiers left")
     for robot in ("1", "2"):
         assert r["delivery"][robot]["maps"]["lost"] == 0, r["delivery"]
+
+
+def test_a_bad_fault_stops_before_anything_starts(tmp_path):
+    cases = [
+        (["relaymap.cli", "run", "--scenario", "house", "--robots", "3", "--fault", "kill:robot5@10s"],
+         "argument --fault: fault 'kill:robot5@10s': there is no robot 5 (robots are 1..3)"),
+        (["relaymap.cli", "sweep", "--scenario", "house", "--robots", "2", "3", "--fault", "kill:robot3@10s",
+          "--out", str(tmp_path / "sw")], "there is no robot 3 (robots are 1..2)"),
+        (["relaymap.cli", "inprocess", "--scenario", "house", "--fault", "kill:robot1@5s"],
+         "faults signal processes; use relaymap run"),
+        (["world", "--scenario", "house", "--no-auth", "--fault", "kill:robot1@5s"], "faults need a supervisor"),
+    ]
+    for argv, message in cases:
+        p = subprocess.run([sys.executable, "-m", *argv], cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert p.returncode == 2 and message in p.stderr, (argv, p.stderr)
+    assert not (tmp_path / "sw").exists()
