@@ -99,3 +99,23 @@ def test_a_bad_fault_stops_before_anything_starts(tmp_path):
         p = subprocess.run([sys.executable, "-m", *argv], cwd=ROOT, capture_output=True, text=True, timeout=60)
         assert p.returncode == 2 and message in p.stderr, (argv, p.stderr)
     assert not (tmp_path / "sw").exists()
+
+
+def test_a_scenario_s_faults_are_parsed_and_a_bad_one_is_named(tmp_path):
+    import yaml
+
+    from world.scenario import ScenarioError, load_scenario
+
+    path = corridor_scenario(tmp_path)
+    doc = yaml.safe_load(path.read_text())
+    doc["faults"] = ["kill:robot2@30s", "stop:robot1@10s+5s"]
+    path.write_text(yaml.safe_dump(doc))
+    sc = load_scenario(str(path))
+    assert [f.spec() for f in sc.faults] == ["kill:robot2@30s", "stop:robot1@10s+5s"]
+    assert sc.to_dict()["faults"] == ["kill:robot2@30s", "stop:robot1@10s+5s"]
+    doc["faults"] = ["kill:robot2@30s", "kill:robot9@1s"]
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(ScenarioError, match=r"faults\[1\]: fault 'kill:robot9@1s': there is no robot 9"):
+        load_scenario(str(path))
+    with pytest.raises(ScenarioError, match=r"faults\[0\]: .*there is no robot 2"):
+        load_scenario(str(path), robots=1)
