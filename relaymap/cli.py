@@ -21,6 +21,9 @@ def _scenario_flags(p: argparse.ArgumentParser) -> None:
                         " lidar only (default: the scenario's, else on)")
     p.add_argument("--max-sim-time", type=positive_float, default=None, help="cap on sim time (s)")
     p.add_argument("--max-iterations", type=positive_int, default=None, help="cap on iterations")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="set any scenario field, e.g. radio.latency_s=0.1 or radio.burst.bad_fraction=0.2 (value "
+                        "read as YAML, validated as in the file; repeatable; docs/scenarios.md)")
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
                    help="inject a fault: kill:robot2@120s (lost for good), restart:robot2@120s+10s, "
                         "stop:robot2@200s+40s, kill:central@iteration2[+10s] (restarted); repeatable, added "
@@ -42,6 +45,8 @@ def _override_args(args) -> list[str]:
         out += ["--max-iterations", str(args.max_iterations)]
     for f in getattr(args, "fault", []):
         out += ["--fault", f]
+    for o in args.overrides:
+        out += ["--set", o]
     return out
 
 
@@ -162,8 +167,8 @@ def main(argv=None) -> int:
         try:
             # every combination once up front, so that a bad value stops before any run starts
             combos = [(n, r) for n in (args.robots or [None]) for r in (args.range_m or [None])]
-            scenarios = [load_scenario(args.scenario, robots=n, range_m=r, seed=seeds[0], source=source)
-                         for n, r in combos]
+            scenarios = [load_scenario(args.scenario, robots=n, range_m=r, seed=seeds[0], source=source,
+                                       overrides=args.overrides) for n, r in combos]
         except ScenarioError as e:
             print(f"relaymap: error: {e}", file=sys.stderr)
             return 2
@@ -179,7 +184,7 @@ def main(argv=None) -> int:
                            print_fn=lambda *a, **k: print(*a, flush=True))
     try:
         scenario = load_scenario(args.scenario, robots=args.robots, range_m=args.range_m, seed=args.seed,
-                                 source=source)
+                                 source=source, overrides=args.overrides)
     except ScenarioError as e:
         print(f"relaymap: error: {e}", file=sys.stderr)
         return 2

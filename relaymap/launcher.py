@@ -15,6 +15,17 @@ from relaymap.outcome import EXIT_ABNORMAL, EXIT_INTERRUPTED, EXIT_NO_RESULT, EX
 from relaymap.supervisor import Supervisor, wait_all
 
 CAP_FLAGS = ("--max-sim-time", "--max-iterations")
+# the same caps given as scenario overrides (--set limits.max_sim_time_s=...)
+CAP_FIELDS = {"limits.max_sim_time_s": "--max-sim-time", "limits.max_iterations": "--max-iterations"}
+
+
+def user_caps(world_args: list[str]) -> set[str]:
+    """The cap flags the command line gave, directly or as ``--set limits.<cap>=...``."""
+    caps = {f for f in CAP_FLAGS if f in world_args}
+    for flag, value in zip(world_args, world_args[1:]):
+        if flag == "--set" and value.partition("=")[0].strip() in CAP_FIELDS:
+            caps.add(CAP_FIELDS[value.partition("=")[0].strip()])
+    return caps
 
 
 def free_port() -> int:
@@ -173,7 +184,7 @@ class Launcher:
             self.print(f"relaymap: no result was written; see {self.out / 'logs'}")
             return EXIT_NO_RESULT
         r = json.loads(path.read_text())
-        outcome = judge(r.get("end_reason"), failed, {f for f in CAP_FLAGS if f in self.world_args})
+        outcome = judge(r.get("end_reason"), failed, user_caps(self.world_args))
         r["outcome"] = outcome.to_dict()
         r["supervision"] = self.supervisor.record()
         tmp = path.with_name(path.name + ".tmp")
@@ -187,6 +198,10 @@ class Launcher:
                    f"(real-time factor {r.get('real_time_factor')})")
         self.print(f"  radio: {radio['sent']} frames sent, {radio['delivered']} delivered, "
                    f"{radio['dropped_range']} dropped for range, {radio['relayed']} relayed, max hops {radio['max_hops']}")
+        other = {k[len("dropped_"):]: v for k, v in radio.items() if k.startswith("dropped_") and k != "dropped_range" and v}
+        if other or radio.get("delayed"):
+            self.print(f"  radio impairments: dropped {other or 'nothing else'}; {radio.get('delayed', 0)} receptions "
+                       f"delayed, mean delay {radio.get('mean_delay_s')} s")
         self.print(f"  results: {path}, {self.out / 'map.yaml'}, {self.out / 'final.png'}")
         if not outcome.ok:
             for problem in outcome.problems:

@@ -48,6 +48,9 @@ def parser() -> argparse.ArgumentParser:
                    help="wall seconds to wait for every node to come up (default 180)")
     p.add_argument("--max-sim-time", type=positive_float, default=None, help="override the scenario's sim-time cap (s)")
     p.add_argument("--max-iterations", type=positive_int, default=None, help="override the scenario's iteration cap")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="set any scenario field, e.g. radio.latency_s=0.1 (value read as YAML, validated as in the "
+                        "file; repeatable)")
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
                    help="a fault to inject, e.g. kill:robot2@120s, stop:robot2@200s+40s, kill:central@iteration2 "
                         "(repeatable; added to the scenario's faults; needs --supervised)")
@@ -93,7 +96,7 @@ def main(argv=None) -> int:
     setup_logging(args.log_level, "world")
     try:
         scenario = load_scenario(args.scenario, robots=args.robots, range_m=args.range_m, seed=args.seed,
-                                 source=args.source)
+                                 source=args.source, overrides=args.overrides)
     except ScenarioError as e:
         print(f"python -m world: error: {e}", file=sys.stderr)
         return 2

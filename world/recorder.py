@@ -135,7 +135,8 @@ class Recorder:
             "path_length_m": {str(i): round(r.path_m, 2) for i, r in sorted(self.world.robots.items())},
             "radio": {"sent": counts["sent"], "delivered": counts["delivered"],
                       "dropped_range": counts["dropped_range"], "dropped_random": counts.get("dropped_random", 0),
-                      "relayed": counts["relayed"], "max_hops": max_hops},
+                      "relayed": counts["relayed"], "max_hops": max_hops,
+                      **self.world.medium.report()},  # by cause; latency and capacity figures (world/radio.py)
             "map_max_hops": {k[len("map_max_hops_"):]: int(v) for k, v in sorted(self.stats.get(0, {}).items())
                              if k.startswith("map_max_hops_")},
             "bytes_by_type": bytes_by_type,

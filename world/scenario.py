@@ -21,6 +21,8 @@ from mapcore.poses import wrap_angle
 from mapcore.traversability import clearance_m, reachable_free
 from world.faults import FaultError
 from world.faults import parse as parse_fault
+from world.bandwidth import DEFAULT_QUEUE_BYTES
+from world.burst import transition_probs
 from world.odometry import OdometryNoise
 
 # Extra clearance (m) beyond the robot radius for start poses, so no robot starts touching a wall.
@@ -31,11 +33,43 @@ class ScenarioError(ValueError):
     """A scenario is invalid; the message names the file and the field path."""
 
 
+# The world's tick (World's dt): the radio's per-tick models are validated against it.
+TICK_S = 0.1
+RADIO_MODELS = ("disk", "pathloss")
+
+
+@dataclass(frozen=True)
+class BurstSpec:
+    """Gilbert-Elliott burst loss per directed link (world/burst.py); off while bad_fraction and loss_good are 0."""
+
+    bad_fraction: float = 0.0  # long-run fraction of time a link is bad
+    mean_bad_s: float = 1.0    # s, mean length of a bad period
+    loss_bad: float = 0.8      # loss probability while bad
+    loss_good: float = 0.0     # loss probability while good
+
+
+@dataclass(frozen=True)
+class PathLossSpec:
+    """Log-distance path loss (world/pathloss.py), used with ``model: pathloss``."""
+
+    exponent: float = 2.0      # path-loss exponent n
+    wall_loss_db: float = 5.0  # dB per wall crossed
+
+
 @dataclass(frozen=True)
 class Radio:
+    """The radio medium (world/radio.py). Only ``range_m`` is told to the nodes; the rest is world-only."""
+
     range_m: float = 4.0
     occlusion: bool = False
     drop_prob: float = 0.0
+    model: str = "disk"        # disk | pathloss
+    latency_s: float = 0.0     # s, per-hop latency (world/latency.py)
+    jitter_s: float = 0.0      # s, uniform +/- around latency_s
+    bandwidth_bps: float = 0.0  # bits/s each node may transmit, 0 = no limit (world/bandwidth.py)
+    queue_bytes: int = DEFAULT_QUEUE_BYTES  # bytes a node's transmit queue holds under the limit
+    burst: BurstSpec = BurstSpec()
+    pathloss: PathLossSpec = PathLossSpec()
 
 
 @dataclass(frozen=True)
@@ -212,8 +246,23 @@ def _bool(v):
     return (None if isinstance(v, bool) else "must be true or false"), v
 
 
+def _prob_below_1(v):
+    ok = _is_num(v) and 0 <= v < 1
+    return (None if ok else "must be a number in [0, 1)"), (float(v) if _is_num(v) else v)
+
+
+def _radio_model(v):
+    return (None if v in RADIO_MODELS else f"must be one of {', '.join(RADIO_MODELS)}"), v
+
+
+# A validator may also be a (dataclass, validators) pair: a nested mapping (radio.burst.bad_fraction).
 _SECTIONS = {
-    "radio": (Radio, {"range_m": _pos_num, "occlusion": _bool, "drop_prob": _prob}),
+    "radio": (Radio, {"range_m": _pos_num, "occlusion": _bool, "drop_prob": _prob, "model": _radio_model,
+                      "latency_s": _nonneg_num, "jitter_s": _nonneg_num, "bandwidth_bps": _nonneg_num,
+                      "queue_bytes": _pos_int,
+                      "burst": (BurstSpec, {"bad_fraction": _prob_below_1, "mean_bad_s": _pos_num,
+                                            "loss_bad": _prob, "loss_good": _prob}),
+                      "pathloss": (PathLossSpec, {"exponent": _pos_num, "wall_loss_db": _nonneg_num})}),
     "robot": (RobotSpec, {"radius": _pos_num, "max_v": _pos_num, "max_w": _pos_num}),
     "lidar": (LidarSpec, {"beams": _pos_int, "range_min": _nonneg_num, "range_max": _pos_num,
                           "rate_hz": _pos_num, "sigma": _nonneg_num}),
@@ -233,9 +282,11 @@ MERGE_MODES = ("known", "features")
 class _Ctx:
     def __init__(self, label: str):
         self.label = label
+        self.overridden: set[str] = set()  # field paths given by --set
 
     def fail(self, path: str, msg: str):
-        raise ScenarioError(f"scenario {self.label}: {path}: {msg}")
+        where = f"{path} (--set)" if path in self.overridden else path
+        raise ScenarioError(f"scenario {self.label}: {where}: {msg}")
 
     def check(self, path: str, value, validator):
         err, out = validator(value)
@@ -262,15 +313,40 @@ class _Ctx:
         return tuple(float(a) for a in v)
 
 
+def _mapping_of(ctx: _Ctx, path: str, raw, cls, validators) -> object:
+    d = ctx.mapping(path, raw)
+    ctx.no_unknown(path, d, validators)
+    vals = {}
+    for k, v in d.items():
+        val = validators[k]
+        vals[k] = _mapping_of(ctx, f"{path}.{k}", v, *val) if isinstance(val, tuple) else ctx.check(f"{path}.{k}", v, val)
+    return cls(**vals)
+
+
 def _section(ctx: _Ctx, name: str, raw) -> object:
-    cls, validators = _SECTIONS[name]
-    d = ctx.mapping(name, raw)
-    ctx.no_unknown(name, d, validators)
-    vals = {k: ctx.check(f"{name}.{k}", v, validators[k]) for k, v in d.items()}
-    obj = cls(**vals)
+    obj = _mapping_of(ctx, name, raw, *_SECTIONS[name])
     if name == "lidar" and obj.range_min >= obj.range_max:
         ctx.fail("lidar.range_min", f"must be less than lidar.range_max ({obj.range_max}), got {obj.range_min}")
+    if name == "radio":
+        _check_radio(ctx, obj)
     return obj
+
+
+def _check_radio(ctx: _Ctx, r: Radio) -> None:
+    """What the radio's fields must satisfy together."""
+    if r.jitter_s > r.latency_s:
+        ctx.fail("radio.jitter_s", f"must not exceed radio.latency_s ({r.latency_s}), got {r.jitter_s}")
+    if r.model == "pathloss" and r.occlusion:
+        ctx.fail("radio.occlusion", "must be false with radio.model pathloss (walls cost radio.pathloss.wall_loss_db)")
+    b = r.burst
+    if b.bad_fraction > 0:
+        if b.mean_bad_s < TICK_S:
+            ctx.fail("radio.burst.mean_bad_s", f"must be at least one tick ({TICK_S} s), got {b.mean_bad_s}")
+        try:
+            transition_probs(b.bad_fraction, b.mean_bad_s, TICK_S)
+        except ValueError:
+            ctx.fail("radio.burst.bad_fraction", f"{b.bad_fraction} with bad periods of {b.mean_bad_s} s would need "
+                                                 f"good periods shorter than a tick ({TICK_S} s)")
 
 
 def _on_free(grid: np.ndarray, meta: GridMeta, x: float, y: float) -> bool:
@@ -342,9 +418,43 @@ def _resolve(name_or_path: str) -> Path:
     raise ScenarioError(f"scenario {s}: file not found")
 
 
+def parse_override(item: str) -> tuple[tuple[str, ...], object]:
+    """``"radio.burst.bad_fraction=0.2"`` -> (("radio", "burst", "bad_fraction"), 0.2): a field path and
+    a value read as YAML (``0.1``, ``true``, ``pathloss``, ``[1, 2]``). Raises ScenarioError."""
+    key, sep, text = str(item).partition("=")
+    parts = tuple(p.strip() for p in key.split("."))
+    if not sep or not all(parts):
+        raise ScenarioError(f"--set {item!r}: expected SECTION.KEY=VALUE, e.g. radio.latency_s=0.1")
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"--set {item!r}: the value is not valid YAML: {e}") from None
+    return parts, value
+
+
+def _apply_overrides(ctx: _Ctx, doc: dict, overrides) -> dict:
+    """``doc`` with each ``--set`` field path set to its value (later ones win); validation follows."""
+    for item in overrides:
+        parts, value = parse_override(item)
+        node = doc
+        for i, k in enumerate(parts[:-1]):
+            sub = node.get(k)
+            if sub is None:
+                sub = node[k] = {}
+            elif not isinstance(sub, dict):
+                ctx.overridden.add(".".join(parts[:i + 1]))
+                ctx.fail(".".join(parts[:i + 1]), f"is not a mapping, so {'.'.join(parts)} cannot be set")
+            node = sub
+        node[parts[-1]] = value
+        ctx.overridden.add(".".join(parts))
+    return doc
+
+
 def load_scenario(name_or_path: str, robots: int | None = None, range_m: float | None = None, seed: int = 1,
-                  source: tuple | None = None) -> Scenario:
-    """Load and validate a scenario; ``robots``, ``range_m`` and ``source`` override the file."""
+                  source: tuple | None = None, overrides=()) -> Scenario:
+    """Load and validate a scenario; ``robots``, ``range_m`` and ``source`` override the file, and so does
+    each ``overrides`` item ``"SECTION.KEY=VALUE"`` (``--set``: any field, validated as in the file; the
+    three arguments win over it)."""
     path = _resolve(str(name_or_path))
     ctx = _Ctx(path.name)
     try:
@@ -364,6 +474,7 @@ def load_scenario(name_or_path: str, robots: int | None = None, range_m: float |
             ctx.fail("source", "required when loading a bare map file (give source=(x, y))")
         doc = {"name": path.stem, "map": path.name, "source": list(source)}
         source = None
+    doc = _apply_overrides(ctx, doc, overrides or ())
     ctx.no_unknown("", doc, _TOP_KEYS)
 
     name = doc.get("name", path.stem)

@@ -15,7 +15,8 @@ from world import geometry
 from world.lidar import Lidar
 from world.odometry import Odometry
 from world.physics import Physics
-from world.radio import Medium, Transmission
+from world.radio import Transmission, medium_for
+from world.scenario import TICK_S
 
 CENTRAL = 0
 
@@ -30,7 +31,7 @@ class RobotTruth:
 class World:
     """One scenario's ground truth and the models that turn it into sensor readings and radio links."""
 
-    def __init__(self, scenario, seed: int, dt: float = 0.1):
+    def __init__(self, scenario, seed: int, dt: float = TICK_S):
         self.scenario = scenario
         self.dt = dt
         self.seed = seed
@@ -54,8 +55,7 @@ class World:
             # one generator per robot: readings do not depend on the order robots are processed in
             self.lidar_rng[i] = np.random.default_rng([seed, i, 7])
         r = scenario.radio
-        self.medium = Medium(r.range_m, occlusion=r.occlusion, segments=self.segments, drop_prob=r.drop_prob,
-                             seed=seed)
+        self.medium = medium_for(r, self.segments, seed, dt)
         self.source = tuple(scenario.source)
         self.rejects = RejectLog("world")
         self.tick = 0
