@@ -23,8 +23,8 @@ from protocol import keys
 from protocol.codec import RejectLog, deflate_cells, encode
 from protocol.codec import FrameError, decode
 from protocol.hierarchy import choose_from, handed_on
-from protocol.messages import (BeaconInfo, Completion, EvalEstimate, EvalTeamEvent, FrontierList, MapUpdate, PassDown,
-                               Placement, RobotConfig)
+from protocol.messages import (BeaconInfo, ChoiceReport, Completion, EvalEstimate, EvalTeamEvent, FrontierList,
+                               MapUpdate, PassDown, Placement, RobotConfig)
 from protocol.node import TickInput, TickOutput
 from protocol.presence import Presence
 from protocol.routing import Router
@@ -338,6 +338,7 @@ class Robot:
             fl2, pd2 = handed_on(fl, choice)
             self.router.send(nxt, "frontiers", encode(fl2))
             self.router.send(nxt, "passdown", encode(pd2))
+        self.router.send(CENTRAL, "choice", encode(ChoiceReport(it, fl.revision, self.id, choice.kind)))
         self.goal_iteration = it
         self.goal_kind = choice.kind
         self.goal_common = tuple(choice.pose)

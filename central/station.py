@@ -18,8 +18,8 @@ from central.replan import Plan, replan
 from protocol import keys
 from mapcore.grid import GridMeta
 from protocol.codec import FrameError, RejectLog, deflate_cells, encode, inflate_map
-from protocol.messages import (Completion, End, EvalIteration, EvalMap, EvalPlacement, EvalTeamEvent, FrontierList,
-                               MapUpdate, MissionConfig, PassDown, Placement)
+from protocol.messages import (ChoiceReport, Completion, End, EvalIteration, EvalMap, EvalPlacement, EvalTeamEvent,
+                               FrontierList, MapUpdate, MissionConfig, PassDown, Placement)
 from protocol.node import TickInput, TickOutput
 from protocol.presence import Presence
 from mapcore.poses import compose, wrap_angle
@@ -54,6 +54,7 @@ class Station:
         self.map_sent_t: dict[int, float] = {}  # robot -> sim time its newest accepted map says it was sent
         self.last_order: list[int] = []
         self.plan: Plan | None = None  # what the head of the iteration's current order was handed
+        self.chosen: set[tuple[int, int]] = set()  # (revision, robot): who reported its choice this iteration
         # robots not heard for lost_after_s are lost: not waited for, and re-planned around
         self.presence = Presence(0, mission.robots, mission.lost_after_s)
         self.all_start_streak = 0
@@ -132,6 +133,11 @@ class Station:
                 self.map_sent_t[msg.robot] = msg.t
                 self._changed = True
             self.map_hops[msg.robot] = max(self.map_hops.get(msg.robot, 0), d.hops)
+        elif d.ptype == "choice":
+            msg = self.rejects.decode(key, d.payload, ChoiceReport)
+            if msg is not None and msg.robot == d.origin and msg.iteration == self.iteration:
+                self.chosen.add((msg.revision, msg.robot))
+                self._changed = True
         elif d.ptype == "completion":
             msg = self.rejects.decode(key, d.payload, Completion)
             if msg is not None and msg.robot == d.origin and msg.iteration == self.iteration:
@@ -261,6 +267,7 @@ class Station:
             return
         self.iteration += 1
         self.completions = {}
+        self.chosen = set()
         self.last_order = order
         fl = FrontierList(self.iteration, 0, order, self.m.source, self.m.range_m, points,
                           {r: tuple(self.transforms[r]) for r in order}, self.m.w_r, self.m.w_n)
@@ -288,6 +295,8 @@ class Station:
             out.publish.append((keys.eval_team(0), encode(EvalTeamEvent(0, t, e.about, e.event, ""))))
             if e.event != "lost" or self.state != "running" or e.about in self.completions or self.plan is None:
                 continue
+            if self._handed_down(e.about):
+                continue  # it chose and handed the lists on: the robots below count on it, and it on them
             new = replan(self.plan, e.about, self.presence.lost, set(self.completions))
             if new is None:
                 continue
@@ -296,6 +305,15 @@ class Station:
                       f"handed what robot {e.about} was")
             log.info("sim %.1f s: %s", t, detail)
             out.publish.append((keys.eval_team(0), encode(EvalTeamEvent(0, t, e.about, "replan", detail))))
+
+    def _handed_down(self, robot: int) -> bool:
+        """Whether ``robot`` handed the current plan's lists on: it, or a robot below it in the order,
+        reported a choice from them. A robot that goes silent after that is most likely on its way to a
+        far goal whose relays are not in place yet; re-planning the robots below would strand it."""
+        order, rev = self.plan.order, self.plan.frontiers.revision
+        if robot not in order:
+            return True
+        return any((rev, r) in self.chosen for r in order[order.index(robot):])
 
     def _blacklisted(self, x: float, y: float) -> bool:
         """explore_lite's remedy for unreachable goals: a spot robots failed to reach twice is dropped."""

@@ -145,6 +145,17 @@ class FrontierList:
     w_n: float
 
 
+@message("choice_report", iteration=INT, revision=INT, robot=INT, kind=STR)
+class ChoiceReport:
+    """A robot tells central it chose (Algorithm 6) from the lists of this iteration's revision, and so
+    has handed them down: a robot lost after that is not re-planned around (central/replan.py)."""
+
+    iteration: int
+    revision: int
+    robot: int
+    kind: str
+
+
 @message("passdown", iteration=INT, revision=INT, poses=list_of(floats(2), 1024))
 class PassDown:
     """Algorithm 6/7: the PassDownPathList for the next robot (common frame), of the same revision as

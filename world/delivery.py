@@ -14,7 +14,7 @@ received.
 """
 from __future__ import annotations
 
-OUTGOING = {"map": "maps", "completion": "completions"}  # robot -> central
+OUTGOING = {"map": "maps", "completion": "completions", "choice": "choice_reports"}  # robot -> central
 INCOMING = {"frontiers": "frontier_lists", "passdown": "passdowns"}  # central or a robot -> the robot
 
 
