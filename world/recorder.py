@@ -16,6 +16,7 @@ from protocol import keys
 from protocol.codec import FrameError, inflate_map
 from world import evaluate
 from world.configs import max_map_side_m
+from world.delivery import delivery
 from world.fault_log import FaultLog
 
 log = logging.getLogger("world.recorder")
@@ -143,6 +144,7 @@ class Recorder:
             "rejected_frames": rejected,
             "rejected_at_world": dict(sorted(self.world.rejects.by_key.items())),
             "faults": self.faults.to_dict(),
+            "delivery": delivery(self.stats, self.world.robots),
             "ate": ate,
             "ate_odometry": ate_odom,
             "map_quality": quality,
