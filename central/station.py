@@ -209,8 +209,7 @@ class Station:
             if (ready or t - self.state_t > self.INITIAL_WAIT_S) and self.anchor in self.maps:
                 self._start_iteration(t, out)
         elif self.state == "running":
-            # a lost robot (dead, or cut off) is not waited for; its completion may still come
-            done = all(r in self.completions or r in self.presence.lost for r in self.last_order)
+            done = all(r in self.completions or self._given_up(r, t) for r in self.last_order)
             if done or t - self.state_t > self.m.iteration_timeout_s:
                 if not done:
                     log.warning("iteration %d timed out waiting for robots %s", self.iteration,
@@ -305,6 +304,15 @@ class Station:
                       f"handed what robot {e.about} was")
             log.info("sim %.1f s: %s", t, detail)
             out.publish.append((keys.eval_team(0), encode(EvalTeamEvent(0, t, e.about, "replan", detail))))
+
+    def _given_up(self, robot: int, t: float) -> bool:
+        """Whether the iteration stops waiting for ``robot``'s completion (it may still come): a lost robot
+        that never chose is not waited for; one that chose is most likely out of range on its way to its
+        goal, and is waited for ``hierarchy.lost_wait_s`` after it was found lost."""
+        if robot not in self.presence.lost:
+            return False
+        chose = any(r == robot for _, r in self.chosen)
+        return not chose or t - self.presence.lost_at[robot] >= self.m.lost_wait_s
 
     def _handed_down(self, robot: int) -> bool:
         """Whether ``robot`` handed the current plan's lists on: it, or a robot below it in the order,

@@ -339,7 +339,7 @@ class RobotConfig:
          range_m=FINITE, max_iterations=INT, max_sim_time_s=FINITE, min_frontier_cells=INT,
          robot_radius=FINITE, merge=STR, dt=FINITE, w_r=FINITE, w_n=FINITE, max_frontier_points=INT,
          gather_wait_s=FINITE, end_streak=INT, iteration_timeout_s=FINITE, max_map_side_m=FINITE,
-         lost_after_s=FINITE, missing_wait_s=FINITE)
+         lost_after_s=FINITE, lost_wait_s=FINITE, missing_wait_s=FINITE)
 class MissionConfig:
     """What central's mission file says: where it stands, the team, known start poses, radio range, caps,
     and the timing of its iterations (the scenario's ``hierarchy`` section). ``max_map_side_m`` bounds a
@@ -363,4 +363,5 @@ class MissionConfig:
     iteration_timeout_s: float
     max_map_side_m: float
     lost_after_s: float  # a robot not heard this long is lost (protocol/presence.py)
+    lost_wait_s: float  # how long an iteration waits for a lost robot that had chosen its goal
     missing_wait_s: float  # a team with nothing left to do waits this long for lost robots before ending

@@ -12,7 +12,7 @@ from protocol.node import TickInput
 MISSION = MissionConfig((0.0, 0.0), [1, 2], {1: (0.5, 0.0, 0.0), 2: (1.0, 0.0, 0.0)}, 4.0, 40, 3600.0, 8, 0.2,
                         "known", 0.1, 1.0, 1.0, max_frontier_points=40, gather_wait_s=90.0, end_streak=5,
                         iteration_timeout_s=420.0, max_map_side_m=30.0, lost_after_s=5.0,
-                        missing_wait_s=300.0)
+                        lost_wait_s=60.0, missing_wait_s=300.0)
 
 
 def _map_frame(seq: int, version: int, cells: bytes, rows: int = 40, cols: int = 40, res: float = 0.05,

@@ -111,6 +111,7 @@ class HierarchySpec:
     w_r: float = 1.0                    # Algorithm 6 chain cost: weight of a relay's rank in the frontier list
     w_n: float = 1.0                    # Algorithm 6 chain cost: weight of each robot in the chain
     lost_after_s: float = 5.0           # a teammate not heard this long is lost (protocol/presence.py)
+    lost_wait_s: float = 60.0           # an iteration waits this long for a lost robot that had chosen
     missing_wait_s: float = 300.0       # a team with nothing left to do waits this long for lost robots
 
 
@@ -272,7 +273,8 @@ _SECTIONS = {
     "slam": (SlamSpec, {"teammate_fixes": _bool}),
     "hierarchy": (HierarchySpec, {"max_frontier_points": _pos_int, "gather_wait_s": _nonneg_num, "end_streak": _pos_int,
                                   "iteration_timeout_s": _pos_num, "w_r": _nonneg_num, "w_n": _nonneg_num,
-                                  "lost_after_s": _pos_num, "missing_wait_s": _nonneg_num}),
+                                  "lost_after_s": _pos_num, "lost_wait_s": _nonneg_num,
+                                  "missing_wait_s": _nonneg_num}),
     "deadlines": (DeadlinesSpec, {k.name: _pos_num for k in dataclasses.fields(DeadlinesSpec)}),
 }
 _TOP_KEYS = {"name", "description", "map", "unknown_is_solid", "source", "robots", "merge", "faults", *_SECTIONS}
