@@ -15,7 +15,7 @@ from agents import deadlines
 from agents.mapping import LogOddsGrid
 from agents.matefix import MateFixParams, carried_forward, carried_var, fit_disc, fix_tracked
 from agents.local_explore import pick_local_goal
-from agents.modes import Act, Decision, Mode, Modes, Tick
+from agents.modes import START, Act, Decision, Mode, Modes, Tick
 from agents.navigator import Navigator
 from agents.slam import PoseTracker, SlamConfig, compose, relative
 from agents.yielding import Mate, in_the_way, refuge, upcoming
@@ -24,7 +24,7 @@ from protocol.codec import RejectLog, deflate_cells, encode
 from protocol.codec import FrameError, decode
 from protocol.hierarchy import choose_from, handed_on
 from protocol.messages import (BeaconInfo, ChoiceReport, Completion, EvalEstimate, EvalTeamEvent, FrontierList,
-                               MapUpdate, PassDown, Placement, RobotConfig)
+                               Home, MapUpdate, PassDown, Placement, RobotConfig)
 from protocol.node import TickInput, TickOutput
 from protocol.presence import Presence
 from protocol.routing import Router
@@ -81,6 +81,7 @@ class Robot:
         self.transform = None
         self.last_choice = None
         self.modes = Modes()  # what it drives to around and between goals (agents/modes.py)
+        self.going_home = False  # central passed on the operator's "go home": no more hierarchy goals
         # teammates and central it has heard, and which of them have gone silent (for the evaluator; the
         # routing re-chains around a lost relay by itself, and central re-plans the hierarchy)
         self.presence = Presence(self.id, (CENTRAL,), cfg.lost_after_s)
@@ -300,8 +301,16 @@ class Robot:
         key = f"radio/rx/{self.id} from {d.origin}"
         if d.ptype in ("frontiers", "passdown"):
             msg = self.rejects.decode(key, d.payload, FrontierList if d.ptype == "frontiers" else PassDown)
-            if msg is not None and (msg.iteration, msg.revision) > self.plan:
+            if msg is not None and not self.going_home and (msg.iteration, msg.revision) > self.plan:
                 self.inbox.setdefault((msg.iteration, msg.revision), {})[d.ptype] = msg
+        elif d.ptype == "home":
+            msg = self.rejects.decode(key, d.payload, Home)
+            if msg is None:
+                return
+            if d.origin != CENTRAL:
+                self.rejects.reject(key, "home from a node other than central")
+            elif not self.going_home:
+                self._go_home(t)
         elif d.ptype == "placement":
             msg = self.rejects.decode(key, d.payload, Placement)
             if msg is not None and self.id in msg.transforms:
@@ -309,12 +318,26 @@ class Robot:
         else:
             self.rejects.reject(key, f"unexpected payload type {d.ptype!r}")
 
+    def _go_home(self, t: float) -> None:
+        """The operator's "go home", from central: drop the hierarchy goal and whatever lists wait, drive
+        to the start pose (this robot's own frame origin), and report back with a completion of kind
+        "home" (arrived, or failed at the goal's deadline)."""
+        self.going_home = True
+        self.inbox = {}
+        self.goal_iteration = self.iteration
+        self.goal_kind = "home"
+        self.goal_common = from_frame(self.transform, *START) if self.transform is not None else START
+        d = math.hypot(START[0] - self.pose[0], START[1] - self.pose[1])
+        self.modes.assign(START, deadlines.goal_deadline(t, d, self.cfg))
+        self.nav.set_goal(START, t)
+        log.info("robot %d: sent home by the operator, %.1f m from its start", self.id, d)
+
     def _maybe_choose(self, t) -> None:
         """Algorithm 6 on the newest complete (FrontierList, PassDown) pair: choose, hand the rest down to
         the next robot of the order, drive to the choice. A re-plan of the iteration (a higher revision,
         central/replan.py) replaces the goal of an earlier revision."""
         ready = [plan for plan, m in self.inbox.items() if "frontiers" in m and "passdown" in m]
-        if not ready:
+        if not ready or self.going_home:
             return
         plan = max(ready)
         fl: FrontierList = self.inbox[plan]["frontiers"]

@@ -19,13 +19,14 @@ from protocol import keys
 from mapcore.grid import GridMeta
 from protocol.codec import FrameError, RejectLog, deflate_cells, encode, inflate_map
 from protocol.messages import (ChoiceReport, Completion, End, EvalIteration, EvalMap, EvalPlacement, EvalTeamEvent,
-                               FrontierList, MapUpdate, MissionConfig, PassDown, Placement)
+                               FrontierList, Home, MapUpdate, MissionConfig, PassDown, Placement)
 from protocol.node import TickInput, TickOutput
 from protocol.presence import Presence
 from mapcore.poses import compose, wrap_angle
 from protocol.routing import Router
 
 log = logging.getLogger("central")
+HOME_END = "sent home by the operator"
 
 
 class Station:
@@ -70,6 +71,9 @@ class Station:
         self._next_place_t = 0.0
         self._placement_reported = False
         self._changed = True
+        # the operator's "go home" (relaymap ctl home, handed on by the world): asked, then under way
+        self.home_asked = False
+        self.homed: set[int] = set()  # robots that reported back from their start
         if not self.features:
             self._set_transforms({r: tuple(p) for r, p in mission.start_poses.items()})
 
@@ -78,6 +82,13 @@ class Station:
         completion, an iteration, a plan or a placement."""
         due, self._changed = self._changed, False
         return due
+
+    def on_home(self, msg: Home) -> None:
+        """The operator sent the team home: taken at the next tick (the world sends it just before that
+        tick's inputs, so the tick it takes effect in does not depend on wall-clock timing)."""
+        if self.ended is None and self.state != "home":
+            self.home_asked = True
+            self._changed = True
 
     def resumed(self) -> None:
         """Central was restored from its saved state by a restarted process."""
@@ -140,7 +151,11 @@ class Station:
                 self._changed = True
         elif d.ptype == "completion":
             msg = self.rejects.decode(key, d.payload, Completion)
-            if msg is not None and msg.robot == d.origin and msg.iteration == self.iteration:
+            if msg is not None and msg.robot == d.origin and msg.kind == "home":
+                if self.state == "home":
+                    self.homed.add(msg.robot)
+                    self._changed = True
+            elif msg is not None and msg.robot == d.origin and msg.iteration == self.iteration:
                 self.completions[msg.robot] = msg
                 self._changed = True
         else:
@@ -204,7 +219,18 @@ class Station:
             out.publish.append((keys.EVAL_PLACEMENT, encode(EvalPlacement(t, dict(self.transforms)))))
             self._placement_reported = True
         self._watch_team(t, out)
-        if self.state == "initial":
+        if self.home_asked:
+            self._send_home(t)
+        if self.state == "home":
+            # every robot still heard is back at its start (lost ones are not waited for), or it is time
+            awaited = self.presence.present()
+            if all(r in self.homed for r in awaited) or t - self.state_t > self.m.iteration_timeout_s:
+                missing = sorted(set(awaited) - self.homed)
+                if missing:
+                    log.warning("robots %s did not report back home within %.0f s", missing,
+                                self.m.iteration_timeout_s)
+                self._end(t, out, HOME_END)
+        elif self.state == "initial":
             ready = len(self.maps) == len(robots) and len(self.transforms) == len(robots)
             if (ready or t - self.state_t > self.INITIAL_WAIT_S) and self.anchor in self.maps:
                 self._start_iteration(t, out)
@@ -227,6 +253,17 @@ class Station:
             settled = all(self.maps.get(r, (None, None, -1))[2] >= c.map_version for r, c in self.completions.items())
             if settled or t - self.state_t > self.SETTLE_TIMEOUT_S:
                 self._end_iteration(t, out)
+
+    def _send_home(self, t: float) -> None:
+        """The operator's "go home": no more iterations; every robot is told over the radio (relayed like
+        any frame, so a robot out of reach hears it once it is back in reach) to drive to its start and
+        report back; the run ends when every robot still heard has."""
+        self.home_asked = False
+        for r in sorted(self.m.robots):
+            self.router.send(r, "home", encode(Home(t)))
+        self.homed = set()
+        self._to("home", t)
+        log.info("sim %.1f s: the operator sent the team home (iteration %d)", t, self.iteration)
 
     def _merged(self):
         inputs = [(g, meta, self.transforms[r]) for r, (g, meta, _) in sorted(self.maps.items())

@@ -10,6 +10,8 @@ role needs (docs/security.md):
   own configuration;
 - central (node 0) likewise for node 0, plus the end of the run and its evaluator outputs (merged maps,
   iterations, placements);
+- the operator (``relaymap ctl``) may only ask the world's console (``control/operator``: status, pause,
+  resume, home) and hear its answer; it reads no ``eval/**``, no radio and no sensor;
 - the world is the router: its own session is local and needs no rule. Nobody else reads ``eval/**``.
 """
 from __future__ import annotations
@@ -24,6 +26,7 @@ from protocol import keys
 
 CENTRAL = 0
 WORLD_USER = "world"
+OPERATOR_USER = "operator"
 # what a user name may look like: it is written into files and ACL rules
 _USER_RE = re.compile(r"^[a-z][a-z0-9_-]{0,31}$")
 CREDENTIALS_ENV = "RELAYMAP_CREDENTIALS"
@@ -46,8 +49,9 @@ def user_for(node: int) -> str:
 
 
 def new_credentials(robots) -> dict[str, Credentials]:
-    """Fresh random credentials for one run: the world, central and every robot in ``robots``."""
-    users = [WORLD_USER, user_for(CENTRAL), *(user_for(r) for r in sorted(robots))]
+    """Fresh random credentials for one run: the world, central, every robot in ``robots`` and the
+    operator."""
+    users = [WORLD_USER, user_for(CENTRAL), *(user_for(r) for r in sorted(robots)), OPERATOR_USER]
     return {u: Credentials(u, secrets.token_urlsafe(24)) for u in users}
 
 
@@ -111,9 +115,10 @@ def _node_rules(node: int) -> list[dict]:
     the router forwards to it."""
     u = user_for(node)
     puts = {keys.radio_tx(node), keys.eval_stats(node), keys.eval_team(node)}
-    receives = {keys.CLOCK, keys.radio_rx(node), keys.CONTROL_SHUTDOWN}
+    receives = {keys.CLOCK, keys.radio_rx(node), keys.CONTROL_SHUTDOWN, keys.CONTROL_PAUSED}
     if node == CENTRAL:
         puts |= {keys.CONTROL_END, keys.EVAL_MAP, keys.EVAL_ITERATION, keys.EVAL_PLACEMENT}
+        receives |= {keys.CONTROL_HOME}
     else:
         puts |= {keys.cmd(node), keys.eval_estimate(node)}
         receives |= {keys.sensors(node)}
@@ -130,14 +135,23 @@ def _node_rules(node: int) -> list[dict]:
     ]
 
 
+def _operator_rules() -> list[dict]:
+    """The operator asks the world's console and hears its answer; nothing else."""
+    u = OPERATOR_USER
+    return [
+        _rule(f"{u}-ask", ["query"], [keys.CONTROL_OPERATOR]),
+        _rule(f"{u}-answer", ["reply"], [keys.CONTROL_OPERATOR], flows=("egress",)),
+    ]
+
+
 def access_control(robots, certificates: bool = False) -> dict:
     """The router's ``access_control`` section for a run of central and ``robots``: deny by default,
     each node's user allowed its own keys only. With ``certificates`` (mutual TLS), a user's rights hold
     only on a link whose certificate names the same node (protocol/certificates.py)."""
     rules, subjects, policies = [], [], []
-    for node in (CENTRAL, *sorted(robots)):
-        u = user_for(node)
-        node_rules = _node_rules(node)
+    for node in (CENTRAL, *sorted(robots), OPERATOR_USER):
+        u = OPERATOR_USER if node == OPERATOR_USER else user_for(node)
+        node_rules = _operator_rules() if node == OPERATOR_USER else _node_rules(node)
         rules += node_rules
         subjects.append({"id": u, "usernames": [u], **({"cert_common_names": [u]} if certificates else {})})
         policies.append({"id": f"{u}-policy", "rules": [r["id"] for r in node_rules], "subjects": [u]})

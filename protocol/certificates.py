@@ -15,7 +15,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from protocol.access import WORLD_USER, user_for
+from protocol.access import OPERATOR_USER, WORLD_USER, user_for
 
 CA_NAME = "relaymap-ca"
 VALID_DAYS = 365
@@ -57,7 +57,7 @@ def _san(hosts):
 
 
 def make_deployment(folder: Path, robots: int, hosts=("localhost", "127.0.0.1")) -> dict[str, NodeTls]:
-    """A CA and a certificate for the world, central and robots 1..``robots`` in ``folder``, each valid
+    """A CA and a certificate for the world, central, robots 1..``robots`` and the operator in ``folder``, each valid
     for ``hosts``; returns {name: NodeTls}."""
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes, serialization
@@ -84,7 +84,7 @@ def make_deployment(folder: Path, robots: int, hosts=("localhost", "127.0.0.1"))
     _write(folder / "ca.pem", ca.public_bytes(serialization.Encoding.PEM), private=False)
     _write(folder / "ca.key", key_pem(ca_key), private=True)
     out = {}
-    for name in (WORLD_USER, user_for(0), *(user_for(r) for r in range(1, robots + 1))):
+    for name in (WORLD_USER, user_for(0), *(user_for(r) for r in range(1, robots + 1)), OPERATOR_USER):
         key = ec.generate_private_key(ec.SECP256R1())
         cert = (x509.CertificateBuilder()
                 .subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, name)]))

@@ -14,6 +14,11 @@ PREFIX = "relaymap"
 CLOCK = f"{PREFIX}/sim/clock"
 CONTROL_END = f"{PREFIX}/control/end"
 CONTROL_SHUTDOWN = f"{PREFIX}/control/shutdown"
+# the operator's console (relaymap ctl): a query to the world, which owns the clock; the world hands a
+# "go home" on to central, and tells every node it is paused while it holds the clock
+CONTROL_OPERATOR = f"{PREFIX}/control/operator"
+CONTROL_HOME = f"{PREFIX}/control/home"
+CONTROL_PAUSED = f"{PREFIX}/control/paused"
 EVAL_TRUTH = f"{PREFIX}/eval/truth"
 EVAL_MAP = f"{PREFIX}/eval/map"
 EVAL_ITERATION = f"{PREFIX}/eval/iteration"

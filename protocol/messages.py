@@ -299,6 +299,54 @@ class End:
     t: float
 
 
+@message("operator_command", command=STR)
+class OperatorCommand:
+    """The operator's request to the world (relaymap ctl): one of ``OPERATOR_COMMANDS``."""
+
+    command: str
+
+
+OPERATOR_COMMANDS = ("status", "pause", "resume", "home")
+
+
+@message("operator_status", ok=BOOL, detail=STR, scenario=STR, sim_time_s=FINITE, tick=INT, iteration=INT,
+         coverage_pct=FINITE, live=list_of(INT, max_len=10_000), robots=list_of(INT, max_len=10_000), paused=BOOL,
+         home_at_s=optional(FINITE), ended=optional(STR))
+class OperatorStatus:
+    """The world's answer to an OperatorCommand: whether it was taken (``detail`` says what happened or
+    why not), and the run as it stands: sim time, iteration, coverage of central's last merged map, the
+    robots live in the lockstep, whether the clock is held, and when the team was sent home."""
+
+    ok: bool
+    detail: str
+    scenario: str
+    sim_time_s: float
+    tick: int
+    iteration: int
+    coverage_pct: float
+    live: list
+    robots: list
+    paused: bool
+    home_at_s: float | None
+    ended: str | None
+
+
+@message("home", t=FINITE)
+class Home:
+    """Go home: from the world to central at the operator's request (``control/home``), and from
+    central to every robot over the radio (payload type "home"). ``t``: the sim time it was given."""
+
+    t: float
+
+
+@message("paused", t=FINITE)
+class Paused:
+    """The world holds the clock at sim time ``t`` (the operator paused the run); sent every few wall
+    seconds while it does, so that a node waiting for the next tick knows the world is there."""
+
+    t: float
+
+
 @message("shutdown", reason=STR)
 class Shutdown:
     """The world tells every process to exit."""

@@ -23,8 +23,8 @@ import zenoh
 
 from protocol import keys, snapshot
 from protocol.codec import RejectLog, encode
-from protocol.messages import (MAX_FRAME_BYTES, Cmd, EvalStats, Frame, RxBatch, Sensors, Shutdown, Tick,
-                               TxBatch)
+from protocol.messages import (MAX_FRAME_BYTES, Cmd, EvalStats, Frame, Home, Paused, RxBatch, Sensors, Shutdown,
+                               Tick, TxBatch)
 
 log = logging.getLogger("protocol.node")
 
@@ -86,7 +86,10 @@ class LockstepNode:
             s.declare_subscriber(keys.CLOCK, self._on("tick", Tick)),
             s.declare_subscriber(keys.radio_rx(self.id), self._on("rx", RxBatch)),
             s.declare_subscriber(keys.CONTROL_SHUTDOWN, self._on("shutdown", Shutdown)),
+            s.declare_subscriber(keys.CONTROL_PAUSED, self._on("paused", Paused)),
         ]
+        if hasattr(self.handler, "on_home"):  # central: the operator's "go home", from the world
+            subs.append(s.declare_subscriber(keys.CONTROL_HOME, self._on("home", Home)))
         if self.robot:
             subs.append(s.declare_subscriber(keys.sensors(self.id), self._on("sensors", Sensors)))
         self._tx = s.declare_publisher(keys.radio_tx(self.id), congestion_control=zenoh.CongestionControl.BLOCK)
@@ -127,6 +130,12 @@ class LockstepNode:
             if kind == "shutdown":
                 self.shutdown_reason = msg.reason
                 break
+            if kind == "paused":  # the world holds the clock: it is there, and no tick is due
+                continue
+            if kind == "home":
+                # the world sends it between ticks, before the inputs of the tick it takes effect in
+                self.handler.on_home(msg)
+                continue
             reason = self._unexpected(kind, msg)
             if reason is not None:
                 self.rejects.reject(self._input_key(kind), reason)

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from protocol.cli import non_negative_int, positive_float, positive_int
+from protocol.cli import endpoint, non_negative_int, positive_float, positive_int
 
 
 def _scenario_flags(p: argparse.ArgumentParser) -> None:
@@ -88,8 +88,35 @@ def _credentials(robots: int, out: Path) -> int:
           f"file: {', '.join(str(p) for p in paths.values())}")
     print(f"  python -m world --users {out / 'users.txt'} --credentials {out / 'world.cred'} ...; "
           f"python -m central --credentials {out / 'central.cred'} ...; "
-          f"python -m agents --id K --credentials {out}/robotK.cred ...")
+          f"python -m agents --id K --credentials {out}/robotK.cred ...; "
+          f"relaymap ctl --credentials {out / 'operator.cred'} --port PORT status")
     return 0
+
+
+def _ctl(p: argparse.ArgumentParser, args) -> int:
+    """``relaymap ctl``: one command to a running world's console, as the run's operator."""
+    from protocol.cli import own_credentials, own_tls
+    from protocol.session import open_client
+    from relaymap.ctl import NoAnswer, ask, describe
+    from protocol.access import OPERATOR_USER
+
+    connect = args.connect or f"tcp/127.0.0.1:{args.port}"
+    creds = own_credentials(p, args.credentials, OPERATOR_USER)
+    tls = own_tls(p, args.tls, OPERATOR_USER, connect)
+    try:
+        session = open_client(connect, timeout_s=args.timeout, credentials=creds, tls=tls)
+    except ConnectionError as e:
+        print(f"relaymap ctl: error: {e}", file=sys.stderr)
+        return 1
+    try:
+        status = ask(session, args.action, timeout_s=args.timeout)
+    except NoAnswer as e:
+        print(f"relaymap ctl: error: {e} at {connect}", file=sys.stderr)
+        return 1
+    finally:
+        session.close()
+    print(describe(status))
+    return 0 if status.ok else 1
 
 
 def main(argv=None) -> int:
@@ -137,7 +164,24 @@ def main(argv=None) -> int:
     ce.add_argument("--host", action="append", default=None,
                     help="a host name or IP address the processes are reached at (repeatable; default "
                          "localhost and 127.0.0.1)")
+    ctl = sub.add_parser("ctl", help="the operator's console for a running world: status, pause, resume, or send "
+                                     "every robot home")
+    ctl.add_argument("action", choices=["status", "pause", "resume", "home"],
+                     help="status: iteration, coverage, live robots; pause/resume: hold and release the sim clock; "
+                          "home: every robot drives back to its start and the run ends")
+    where = ctl.add_mutually_exclusive_group(required=True)
+    where.add_argument("--port", type=positive_int, help="the world's router port on 127.0.0.1 (relaymap run prints it)")
+    where.add_argument("--connect", type=endpoint, metavar="ENDPOINT", help="the world's router endpoint, e.g. "
+                                                                            "tls/world.lab:7447")
+    ctl.add_argument("--credentials", type=Path, default=None, metavar="FILE",
+                     help="the run's operator credentials (relaymap run: OUT/credentials/operator.cred; default: "
+                          "the file named by $RELAYMAP_CREDENTIALS)")
+    ctl.add_argument("--tls", type=Path, default=None, metavar="FOLDER", help="mutual TLS with the deployment's "
+                                                                              "certificates (operator.pem/.key)")
+    ctl.add_argument("--timeout", type=positive_float, default=10.0, help="seconds to wait for the world (default 10)")
     args = p.parse_args(argv)
+    if args.command == "ctl":
+        return _ctl(ctl, args)
     if args.command == "credentials":
         return _credentials(args.robots, args.out)
     if args.command == "certificates":

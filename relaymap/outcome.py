@@ -1,7 +1,8 @@
 """Whether a run's result can be trusted as a result: it ended by itself, or by a cap the user gave.
 
 A run ends normally when central ends it by the thesis's rules (no frontiers left, or every robot
-defaulted to its start: Algorithm 7's last case), or at a cap given on the command line. A scenario's
+defaulted to its start: Algorithm 7's last case), when the operator sent the team home and it got there,
+or at a cap given on the command line. A scenario's
 own caps are safety limits: a run that hits one did not finish. A crashed process, a vanished central,
 or a missing result.json make the run a failure, whatever its figures say.
 """
@@ -16,7 +17,8 @@ EXIT_USAGE = 2
 EXIT_ABNORMAL = 3
 EXIT_INTERRUPTED = 130
 
-NORMAL_ENDS = ("no frontiers left", "every robot defaulted to its start")
+# the thesis's ends, and the operator's "go home" (relaymap ctl home): the run ended as its user asked
+NORMAL_ENDS = ("no frontiers left", "every robot defaulted to its start", "sent home by the operator")
 # end reason prefix -> the command-line cap that makes ending there normal
 CAP_ENDS = {"sim time cap": "--max-sim-time", "iteration cap": "--max-iterations"}
 

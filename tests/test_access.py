@@ -17,14 +17,14 @@ ROBOTS = [1, 2, 3]
 
 def test_credentials_are_fresh_per_run_and_private(tmp_path):
     a, b = access.new_credentials(ROBOTS), access.new_credentials(ROBOTS)
-    assert set(a) == {"world", "central", "robot1", "robot2", "robot3"}
+    assert set(a) == {"world", "central", "robot1", "robot2", "robot3", "operator"}
     assert all(a[u].password != b[u].password for u in a)
     paths = access.write_run_credentials(tmp_path / "creds", a)
     for p in paths.values():
         assert stat.S_IMODE(p.stat().st_mode) == 0o600
     assert stat.S_IMODE((tmp_path / "creds").stat().st_mode) == 0o700
     assert access.read_credentials(paths["robot2"]) == a["robot2"]
-    assert len(paths["dictionary"].read_text().splitlines()) == 5
+    assert len(paths["dictionary"].read_text().splitlines()) == 6
 
 
 @pytest.mark.parametrize("text, reason", [
@@ -62,7 +62,7 @@ def test_credentials_come_from_the_environment(tmp_path, monkeypatch):
 def test_acl_denies_by_default_and_names_each_node():
     acl = access.access_control(ROBOTS)
     assert acl["enabled"] and acl["default_permission"] == "deny"
-    assert {s["id"] for s in acl["subjects"]} == {"central", "robot1", "robot2", "robot3"}
+    assert {s["id"] for s in acl["subjects"]} == {"central", "robot1", "robot2", "robot3", "operator"}
     rules = {r["id"]: r for r in acl["rules"]}
     assert set(rules["robot2-put"]["key_exprs"]) == {keys.radio_tx(2), keys.cmd(2), keys.eval_stats(2),
                                                      keys.eval_estimate(2), keys.eval_team(2)}
@@ -134,3 +134,37 @@ def test_robot2_may_do_only_what_robot2_does(secured_router):
             t.undeclare()
     finally:
         s.close()
+
+
+def test_the_operator_may_only_ask_the_console(secured_router):
+    """relaymap ctl's user: its question reaches the world's console, and nothing else it tries goes
+    through: no put on any key (the clock, the end, a robot's radio, a map), no truth, no radio, no
+    configuration query. A robot may not ask the console."""
+    endpoint, creds, heard, alive, router = secured_router
+    asked: list[str] = []
+    console = router.declare_queryable(keys.CONTROL_OPERATOR, lambda q: (asked.append(str(q.key_expr)),
+                                                                          q.reply(q.key_expr, b"status")))
+    s = open_client(endpoint, timeout_s=10.0, credentials=creds["operator"])
+    robot = open_client(endpoint, timeout_s=10.0, credentials=creds["robot2"])
+    try:
+        got: list[str] = []  # what the router forwarded to it (its own puts loop back inside its session)
+        subs = [s.declare_subscriber(k, lambda x: got.append(str(x.key_expr)) if x.payload.to_bytes() == b"y" else None)
+                for k in (keys.CLOCK, keys.radio_rx(2), keys.EVAL_TRUTH, keys.PREFIX + "/eval/**")]
+        time.sleep(0.5)
+        for k in (keys.CLOCK, keys.CONTROL_END, keys.CONTROL_HOME, keys.CONTROL_SHUTDOWN, keys.radio_tx(2),
+                  keys.EVAL_MAP, keys.CONTROL_OPERATOR):
+            s.put(k, b"x")
+        for k in (keys.CLOCK, keys.radio_rx(2), keys.EVAL_TRUTH):
+            router.put(k, b"y", allowed_destination=zenoh.Locality.REMOTE)
+        answers = [r.ok.payload.to_bytes() for r in s.get(keys.CONTROL_OPERATOR, timeout=3.0) if r.ok is not None]
+        config = [r for r in s.get(keys.config(0), timeout=2.0) if r.ok is not None]
+        from_robot = [r for r in robot.get(keys.CONTROL_OPERATOR, timeout=2.0) if r.ok is not None]
+        time.sleep(0.5)
+        assert answers == [b"status"] and asked == [keys.CONTROL_OPERATOR]
+        assert heard == [] and got == [] and config == [] and from_robot == []
+        for sub in subs:
+            sub.undeclare()
+    finally:
+        s.close()
+        robot.close()
+        console.undeclare()

@@ -25,7 +25,7 @@ def test_certificates_name_each_process_and_keep_keys_private(tmp_path):
     from cryptography.x509.oid import NameOID
 
     made = make_deployment(tmp_path / "tls", 2, hosts=("localhost", "127.0.0.1", "robot-2.lab"))
-    assert set(made) == {"world", "central", "robot1", "robot2"}
+    assert set(made) == {"world", "central", "robot1", "robot2", "operator"}
     ca = x509.load_pem_x509_certificate((tmp_path / "tls" / "ca.pem").read_bytes())
     for name, tls in made.items():
         assert tls.missing() == []

@@ -47,6 +47,7 @@ class Recorder:
         self.estimate: dict[int, dict[int, tuple]] = {i: {} for i in world.robots}
         self.merge: dict[int, dict] = {}
         self.faults = FaultLog()
+        self.operator = {"commands": [], "home_at_s": None, "paused_wall_s": 0.0}  # world/operator.py
 
     def on_sense(self, tick: int) -> None:
         """Before tick ``tick``'s inputs go out: what the robots' estimates will be compared with."""
@@ -144,6 +145,7 @@ class Recorder:
             "rejected_frames": rejected,
             "rejected_at_world": dict(sorted(self.world.rejects.by_key.items())),
             "faults": self.faults.to_dict(),
+            "operator": self.operator,
             "delivery": delivery(self.stats, self.world.robots),
             "ate": ate,
             "ate_odometry": ate_odom,

@@ -19,9 +19,12 @@ from pathlib import Path
 import zenoh
 
 from protocol import keys
+from protocol.codec import FrameError, decode, encode
+from protocol.messages import Home, OperatorCommand, Paused
 from world import faults as faultlib
 from world.faults import FaultSchedule
 from world.lockstep import Lockstep
+from world.operator import OperatorConsole, RunView
 from world.recorder import Recorder
 from world.sim import World
 
@@ -52,6 +55,7 @@ class WorldServer:
         self.supervisor = supervisor
         self.acks: set[int] = set()
         self._fault_ids = 0
+        self.console = OperatorConsole()  # relaymap ctl: status, pause, resume, home (world/operator.py)
 
     # ---------------------------------------------------------------- callbacks (enqueue only)
 
@@ -66,6 +70,16 @@ class WorldServer:
     def _on_alive(self, sample) -> None:
         self.q.put(("alive", str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT))
 
+    def _on_operator(self, query) -> None:
+        """The operator's request: decoded (bounded) here, answered from the tick loop's thread, which
+        owns the run's state; the query stays open until then."""
+        try:
+            cmd = decode(query.payload.to_bytes() if query.payload is not None else b"", OperatorCommand)
+        except FrameError as e:
+            self.world.rejects.reject(keys.CONTROL_OPERATOR, e.reason)
+            return  # unanswered: the asker's query times out
+        self.q.put(("operator", query, cmd.command))
+
     def _read_supervisor(self) -> None:
         for line in self.supervisor:
             if line.startswith(faultlib.ACK) and line[len(faultlib.ACK):].strip().isdigit():
@@ -78,6 +92,7 @@ class WorldServer:
         subs = [
             s.declare_subscriber(keys.PREFIX + "/**", self._on_sample),
             s.liveliness().declare_subscriber(keys.ALIVE_ALL, self._on_alive, history=True),
+            s.declare_queryable(keys.CONTROL_OPERATOR, self._on_operator),
         ]
 
         def pub(key):
@@ -85,7 +100,8 @@ class WorldServer:
             return s.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
                                        allowed_destination=zenoh.Locality.REMOTE)
 
-        out_keys = [keys.EVAL_TRUTH, keys.CLOCK, *(keys.radio_rx(n) for n in self.engine.expected),
+        out_keys = [keys.EVAL_TRUTH, keys.CLOCK, keys.CONTROL_HOME, keys.CONTROL_PAUSED,
+                    *(keys.radio_rx(n) for n in self.engine.expected),
                     *(keys.sensors(n) for n in self.world.robots)]
         self.pubs = {key: pub(key) for key in out_keys}
         t_wall0 = time.monotonic()
@@ -94,7 +110,8 @@ class WorldServer:
                 return None
             t_wall0 = time.monotonic()
             self._ticks(t_wall0)
-            return self._finish(time.monotonic() - t_wall0)
+            # the wall time the operator held the clock is no part of the run's speed
+            return self._finish(time.monotonic() - t_wall0 - self.console.held_s())
         finally:
             for sub in subs:
                 sub.undeclare()
@@ -114,6 +131,9 @@ class WorldServer:
         if kind == "ack":
             self.acks.add(key)
             return True
+        if kind == "operator":
+            self._answer(key, msg)
+            return True
         if kind == "alive":
             if msg:  # admitted at the next tick's start, once its subscriptions are routed
                 self.joining.add(key)
@@ -123,6 +143,38 @@ class WorldServer:
         if replied is not None:
             self.last_reply[replied] = time.monotonic()
         return True
+
+    def _answer(self, query, command: str) -> None:
+        w, rec = self.world, self.rec
+        view = RunView(rec.scenario.name, w.t, w.tick, rec.iteration_started, rec.coverage,
+                       sorted(n for n in self.engine.live if n != 0), sorted(w.robots), self.engine.over)
+        status = self.console.handle(command, view)
+        if command != "status":
+            self.print(f"world: operator {command}: {status.detail}", flush=True)
+        try:
+            query.reply(keys.CONTROL_OPERATOR, encode(status))
+        except Exception as e:  # the asker gave up waiting
+            log.warning("could not answer the operator's %s: %s", command, e)
+
+    # ---------------------------------------------------------------- the operator's console
+
+    PAUSED_EVERY_S = 5.0  # wall seconds between "paused" notes to the nodes while the clock is held
+
+    def _operator_due(self) -> None:
+        """Between ticks: hold the clock while the operator has paused the run (answering the console,
+        and telling the nodes the world is there), then hand a "go home" to central ahead of the next
+        tick's inputs."""
+        if self.console.paused:
+            note = self.pubs[keys.CONTROL_PAUSED]
+            next_note = 0.0
+            while self.console.paused:
+                if time.monotonic() >= next_note:
+                    note.put(encode(Paused(self.world.t)))
+                    next_note = time.monotonic() + self.PAUSED_EVERY_S
+                self._drain(0.2)
+        if self.console.home_pending:
+            self.pubs[keys.CONTROL_HOME].put(encode(Home(self.world.t)))
+            self.console.home_sent(self.world.t)
 
     def _subscribed(self, node: int | None) -> bool:
         """Whether the router routes ``node``'s inputs to it yet. A node declares its subscriptions before
@@ -161,6 +213,7 @@ class WorldServer:
         next_progress = self.progress_every_s
         while True:
             self._faults()
+            self._operator_due()
             self._admit_joining()
             self._put(self.engine.inputs())
             self._await_replies(t_wall0)
@@ -221,7 +274,7 @@ class WorldServer:
     def _await_replies(self, t_wall0: float) -> None:
         w = self.world
         if self.rtf:
-            deadline = t_wall0 + (w.t + w.dt) / self.rtf
+            deadline = t_wall0 + self.console.held_s() + (w.t + w.dt) / self.rtf  # a pause shifts the pace
             while time.monotonic() < deadline:
                 self._drain(deadline - time.monotonic())
             return
@@ -251,4 +304,5 @@ class WorldServer:
             self._drain(0.1)
         while self._drain(0.3):
             pass
+        self.rec.operator = self.console.record()
         return self.engine.result(self.out_dir, wall_s)
