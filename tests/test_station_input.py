@@ -56,3 +56,29 @@ def test_a_version_may_lead_the_last_one_only_by_the_ticks_since_it_was_sent():
     _tick(st, 14, [_map_frame(5, 11, grid, sent_t=-1e6), _map_frame(6, 9, grid, sent_t=0.9)])
     assert st.rejects.by_reason["map sent before the newest one"] == 1 and st.maps[2][2] == 10
     assert sum(st.rejects.by_reason.values()) == 3
+
+
+def _completion(robot: int, seq: int, kind: str, iteration: int = 0) -> Frame:
+    from protocol.messages import Completion
+    msg = Completion(iteration, robot, "arrived", kind, 1, (0.0, 0.0))
+    return Frame(robot, 0, KIND_DATA, robot, 0, seq, 16, 1, "completion", encode(msg))
+
+
+def test_the_operator_s_home_stops_the_iterations_and_ends_once_every_robot_is_back():
+    from central.station import HOME_END
+    from protocol.messages import Home
+
+    st = Station(MISSION)
+    _tick(st, 10, [])
+    st.on_home(Home(1.0))
+    _tick(st, 11, [])
+    assert st.state == "home" and st.ended is None
+    assert sorted(p.target for p in st.router._outbox.values() if p.ptype == "home") == [1, 2]
+    # a completion that is not the robot's own does not count; robot 1's own does, robot 2's ends the run
+    _tick(st, 12, [_completion(1, 1, "home"), Frame(1, 0, KIND_DATA, 1, 0, 2, 16, 1, "completion",
+                                                   _completion(2, 2, "home").payload)])
+    assert st.homed == {1} and st.ended is None
+    _tick(st, 13, [_completion(2, 3, "home")])
+    assert st.ended == HOME_END and st.state == "home"
+    st.on_home(Home(2.0))  # a second one after the end changes nothing
+    assert not st.home_asked

@@ -145,7 +145,7 @@ class Recorder:
             "rejected_frames": rejected,
             "rejected_at_world": dict(sorted(self.world.rejects.by_key.items())),
             "faults": self.faults.to_dict(),
-            "operator": self.operator,
+            "operator": self._operator(),
             "delivery": delivery(self.stats, self.world.robots),
             "ate": ate,
             "ate_odometry": ate_odom,
@@ -157,6 +157,16 @@ class Recorder:
             # the scenario as run, command-line overrides included (noise, radio, teammate fixes, caps)
             "settings": self.scenario.to_dict(),
         }
+
+    def _operator(self) -> dict:
+        """The operator's record (world/operator.py); once the team was sent home, how far each robot truly
+        ended from its start pose."""
+        rec = dict(self.operator)
+        if rec.get("home_at_s") is not None:
+            rec["distance_from_start_m"] = {
+                str(i): round(math.hypot(r.pose[0] - self.start[i][0], r.pose[1] - self.start[i][1]), 3)
+                for i, r in sorted(self.world.robots.items())}
+        return rec
 
     def write(self, out_dir: Path, wall_time_s: float, links) -> dict:
         out_dir.mkdir(parents=True, exist_ok=True)
