@@ -119,6 +119,32 @@ def _ctl(p: argparse.ArgumentParser, args) -> int:
     return 0 if status.ok else 1
 
 
+def _bound(p: argparse.ArgumentParser, args, source) -> int:
+    """``relaymap bound``: the reach bound (world/reach_bound.py) per team size and range, as a table."""
+    import json
+
+    from world.reach_bound import reach_bound
+    from world.scenario import ScenarioError, load_scenario
+
+    rows = []
+    for n in args.robots:
+        for r in args.range_m:
+            try:
+                sc = load_scenario(args.scenario, robots=n, range_m=r, source=source, overrides=args.overrides)
+            except ScenarioError as e:
+                print(f"relaymap: error: {e}", file=sys.stderr)
+                return 2
+            rows.append(reach_bound(sc, robots=n).to_dict())
+            b = rows[-1]
+            radio = "disk through walls" if sc.radio.model == "disk" and not sc.radio.occlusion else (
+                "line-of-sight disk" if sc.radio.model == "disk" else "path loss through walls")
+            print(f"relaymap bound: {sc.name}, {n} robot{'' if n == 1 else 's'}, range {b['range_m']:g} m ({radio}): {b['bound_pct']:.2f} % "
+                  f"of m_complete; {b['positions']} of {b['samples']} sample positions within {n} hops", flush=True)
+    if args.json:
+        print(json.dumps(rows))
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="relaymap", description="Communication-constrained multi-robot exploration")
     sub = p.add_subparsers(dest="command", required=True)
@@ -179,6 +205,16 @@ def main(argv=None) -> int:
     ctl.add_argument("--tls", type=Path, default=None, metavar="FOLDER", help="mutual TLS with the deployment's "
                                                                               "certificates (operator.pem/.key)")
     ctl.add_argument("--timeout", type=positive_float, default=10.0, help="seconds to wait for the world (default 10)")
+    bd = sub.add_parser("bound", help="the reach bound: the most of m_complete a team could see at all through "
+                                      "relay chains of its radio (docs/algorithms.md, \"The reach bound\")")
+    bd.add_argument("--scenario", default="house", help="built-in scenario (house, office) or a scenario YAML")
+    bd.add_argument("--source", default=None, help="x,y of the radio source, for a bare map_server YAML")
+    bd.add_argument("--robots", type=positive_int, nargs="+", required=True, help="team sizes")
+    bd.add_argument("--range", dest="range_m", type=positive_float, nargs="+", required=True,
+                    help="radio ranges in metres")
+    bd.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="set a scenario field, e.g. radio.occlusion=true (repeatable)")
+    bd.add_argument("--json", action="store_true", help="also print the rows as JSON")
     args = p.parse_args(argv)
     if args.command == "ctl":
         return _ctl(ctl, args)
@@ -201,6 +237,8 @@ def main(argv=None) -> int:
             source = point(args.source)
         except argparse.ArgumentTypeError as e:
             p.error(f"argument --source: {e}")
+    if args.command == "bound":
+        return _bound(p, args, source)
     if args.command == "sweep":
         from relaymap import sweep
 

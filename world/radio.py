@@ -237,6 +237,40 @@ class Medium:
             "capacity_queued_at_end_bytes": bw.backlog_bytes() if bw else 0,
         }
 
+    def linked_many(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """``_linked(a[i], b[i]) == "ok"`` for (P, 2) arrays of endpoints, vectorised over the pairs (the
+        reach bound, world/reach_bound.py, tests millions). The same tests as ``_crossings``: a crossing
+        at parameters t on a-b and u on the wall, both in [0, 1], scaled by the denominator's sign."""
+        a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+        d2 = ((a - b) ** 2).sum(axis=1)
+        ok = d2 <= self.range_m * self.range_m
+        wall_test = self.pathloss is not None or self.occlusion
+        if not wall_test or len(self.segments) == 0 or not ok.any():
+            return ok
+        idx = np.nonzero(ok)[0]
+        s = self.segments
+        walls = np.zeros(len(idx), dtype=np.int64)
+        touched = np.zeros(len(idx), dtype=bool)
+        step = max(1, 4_000_000 // max(1, len(s)))
+        for i in range(0, len(idx), step):
+            j = idx[i:i + step]
+            ax, ay, bx, by = a[j, 0, None], a[j, 1, None], b[j, 0, None], b[j, 1, None]
+            rx, ry = bx - ax, by - ay
+            ex, ey = (s[:, 2] - s[:, 0])[None], (s[:, 3] - s[:, 1])[None]
+            qx, qy = s[None, :, 0] - ax, s[None, :, 1] - ay
+            denom = rx * ey - ry * ex
+            sg = np.sign(denom)
+            t_s, u_s, d_s = (qx * ey - qy * ex) * sg, (qx * ry - qy * rx) * sg, np.abs(denom)
+            hit = (d_s > 0.0) & (t_s >= 0.0) & (t_s <= d_s) & (u_s >= 0.0) & (u_s <= d_s)
+            touched[i:i + step] = hit.any(axis=1)
+            walls[i:i + step] = np.count_nonzero(hit & (denom < 0.0), axis=1)
+        if self.pathloss is not None:
+            d = np.sqrt(d2[idx])
+            ok[idx] = [self.pathloss.received(float(x), int(k)) for x, k in zip(d, walls)]
+        else:
+            ok[idx] = ~touched
+        return ok
+
     def links(self, positions: dict) -> list[tuple[int, int]]:
         """Node pairs (a < b) that can hear each other (in range and, with occlusion, unblocked; with path
         loss, above the sensitivity). Burst loss, latency and the bandwidth limit do not count."""

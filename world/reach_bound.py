@@ -1,0 +1,112 @@
+"""The reach bound: the most of m_complete a team of n robots with radio range r could see at all.
+
+A robot at p can explore only while a relay chain source -> p1 -> ... -> pk = p holds, k <= n, each hop a
+link of the scenario's radio (the disk through walls by default; with ``occlusion`` line of sight too;
+with ``model: pathloss`` above the receiver's sensitivity through the walls crossed, world/radio.py).
+The bound is the share of m_complete that a lidar sees from such positions, counted exactly as
+result.json's completion is (world/evaluate.py): positions are the same reachable sample positions
+(one per 0.25 m block of the robot-reachable free space) that m_complete is computed from, and
+visibility is the same ray march. So the bound is 100 % exactly when the chain reaches every sample, and
+a run's completion can approach it but, up to the merged map's own errors, not pass it.
+
+Chain reachability is a breadth-first search over the samples by hops: hop 1 is the samples linked to
+the source, hop j + 1 the samples linked to one of hop j's, up to n hops. It is a bound on what any
+policy can reach with this team and radio, not a plan: it assumes the relays stand still wherever they
+are needed and ignores the time it takes.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from mapcore.grid import GridMeta
+from mapcore.traversability import reachable_free
+from world.evaluate import complete_mask_cached, sample_positions, visible_cells
+from world.geometry import boundary_segments
+from world.radio import medium_for
+
+STRIDE_M = 0.25  # as m_complete's sample positions (world/evaluate.py visible_cells)
+
+
+@dataclass(frozen=True)
+class Bound:
+    robots: int
+    range_m: float
+    bound_pct: float  # the share of m_complete a lidar sees from chain-reachable positions
+    positions: int  # chain-reachable sample positions
+    samples: int  # every robot-reachable sample position (what m_complete is seen from)
+    hops_needed: int  # chain hops to reach every sample that any number of robots reaches; 0 if none
+
+    def to_dict(self) -> dict:
+        return {"robots": self.robots, "range_m": self.range_m, "bound_pct": round(self.bound_pct, 2),
+                "positions": self.positions, "samples": self.samples, "hops_needed": self.hops_needed}
+
+
+def sample_xy(cells: np.ndarray, meta: GridMeta) -> np.ndarray:
+    """World coordinates of the centres of ``cells`` ((K, 2) rows, cols)."""
+    return np.column_stack([meta.origin_x + (cells[:, 1] + 0.5) * meta.resolution,
+                            meta.origin_y + (cells[:, 0] + 0.5) * meta.resolution])
+
+
+def hop_levels(xy: np.ndarray, source_xy, range_m: float, linked, max_hops: int) -> np.ndarray:
+    """For each point of ``xy``, the fewest chain hops from ``source_xy`` (each hop within ``range_m``
+    and ``linked(a, b)`` for (P, 2) arrays of endpoints, returning (P,) bools), or 0 if more than
+    ``max_hops`` are needed or none reaches it."""
+    level = np.zeros(len(xy), dtype=np.int32)
+    if len(xy) == 0 or max_hops < 1:
+        return level
+    tree = cKDTree(xy)
+    src = np.asarray(source_xy, dtype=np.float64)
+    near = np.asarray(tree.query_ball_point(src, range_m), dtype=np.int64)
+    ok = near[linked(np.repeat(src[None], len(near), axis=0), xy[near])] if len(near) else near
+    level[ok] = 1
+    frontier = ok
+    for hop in range(2, max_hops + 1):
+        if len(frontier) == 0:
+            break
+        pairs = tree.query_ball_point(xy[frontier], range_m)
+        a = np.repeat(frontier, [len(p) for p in pairs])
+        b = np.fromiter((j for p in pairs for j in p), dtype=np.int64, count=len(a))
+        fresh = level[b] == 0
+        a, b = a[fresh], b[fresh]
+        good = np.zeros(len(a), dtype=bool)
+        for i in range(0, len(a), 200_000):  # bounded memory for the wall tests
+            good[i:i + 200_000] = linked(xy[a[i:i + 200_000]], xy[b[i:i + 200_000]])
+        new = np.unique(b[good])
+        level[new] = hop
+        frontier = new
+    return level
+
+
+def reach_bound(scenario, robots: int | None = None, range_m: float | None = None,
+                max_hops_probe: int = 64) -> Bound:
+    """The reach bound of ``scenario`` (world/scenario.py) for a team of ``robots`` at radio range
+    ``range_m`` (default: the scenario's), with the scenario's radio model."""
+    n = int(robots if robots is not None else scenario.n_robots)
+    radio = scenario.radio if range_m is None else _with_range(scenario.radio, range_m)
+    grid, meta = scenario.grid, scenario.meta
+    reach = reachable_free(grid, meta, scenario.source, scenario.robot.radius)
+    cells = sample_positions(reach, meta, STRIDE_M)
+    xy = sample_xy(cells, meta)
+    medium = medium_for(radio, boundary_segments(grid, meta, scenario.unknown_is_solid), seed=0, dt=0.1)
+    levels = hop_levels(xy, scenario.source, radio.range_m, medium.linked_many, max(n, max_hops_probe))
+    reached = (levels >= 1) & (levels <= n)
+    complete = complete_mask_cached(scenario.name, grid, meta, scenario.source, scenario.robot.radius,
+                                    range_max=scenario.lidar.range_max)
+    total = int(np.count_nonzero(complete))
+    mask = np.zeros(grid.shape, dtype=bool)
+    mask[cells[reached, 0], cells[reached, 1]] = True
+    seen = visible_cells(grid, meta, mask, range_max=scenario.lidar.range_max, stride_m=STRIDE_M)
+    pct = 100.0 * int(np.count_nonzero(seen & complete)) / total if total else 0.0
+    return Bound(n, float(radio.range_m), pct, int(np.count_nonzero(reached)), len(cells),
+                 int(levels.max()) if levels.size else 0)
+
+
+def _with_range(radio, range_m: float):
+    from dataclasses import replace
+    if not (math.isfinite(range_m) and range_m > 0):
+        raise ValueError(f"range must be a positive number, got {range_m!r}")
+    return replace(radio, range_m=float(range_m))
