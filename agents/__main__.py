@@ -6,7 +6,8 @@ import sys
 
 from agents.robot import Robot
 from protocol.access import user_for
-from protocol.cli import add_common, add_state, check_state, own_credentials, own_tls, positive_float, positive_int, setup_logging
+from protocol.cli import (add_common, add_state, check_state, endpoints_in_use, own_credentials, own_tls,
+                          own_zenoh_config, positive_float, positive_int, setup_logging)
 from protocol.messages import RobotConfig
 from protocol.node import serve
 
@@ -26,11 +27,12 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     check_state(p, args)
     credentials = own_credentials(p, args.credentials, user_for(args.id))
-    tls = own_tls(p, args.tls, user_for(args.id), args.connect)
+    zenoh_file = own_zenoh_config(p, args.zenoh_config, "client")
+    tls = own_tls(p, args.tls, user_for(args.id), endpoints_in_use(args.connect, zenoh_file, "connect", "client"))
     setup_logging(args.log_level, f"robot{args.id}")
     return serve("python -m agents", args.connect, args.id, RobotConfig, Robot, robot=True,
                  config_timeout_s=args.config_timeout, credentials=credentials, tls=tls,
-                 state_path=args.state, resume=args.resume, handler_type=Robot)
+                 state_path=args.state, resume=args.resume, handler_type=Robot, zenoh_file=zenoh_file)
 
 
 if __name__ == "__main__":

@@ -8,7 +8,8 @@ from pathlib import Path
 
 from central.station import Station
 from protocol.access import CENTRAL, user_for
-from protocol.cli import add_common, add_state, check_state, own_credentials, own_tls, positive_float, setup_logging
+from protocol.cli import (add_common, add_state, check_state, endpoints_in_use, own_credentials, own_tls,
+                          own_zenoh_config, positive_float, setup_logging)
 from protocol.messages import MissionConfig
 from protocol.node import serve
 
@@ -30,7 +31,8 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     check_state(p, args)
     credentials = own_credentials(p, args.credentials, user_for(CENTRAL))
-    tls = own_tls(p, args.tls, user_for(CENTRAL), args.connect)
+    zenoh_file = own_zenoh_config(p, args.zenoh_config, "client")
+    tls = own_tls(p, args.tls, user_for(CENTRAL), endpoints_in_use(args.connect, zenoh_file, "connect", "client"))
     setup_logging(args.log_level, "central")
     def station(mission: MissionConfig) -> Station:
         if args.merge is not None:
@@ -39,7 +41,7 @@ def main(argv=None) -> int:
 
     return serve("python -m central", args.connect, CENTRAL, MissionConfig, station, robot=False,
                  config_timeout_s=args.config_timeout, credentials=credentials, tls=tls,
-                 state_path=args.state, resume=args.resume, handler_type=Station)
+                 state_path=args.state, resume=args.resume, handler_type=Station, zenoh_file=zenoh_file)
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ from pathlib import Path
 from protocol.access import CREDENTIALS_ENV, Credentials, CredentialsError, credentials_from
 from protocol.certificates import NodeTls
 from protocol.session import DEFAULT_ENDPOINT, validate_endpoint
+from protocol.zenoh_config import MAX_FILE_BYTES
 
 
 def positive_int(text: str) -> int:
@@ -62,8 +63,9 @@ def endpoint(text: str) -> str:
 
 def add_common(parser: argparse.ArgumentParser, connect: bool = True) -> None:
     if connect:
-        parser.add_argument("--connect", type=endpoint, default=DEFAULT_ENDPOINT, metavar="ENDPOINT",
-                            help=f"Zenoh router to connect to (default {DEFAULT_ENDPOINT})")
+        parser.add_argument("--connect", type=endpoint, default=None, metavar="ENDPOINT",
+                            help=f"Zenoh router to connect to (default: the --zenoh-config file's "
+                                 f"connect/endpoints, else {DEFAULT_ENDPOINT})")
     parser.add_argument("--credentials", type=Path, default=None, metavar="FILE",
                         help=f"this process's user:password file for the router (default: the file named by "
                              f"${CREDENTIALS_ENV}; relaymap run makes one per process, relaymap credentials "
@@ -74,6 +76,39 @@ def add_common(parser: argparse.ArgumentParser, connect: bool = True) -> None:
                              "must then be tls/HOST:PORT")
     parser.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
                         help="log verbosity (default INFO)")
+    add_zenoh_config(parser)
+
+
+def add_zenoh_config(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--zenoh-config", type=Path, default=None, metavar="FILE",
+                        help=f"a Zenoh configuration (JSON5, at most {MAX_FILE_BYTES // 1024} KiB) merged over "
+                             f"relaymap's defaults, e.g. timeouts, queue sizes, TLS options; the endpoint, "
+                             f"TLS and credential flags override it, and it may not set mode, access_control, "
+                             f"transport/auth, scouting/multicast, scouting/gossip, adminspace or plugins "
+                             f"(docs/architecture.md, \"Zenoh configuration\")")
+
+
+def own_zenoh_config(parser: argparse.ArgumentParser, path: Path | None, mode: str) -> dict | None:
+    """The settings of --zenoh-config, checked on their own and over relaymap's defaults for ``mode``
+    ("router" or "client"); a bad file stops the process with a message naming the flag (exit 2)."""
+    if path is None:
+        return None
+    from protocol.session import client_config, router_config
+    from protocol.zenoh_config import ZenohConfigError, load
+
+    try:
+        settings = load(path)
+        (router_config if mode == "router" else client_config)(None, zenoh_file=settings)
+    except ZenohConfigError as e:
+        parser.error(f"argument --zenoh-config: {path}: {e}")
+    return settings
+
+
+def endpoints_in_use(flag: str | None, zenoh_file: dict | None, direction: str, mode: str) -> list[str]:
+    """The endpoints a process uses: its flag's if given, else its --zenoh-config file's, else the default."""
+    from protocol.zenoh_config import endpoints
+
+    return [flag] if flag is not None else endpoints(zenoh_file, direction, mode) or [DEFAULT_ENDPOINT]
 
 
 def add_state(parser: argparse.ArgumentParser) -> None:
@@ -105,18 +140,23 @@ def own_credentials(parser: argparse.ArgumentParser, path: Path | None, user: st
     return creds
 
 
-def own_tls(parser: argparse.ArgumentParser, folder: Path | None, name: str, endpoint: str) -> NodeTls | None:
-    """This process's TLS files from --tls, checked: all there, and a tls/ endpoint to use them on."""
+def own_tls(parser: argparse.ArgumentParser, folder: Path | None, name: str,
+            endpoint: str | list[str] | None) -> NodeTls | None:
+    """This process's TLS files from --tls, checked: all there, and tls/ endpoints to use them on
+    (``endpoint`` is the one endpoint or the list in use; None is the default endpoint)."""
+    in_use = [endpoint or DEFAULT_ENDPOINT] if not isinstance(endpoint, list) else endpoint
     if folder is None:
-        if endpoint.startswith("tls/"):
-            parser.error(f"a tls/ endpoint ({endpoint}) needs --tls FOLDER with the deployment's certificates")
+        for e in in_use:
+            if e.startswith("tls/"):
+                parser.error(f"a tls/ endpoint ({e}) needs --tls FOLDER with the deployment's certificates")
         return None
     tls = NodeTls.in_folder(folder, name)
     missing = tls.missing()
     if missing:
         parser.error(f"argument --tls: missing {', '.join(str(p) for p in missing)}")
-    if not endpoint.startswith("tls/"):
-        parser.error(f"argument --tls: the endpoint must be tls/HOST:PORT, got {endpoint}")
+    for e in in_use:
+        if not e.startswith("tls/"):
+            parser.error(f"argument --tls: the endpoint must be tls/HOST:PORT, got {e}")
     return tls
 
 

@@ -243,12 +243,12 @@ def stats_message(node_id: int, handler) -> tuple[str, bytes]:
 
 def serve(prog: str, connect: str, node_id: int, config_type, make_handler, robot: bool,
           config_timeout_s: float, credentials=None, tls=None, state_path=None, resume: bool = False,
-          handler_type=None) -> int:
+          handler_type=None, zenoh_file: dict | None = None) -> int:
     """The whole life of a lockstep node process: connect, fetch this node's configuration from the
     world, run the handler until shutdown, close. Returns the process exit code. With ``state_path`` the
     handler is saved there as it asks; with ``resume`` it is loaded from there instead of made anew (a
     restarted process goes on where the crashed one was; the configuration is still fetched, as a check
-    that the world knows this node)."""
+    that the world knows this node). ``zenoh_file`` is the --zenoh-config file's settings."""
     import signal
     import sys
 
@@ -266,7 +266,7 @@ def serve(prog: str, connect: str, node_id: int, config_type, make_handler, robo
         handler.resumed()
         log.info("node %d resumes from %s", node_id, state_path)
     try:
-        session = open_client(connect, credentials=credentials, tls=tls)
+        session = open_client(connect, credentials=credentials, tls=tls, zenoh_file=zenoh_file)
     except ConnectionError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 1

@@ -1,7 +1,8 @@
 """Zenoh session set-up: one router (in the world process) and clients with explicit endpoints.
 
 Multicast scouting and gossip are off everywhere, so no process can discover another around the world's
-radio medium (REFERENCE.md, "Discovery bypasses the simulator").
+radio medium (REFERENCE.md, "Discovery bypasses the simulator"). A deployment's --zenoh-config file
+merges over relaymap's defaults and under its explicit settings (protocol/zenoh_config.py).
 """
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from pathlib import Path
 
 import zenoh
 
+from protocol import zenoh_config
 from protocol.access import Credentials
 from protocol.certificates import NodeTls
 
@@ -20,12 +22,18 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 log = logging.getLogger("protocol.session")
 
 
-def _base(mode: str) -> zenoh.Config:
-    conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps(mode))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("scouting/gossip/enabled", "false")
-    return conf
+def _defaults(mode: str, direction: str) -> dict:
+    """relaymap's own settings under a --zenoh-config file: its mode, no discovery, the default endpoint."""
+    return {"mode": mode, "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+            direction: {"endpoints": [DEFAULT_ENDPOINT]}}
+
+
+def _layered(mode: str, direction: str, zenoh_file: dict | None, explicit: dict) -> zenoh.Config:
+    """relaymap's defaults, then the file, then the explicit settings (protocol/zenoh_config.py)."""
+    zenoh_file = zenoh_file or {}
+    zenoh_config.refuse_owned(zenoh_file)
+    return zenoh_config.build(zenoh_config.merged(zenoh_config.merged(_defaults(mode, direction), zenoh_file),
+                                                  explicit))
 
 
 @dataclass(frozen=True)
@@ -38,39 +46,44 @@ class RouterSecurity:
     access_control: dict
 
 
-def _tls(conf: zenoh.Config, tls: NodeTls | None, side: str) -> None:
+def _tls(tls: NodeTls | None, side: str) -> dict:
     """Mutual TLS on ``tls/`` endpoints: the deployment's CA, this process's certificate and key."""
     if tls is None:
-        return
-    conf.insert_json5("transport/link/tls", json.dumps({
+        return {}
+    return {"transport": {"link": {"tls": {
         "root_ca_certificate": str(tls.ca_certificate), f"{side}_certificate": str(tls.certificate),
-        f"{side}_private_key": str(tls.private_key), "enable_mtls": True}))
+        f"{side}_private_key": str(tls.private_key), "enable_mtls": True}}}}
 
 
-def router_config(listen: str = DEFAULT_ENDPOINT, security: RouterSecurity | None = None,
-                  tls: NodeTls | None = None) -> zenoh.Config:
-    conf = _base("router")
-    conf.insert_json5("listen/endpoints", json.dumps([listen]))
-    _tls(conf, tls, "listen")
+def router_config(listen: str | None = DEFAULT_ENDPOINT, security: RouterSecurity | None = None,
+                  tls: NodeTls | None = None, zenoh_file: dict | None = None) -> zenoh.Config:
+    """The router's configuration. ``listen`` None leaves the endpoints to ``zenoh_file`` (a
+    --zenoh-config file's settings), else the default."""
+    explicit = _tls(tls, "listen")
+    if listen is not None:
+        explicit = zenoh_config.merged(explicit, {"listen": {"endpoints": [listen]}})
     if security is not None:
-        conf.insert_json5("transport/auth/usrpwd", json.dumps({
-            "user": security.own.user, "password": security.own.password,
-            "dictionary_file": str(security.dictionary_file)}))
-        conf.insert_json5("access_control", json.dumps(security.access_control))
-    return conf
+        explicit = zenoh_config.merged(explicit, {
+            "transport": {"auth": {"usrpwd": {"user": security.own.user, "password": security.own.password,
+                                              "dictionary_file": str(security.dictionary_file)}}},
+            "access_control": security.access_control})
+    return _layered("router", "listen", zenoh_file, explicit)
 
 
-def client_config(connect: str = DEFAULT_ENDPOINT, lease_ms: int | None = None,
-                  credentials: Credentials | None = None, tls: NodeTls | None = None) -> zenoh.Config:
-    conf = _base("client")
-    conf.insert_json5("connect/endpoints", json.dumps([connect]))
-    _tls(conf, tls, "connect")
+def client_config(connect: str | None = DEFAULT_ENDPOINT, lease_ms: int | None = None,
+                  credentials: Credentials | None = None, tls: NodeTls | None = None,
+                  zenoh_file: dict | None = None) -> zenoh.Config:
+    """A client's configuration. ``connect`` None leaves the endpoints to ``zenoh_file`` (a
+    --zenoh-config file's settings), else the default."""
+    explicit = _tls(tls, "connect")
+    if connect is not None:
+        explicit = zenoh_config.merged(explicit, {"connect": {"endpoints": [connect]}})
     if lease_ms:
-        conf.insert_json5("transport/link/tx/lease", json.dumps(int(lease_ms)))
+        explicit = zenoh_config.merged(explicit, {"transport": {"link": {"tx": {"lease": int(lease_ms)}}}})
     if credentials is not None:
-        conf.insert_json5("transport/auth/usrpwd", json.dumps({"user": credentials.user,
-                                                                "password": credentials.password}))
-    return conf
+        explicit = zenoh_config.merged(explicit, {"transport": {"auth": {"usrpwd": {
+            "user": credentials.user, "password": credentials.password}}}})
+    return _layered("client", "connect", zenoh_file, explicit)
 
 
 def validate_endpoint(endpoint: str) -> str:
@@ -84,25 +97,30 @@ def validate_endpoint(endpoint: str) -> str:
     return endpoint
 
 
-def open_router(listen: str = DEFAULT_ENDPOINT, security: RouterSecurity | None = None,
-                tls: NodeTls | None = None) -> zenoh.Session:
-    return zenoh.open(router_config(listen, security, tls))
+def open_router(listen: str | None = DEFAULT_ENDPOINT, security: RouterSecurity | None = None,
+                tls: NodeTls | None = None, zenoh_file: dict | None = None) -> zenoh.Session:
+    return zenoh.open(router_config(listen, security, tls, zenoh_file))
 
 
-def open_client(connect: str = DEFAULT_ENDPOINT, timeout_s: float = 30.0,
-                credentials: Credentials | None = None, tls: NodeTls | None = None) -> zenoh.Session:
+def open_client(connect: str | None = DEFAULT_ENDPOINT, timeout_s: float = 30.0,
+                credentials: Credentials | None = None, tls: NodeTls | None = None,
+                zenoh_file: dict | None = None) -> zenoh.Session:
     """Open a client session, retrying while the router is not up yet (a client fails at once otherwise).
 
-    A router that refuses the credentials looks the same as one that is not up: both fail to connect."""
+    A router that refuses the credentials looks the same as one that is not up: both fail to connect.
+    A configuration zenoh rejects raises ZenohConfigError at once."""
     deadline = time.monotonic() + timeout_s
     delay = 0.05
     while True:
+        conf = client_config(connect, credentials=credentials, tls=tls, zenoh_file=zenoh_file)
         try:
-            return zenoh.open(client_config(connect, credentials=credentials, tls=tls))
+            return zenoh.open(conf)
         except Exception as e:  # zenoh raises ZError when the router is not reachable
             if time.monotonic() > deadline:
                 refused = f" that accepts user {credentials.user!r}" if credentials is not None else ""
-                raise ConnectionError(f"no Zenoh router{refused} at {connect} after {timeout_s:.0f} s: {e}") from e
+                where = connect or ", ".join(zenoh_config.endpoints(zenoh_file, "connect", "client")
+                                             or [DEFAULT_ENDPOINT])
+                raise ConnectionError(f"no Zenoh router{refused} at {where} after {timeout_s:.0f} s: {e}") from e
             time.sleep(delay)
             delay = min(delay * 2, 0.5)
 

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from protocol.cli import non_negative_int, positive_float, positive_int
+from protocol.cli import add_zenoh_config, non_negative_int, positive_float, positive_int
 
 
 def _scenario_flags(p: argparse.ArgumentParser) -> None:
@@ -61,6 +61,31 @@ def _check_faults(p: argparse.ArgumentParser, args, robots: int) -> None:
             p.error(f"argument --fault: {e}")
 
 
+# what relaymap run sets for each process itself, so a file it hands to every process may not
+RUN_SETS = {"listen/endpoints": "every endpoint (tcp/127.0.0.1 at --port)",
+            "connect/endpoints": "every endpoint (tcp/127.0.0.1 at --port)",
+            "id": "each process's Zenoh id (one file goes to every process, and ids must differ)"}
+
+
+def _zenoh_config_args(p: argparse.ArgumentParser, args) -> list[str]:
+    """--zenoh-config for every process of a run, checked here once for the router and for a client,
+    so that a bad file stops before anything starts (exit 2)."""
+    if args.zenoh_config is None:
+        return []
+    from protocol.cli import own_zenoh_config
+
+    settings = own_zenoh_config(p, args.zenoh_config, "router")
+    own_zenoh_config(p, args.zenoh_config, "client")
+    for path, what in RUN_SETS.items():
+        node = settings
+        for part in path.split("/"):
+            node = node.get(part) if isinstance(node, dict) else None
+        if node is not None:
+            p.error(f"argument --zenoh-config: {args.zenoh_config}: sets {path}, but relaymap {args.command} sets "
+                    f"{what}")
+    return ["--zenoh-config", str(args.zenoh_config)]
+
+
 def _in_process(scenario, args) -> int:
     """``relaymap inprocess``: the run in this process; prints how it ended and the evaluation."""
     import json
@@ -108,6 +133,7 @@ def main(argv=None) -> int:
     run.add_argument("--no-auth", action="store_true",
                      help="an open router without credentials or access control (to measure what they cost; "
                           "any local process may then join the run)")
+    add_zenoh_config(run)
     sw = sub.add_parser("sweep", help="one scenario over team sizes, ranges and seeds: a run each, and a summary")
     _scenario_flags(sw)
     sw.add_argument("--robots", type=positive_int, nargs="+", default=None,
@@ -119,6 +145,7 @@ def main(argv=None) -> int:
                     help="runs at a time (default 1; each run is 2 + N processes, and its figures do not depend on it)")
     sw.add_argument("--out", type=Path, default=None, help="sweep folder (default runs/sweep-<scenario>-<time>)")
     sw.add_argument("--resume", action="store_true", help="keep the runs of OUT that already have a result.json")
+    add_zenoh_config(sw)
     ip = sub.add_parser("inprocess", help="run one exploration in one process, without Zenoh (debugging; the"
                                           " same figures as run)")
     _scenario_flags(ip)
@@ -175,12 +202,13 @@ def main(argv=None) -> int:
         robots = sorted({len(sc.start_poses) for sc in scenarios})
         for n in robots:
             _check_faults(p, args, n)
+        zenoh_args = _zenoh_config_args(p, args)
         ranges = sorted({sc.radio.range_m for sc in scenarios})
         out = args.out or Path("runs") / f"sweep-{scenarios[0].name}-{time.strftime('%Y%m%d-%H%M%S')}"
         runs = sweep.plan(robots, ranges, seeds)
         print(f"relaymap sweep: {scenarios[0].name}, robots {robots}, ranges {ranges} m, seeds {seeds}: "
               f"{len(runs)} runs, {args.jobs} at a time; results go to {out}", flush=True)
-        return sweep.sweep(args.scenario, runs, out, args.jobs, _override_args(args), args.resume,
+        return sweep.sweep(args.scenario, runs, out, args.jobs, [*_override_args(args), *zenoh_args], args.resume,
                            print_fn=lambda *a, **k: print(*a, flush=True))
     try:
         scenario = load_scenario(args.scenario, robots=args.robots, range_m=args.range_m, seed=args.seed,
@@ -193,6 +221,7 @@ def main(argv=None) -> int:
             p.error("argument --fault: faults signal processes; use relaymap run")
         return _in_process(scenario, args)
     _check_faults(p, args, len(scenario.start_poses))
+    zenoh_args = _zenoh_config_args(p, args)
     out = args.out or Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     world_args = ["--scenario", args.scenario, "--seed", str(args.seed), "--robots", str(len(scenario.start_poses))]
     if args.range_m is not None:
@@ -205,7 +234,8 @@ def main(argv=None) -> int:
     print(f"relaymap: {scenario.name}, {len(scenario.start_poses)} robots, range {scenario.radio.range_m} m, "
           f"seed {args.seed}; results go to {out}", flush=True)
     return Launcher(world_args, len(scenario.start_poses), out, port=args.port, log_level=args.log_level,
-                    print_fn=lambda *a, **k: print(*a, flush=True), auth=not args.no_auth).run()
+                    print_fn=lambda *a, **k: print(*a, flush=True), auth=not args.no_auth,
+                    zenoh_config=args.zenoh_config).run()
 
 
 if __name__ == "__main__":

@@ -49,8 +49,9 @@ def wait_port(port: int, proc: subprocess.Popen, timeout_s: float) -> bool:
 
 class Launcher:
     def __init__(self, world_args: list[str], robots: int, out_dir: Path, port: int | None = None,
-                 log_level: str = "INFO", print_fn=print, auth: bool = True):
+                 log_level: str = "INFO", print_fn=print, auth: bool = True, zenoh_config: Path | None = None):
         self.world_args = world_args
+        self.zenoh_args = ["--zenoh-config", str(zenoh_config)] if zenoh_config is not None else []
         self.auth = auth
         self.robots = robots
         self.out = out_dir
@@ -67,7 +68,7 @@ class Launcher:
         log = open(logs / f"{name}.log", "a" if name in self.procs else "w")  # a restart appends
         self._logs.append(log)
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        cmd = [sys.executable, "-m", module, *args, "--log-level", self.log_level]
+        cmd = [sys.executable, "-m", module, *args, "--log-level", self.log_level, *self.zenoh_args]
         # the world's stdout carries its progress and its fault requests; its stdin the supervisor's answers
         p = subprocess.Popen(cmd, stdout=subprocess.PIPE if capture else log, stderr=log, env=env,
                              stdin=subprocess.PIPE if capture else subprocess.DEVNULL, start_new_session=True,

@@ -7,8 +7,8 @@ import sys
 from pathlib import Path
 
 from protocol import access, keys
-from protocol.cli import (add_common, endpoint, non_negative_int, own_credentials, own_tls, point, positive_float,
-                          positive_int, setup_logging)
+from protocol.cli import (add_common, endpoint, endpoints_in_use, non_negative_int, own_credentials, own_tls,
+                          own_zenoh_config, point, positive_float, positive_int, setup_logging)
 from protocol.codec import encode
 from protocol.session import DEFAULT_ENDPOINT, RouterSecurity, open_client, open_router
 from world.configs import mission_config, robot_config, with_overrides
@@ -35,8 +35,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--teammate-fixes", choices=["on", "off"], default=None,
                    help="robots' SLAM takes position fixes from teammates seen in the scan, or each robot uses "
                         "its own odometry and lidar only (default: the scenario's slam.teammate_fixes, else on)")
-    p.add_argument("--listen", type=endpoint, default=DEFAULT_ENDPOINT,
-                   help=f"endpoint the world's Zenoh router listens on (default {DEFAULT_ENDPOINT})")
+    p.add_argument("--listen", type=endpoint, default=None,
+                   help=f"endpoint the world's Zenoh router listens on (default: the --zenoh-config file's "
+                        f"listen/endpoints, else {DEFAULT_ENDPOINT})")
     p.add_argument("--connect", type=endpoint, default=None,
                    help="connect to an existing Zenoh router instead of hosting one")
     p.add_argument("--out", type=Path, default=None, help="write result.json and final.png here")
@@ -109,7 +110,10 @@ def main(argv=None) -> int:
     if schedule.pending and not args.supervised:
         p.error("faults need a supervisor to send the signals: run them with relaymap run --fault (or give "
                 "--supervised and answer the world's requests)")
-    tls = own_tls(p, args.tls, access.WORLD_USER, args.connect or args.listen)
+    mode, direction = ("client", "connect") if args.connect else ("router", "listen")
+    zenoh_file = own_zenoh_config(p, args.zenoh_config, mode)
+    where = endpoints_in_use(args.connect or args.listen, zenoh_file, direction, mode)
+    tls = own_tls(p, args.tls, access.WORLD_USER, where)
     if args.connect:
         own = own_credentials(p, args.credentials, access.WORLD_USER)
     else:
@@ -117,12 +121,12 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     world = World(scenario, seed=args.seed)
     if args.connect:
-        session = open_client(args.connect, credentials=own, tls=tls)
+        session = open_client(args.connect, credentials=own, tls=tls, zenoh_file=zenoh_file)
     else:
         if security is None:
             print("world: WARNING: the router is open (--no-auth): any local process can join and forge messages",
                   file=sys.stderr, flush=True)
-        session = open_router(args.listen, security, tls)
+        session = open_router(args.listen, security, tls, zenoh_file)
     try:
         mission = encode(mission_config(scenario, world))
         robot_cfg = {i: encode(robot_config(scenario, world, i)) for i in world.robots}
@@ -136,7 +140,7 @@ def main(argv=None) -> int:
 
         queryable = session.declare_queryable(keys.CONFIG_ALL, serve)
         print(f"world: scenario {scenario.name}, {len(world.robots)} robots, range {scenario.radio.range_m} m, "
-              f"seed {args.seed}; router on {args.connect or args.listen}", flush=True)
+              f"seed {args.seed}; router on {', '.join(where)}", flush=True)
         recorder = Recorder(scenario, world, args.seed)
         server = WorldServer(session, world, recorder, out_dir=args.out, liveness_s=args.liveness,
                              startup_s=args.startup_timeout, rtf=args.rtf, faults=schedule,
