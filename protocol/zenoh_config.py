@@ -98,8 +98,38 @@ def build(settings: dict):
         raise ZenohConfigError("holds a number that is not finite (NaN or Infinity)") from None
     try:
         return zenoh.Config.from_json5(text)
-    except Exception as e:  # zenoh raises ZError, naming the field and what it expected
-        raise ZenohConfigError(f"zenoh rejects it: {str(e).split(' at /')[0]}") from None
+    except Exception as e:  # zenoh raises ZError: what it expected, not always where
+        reason = _reason(e)
+    key = _rejected_key(settings)
+    raise ZenohConfigError(f"zenoh rejects {key[0]}: {key[1]}" if key else f"zenoh rejects it: {reason}")
+
+
+def _reason(error: Exception) -> str:
+    return str(error).split(" at /")[0]  # without the Rust source location
+
+
+def _leaves(settings: dict, prefix: tuple = ()):
+    for key, value in settings.items():
+        if isinstance(value, dict) and value:
+            yield from _leaves(value, (*prefix, key))
+        else:
+            yield (*prefix, key), value
+
+
+def _rejected_key(settings: dict) -> tuple[str, str] | None:
+    """The first key whose value zenoh rejects on its own, and why, to name it in the message (zenoh's
+    own message often does not); None when only the combination is rejected."""
+    import zenoh
+
+    for path, value in _leaves(settings):
+        alone: object = value
+        for key in reversed(path):
+            alone = {key: alone}
+        try:
+            zenoh.Config.from_json5(json.dumps(alone))
+        except Exception as e:
+            return "/".join(str(k) for k in path), _reason(e)
+    return None
 
 
 def endpoints(settings: dict | None, direction: str, mode: str) -> list[str] | None:
