@@ -291,3 +291,14 @@ def test_a_world_and_a_robot_started_with_files_connect(tmp_path):
                 p.wait(10)
     assert f"router on tcp/127.0.0.1:{port}" in out, out
     assert "nodes [0] did not come up" in out, out
+
+
+def test_the_documented_examples_are_accepted(tmp_path):
+    example = load(ROOT / "docs" / "zenoh-client.json5")
+    assert conf(client_config(None, zenoh_file=example), "connect/endpoints") == ["tls/world.lab:7447"]
+    doc = (ROOT / "docs" / "architecture.md").read_text()
+    section = doc[doc.index("## Zenoh configuration"):]
+    snippet = section[section.index("```json5\n") + len("```json5\n"):section.index("\n```", section.index("```json5"))]
+    for_run = load(write(tmp_path, snippet))
+    assert for_run["transport"]["link"]["tx"]["lease"] == 20000
+    assert not {"listen", "connect", "id"} & set(for_run)  # what relaymap run refuses
