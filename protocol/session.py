@@ -22,17 +22,22 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 log = logging.getLogger("protocol.session")
 
 
-def _defaults(mode: str, direction: str) -> dict:
-    """relaymap's own settings under a --zenoh-config file: its mode, no discovery, the default endpoint."""
-    return {"mode": mode, "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
-            direction: {"endpoints": [DEFAULT_ENDPOINT]}}
+def _defaults(mode: str) -> dict:
+    """relaymap's own settings under a --zenoh-config file: its mode, no discovery."""
+    return {"mode": mode, "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}}}
 
 
-def _layered(mode: str, direction: str, zenoh_file: dict | None, explicit: dict) -> zenoh.Config:
-    """relaymap's defaults, then the file, then the explicit settings (protocol/zenoh_config.py)."""
+def _layered(mode: str, direction: str, endpoint: str | None, zenoh_file: dict | None,
+             explicit: dict) -> zenoh.Config:
+    """relaymap's defaults, then the file, then the explicit settings (protocol/zenoh_config.py). The
+    process's own endpoints are always a plain list: ``endpoint`` if given, else the file's for this
+    mode, else the default."""
     zenoh_file = zenoh_file or {}
     zenoh_config.refuse_owned(zenoh_file)
-    return zenoh_config.build(zenoh_config.merged(zenoh_config.merged(_defaults(mode, direction), zenoh_file),
+    chosen = [endpoint] if endpoint is not None else (zenoh_config.endpoints(zenoh_file, direction, mode)
+                                                      or [DEFAULT_ENDPOINT])
+    explicit = zenoh_config.merged(explicit, {direction: {"endpoints": chosen}})
+    return zenoh_config.build(zenoh_config.merged(zenoh_config.merged(_defaults(mode), zenoh_file),
                                                   explicit))
 
 
@@ -60,14 +65,12 @@ def router_config(listen: str | None = DEFAULT_ENDPOINT, security: RouterSecurit
     """The router's configuration. ``listen`` None leaves the endpoints to ``zenoh_file`` (a
     --zenoh-config file's settings), else the default."""
     explicit = _tls(tls, "listen")
-    if listen is not None:
-        explicit = zenoh_config.merged(explicit, {"listen": {"endpoints": [listen]}})
     if security is not None:
         explicit = zenoh_config.merged(explicit, {
             "transport": {"auth": {"usrpwd": {"user": security.own.user, "password": security.own.password,
                                               "dictionary_file": str(security.dictionary_file)}}},
             "access_control": security.access_control})
-    return _layered("router", "listen", zenoh_file, explicit)
+    return _layered("router", "listen", listen, zenoh_file, explicit)
 
 
 def client_config(connect: str | None = DEFAULT_ENDPOINT, lease_ms: int | None = None,
@@ -76,14 +79,12 @@ def client_config(connect: str | None = DEFAULT_ENDPOINT, lease_ms: int | None =
     """A client's configuration. ``connect`` None leaves the endpoints to ``zenoh_file`` (a
     --zenoh-config file's settings), else the default."""
     explicit = _tls(tls, "connect")
-    if connect is not None:
-        explicit = zenoh_config.merged(explicit, {"connect": {"endpoints": [connect]}})
     if lease_ms:
         explicit = zenoh_config.merged(explicit, {"transport": {"link": {"tx": {"lease": int(lease_ms)}}}})
     if credentials is not None:
         explicit = zenoh_config.merged(explicit, {"transport": {"auth": {"usrpwd": {
             "user": credentials.user, "password": credentials.password}}}})
-    return _layered("client", "connect", zenoh_file, explicit)
+    return _layered("client", "connect", connect, zenoh_file, explicit)
 
 
 def validate_endpoint(endpoint: str) -> str:

@@ -96,8 +96,23 @@ def test_an_endpoint_flag_wins_and_without_it_the_file_wins():
     assert conf(client_config(None), "connect/endpoints") == [DEFAULT_ENDPOINT]
     assert conf(client_config(None, zenoh_file={"scouting": {"timeout": 10}}), "connect/endpoints") == [DEFAULT_ENDPOINT]
     r = {"listen": {"endpoints": {"router": ["tcp/127.0.0.1:9003"]}}}
-    assert conf(router_config(None, zenoh_file=r), "listen/endpoints") == {"router": ["tcp/127.0.0.1:9003"]}
+    assert conf(router_config(None, zenoh_file=r), "listen/endpoints") == ["tcp/127.0.0.1:9003"]
+    # a per-mode list without this process's mode leaves it the default, as the TLS checks assume
+    assert conf(client_config(None, zenoh_file={"connect": {"endpoints": {"router": ["tcp/127.0.0.1:9005"]}}}),
+                "connect/endpoints") == [DEFAULT_ENDPOINT]
     assert conf(router_config("tcp/127.0.0.1:9004", zenoh_file=r), "listen/endpoints") == ["tcp/127.0.0.1:9004"]
+
+
+def test_the_endpoints_a_process_checks_are_the_ones_it_uses():
+    from protocol.cli import endpoints_in_use
+
+    f = {"connect": {"endpoints": {"client": ["tls/a:1", "tls/b:2"]}}, "listen": {"endpoints": ["tcp/127.0.0.1:3"]}}
+    assert endpoints_in_use("tcp/127.0.0.1:9", f, "connect", "client") == ["tcp/127.0.0.1:9"]
+    assert endpoints_in_use(None, f, "connect", "client") == ["tls/a:1", "tls/b:2"]
+    assert endpoints_in_use(None, f, "listen", "router") == ["tcp/127.0.0.1:3"]
+    assert endpoints_in_use(None, {"connect": {"endpoints": {"router": ["tcp/x:1"]}}}, "connect", "client") == \
+        [DEFAULT_ENDPOINT]
+    assert endpoints_in_use(None, None, "connect", "client") == [DEFAULT_ENDPOINT]
 
 
 def test_tls_flag_sets_its_certificates_over_the_files_tls_options():
