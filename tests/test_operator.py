@@ -128,3 +128,14 @@ def test_ctl_pauses_resumes_reports_and_sends_a_live_run_home(tmp_path):
     assert r["wall_time_s"] > 0
     for robot, d in op["distance_from_start_m"].items():
         assert d < 0.6, (robot, d)  # back at its start (arrival tolerance and footprint)
+
+
+def test_ctl_checks_its_zenoh_config_and_its_credentials_before_it_connects(tmp_path):
+    bad = tmp_path / "bad.json5"
+    bad.write_text('{ mode: "peer" }')
+    p = subprocess.run([sys.executable, "-m", "relaymap.cli", "ctl", "status", "--port", "7", "--zenoh-config",
+                        str(bad)], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "--zenoh-config" in p.stderr and "mode" in p.stderr
+    p = subprocess.run([sys.executable, "-m", "relaymap.cli", "ctl", "reboot", "--port", "7"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "invalid choice" in p.stderr
