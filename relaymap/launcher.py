@@ -162,19 +162,30 @@ class Launcher:
                 **{n: ["--credentials", str(creds[access.user_for(n)])] for n in nodes}}
 
     def _echo_world(self, world: subprocess.Popen) -> None:
-        """Pass the world's stdout (progress lines) through while it runs, and carry out the faults it
-        asks for (relaymap/supervisor.py), answering on its stdin."""
+        """Show the world's progress reports (a bar on a terminal, else plain lines: relaymap/progress.py)
+        and pass its other lines through while it runs, and carry out the faults it asks for
+        (relaymap/supervisor.py), answering on its stdin."""
+        from relaymap.progress import RunProgress, parse
+
         assert world.stdout is not None and world.stdin is not None
-        for line in world.stdout:
-            answer = self.supervisor.carry_out(line)
-            if answer is None:
-                self.print(line.rstrip())
-                continue
-            try:
-                world.stdin.write(answer)
-                world.stdin.flush()
-            except (BrokenPipeError, OSError):
-                pass
+        shown = RunProgress(sys.stdout, self.print)
+        try:
+            for line in world.stdout:
+                answer = self.supervisor.carry_out(line)
+                if answer is None:
+                    report = parse(line)
+                    if report is not None:
+                        shown.update(report)
+                    else:
+                        shown.write(line.rstrip())
+                    continue
+                try:
+                    world.stdin.write(answer)
+                    world.stdin.flush()
+                except (BrokenPipeError, OSError):
+                    pass
+        finally:
+            shown.close()
 
     def _summary(self, failed: dict[str, int]) -> int:
         """Print the run's figures, and judge whether they are a result (relaymap.outcome): the verdict

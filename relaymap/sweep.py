@@ -2,9 +2,9 @@
 
 Every run is the real thing (world, central and N robots as processes over Zenoh, in its own folder with
 its own result.json and logs); the sweep only starts them, at most ``jobs`` at a time, and then reads the
-result files into ``summary.csv`` (one row per run) and a table of the mean and the minimum over seeds
-for each team size and range. Runs are in sim time, so running several at once changes their wall time
-only, never their figures.
+result files into ``summary.csv`` (one row per run), a table of the mean and the minimum over seeds
+for each team size and range, and the plots drawn from summary.csv (relaymap/plots.py). Runs are in sim
+time, so running several at once changes their wall time only, never their figures.
 """
 from __future__ import annotations
 
@@ -20,8 +20,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from relaymap.launcher import free_port
+from relaymap.progress import SweepProgress
 
-__all__ = ["Run", "COLUMNS", "parse_seeds", "plan", "row", "summarize", "sweep"]
+__all__ = ["Run", "COLUMNS", "MESSAGE_TYPES", "parse_seeds", "plan", "row", "summarize", "write_summary", "sweep"]
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,9 @@ class Run:
 COLUMNS = ["robots", "range_m", "seed", "status", "problems", "end_reason", "iterations", "completion_pct", "sim_time_s", "wall_time_s",
            "occupied_precision", "free_precision", "worst_ate_rmse_m", "worst_ate_max_m", "radio_max_hops",
            "radio_dropped_range", "radio_relayed", "rejected_frames"]
+# radio bytes per message type (result.json bytes_by_type), one column each; any other type in bytes_other
+MESSAGE_TYPES = ["map", "frontiers", "passdown", "choice", "completion", "placement", "beacon", "ack"]
+COLUMNS += [f"bytes_{t}" for t in MESSAGE_TYPES] + ["bytes_other"]
 
 
 def parse_seeds(items: list[str]) -> list[int]:
@@ -73,6 +77,9 @@ def row(run: Run, result: dict, exit_code: int = 0) -> dict:
     ate = [a for a in (result.get("ate") or {}).values() if a.get("rmse_m") is not None]
     mq = result.get("map_quality") or {}
     radio = result.get("radio") or {}
+    sent = result.get("bytes_by_type")
+    by_type = {f"bytes_{t}": (None if sent is None else sent.get(t, 0)) for t in MESSAGE_TYPES}
+    by_type["bytes_other"] = None if sent is None else sum(v for t, v in sent.items() if t not in MESSAGE_TYPES)
     return {
         "robots": run.robots, "range_m": run.range_m, "seed": run.seed,
         "status": "ok" if ok else "failed", "problems": "; ".join(problems),
@@ -85,6 +92,7 @@ def row(run: Run, result: dict, exit_code: int = 0) -> dict:
         "radio_max_hops": radio.get("max_hops"), "radio_dropped_range": radio.get("dropped_range"),
         "radio_relayed": radio.get("relayed"),
         "rejected_frames": sum((result.get("rejected_frames") or {}).values()),
+        **by_type,
     }
 
 
@@ -119,12 +127,21 @@ def _command(scenario: str, run: Run, out: Path, extra: list[str]) -> list[str]:
             "--port", str(free_port()), *extra]
 
 
+def write_summary(path: Path, rows: list[dict]) -> None:
+    """summary.csv: the header, then one row per run (relaymap/plots.py draws from it)."""
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+
+
 def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[str] | None = None,
-          resume: bool = False, print_fn=print) -> int:
+          resume: bool = False, print_fn=print, stream=None) -> int:
     """Run ``runs`` (each ``relaymap run`` in ``out/<run.name>``), at most ``jobs`` at a time; write
-    ``out/summary.csv`` and print the per-configuration table of the valid runs. With ``resume``, a run
-    whose folder already holds a valid result.json is read, not run again. Returns 0 if every run gave a
-    valid result, else 1."""
+    ``out/summary.csv``, print the per-configuration table of the valid runs and draw the plots in
+    ``out/plots/``. With ``resume``, a run whose folder already holds a valid result.json is read, not
+    run again. Progress goes to ``stream`` (default stdout): a bar over the runs on a terminal, else a
+    line per run. Returns 0 if every run gave a valid result, else 1."""
     extra = list(extra or [])
     out.mkdir(parents=True, exist_ok=True)
     todo = [r for r in runs if not (resume and _valid_result(out / r.name / "result.json"))]
@@ -142,6 +159,7 @@ def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[
         raise KeyboardInterrupt  # SIGTERM as Ctrl-C: the runs in progress are stopped, none is orphaned
 
     old_term = signal.signal(signal.SIGTERM, on_term)
+    shown = SweepProgress(len(runs), kept=len(runs) - len(todo), stream=stream, print_fn=print_fn)
     try:
         while todo or running:
             while todo and len(running) < max(1, jobs):
@@ -161,18 +179,19 @@ def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[
                 exit_codes[r] = p.returncode
                 if p.returncode != 0:
                     failed.append(r)
-                    print_fn(f"sweep: {r.name}: failed (exit {p.returncode}); see {out / r.name / 'run.log'}")
+                    shown.run_done(f"{r.name}: failed (exit {p.returncode}); see {out / r.name / 'run.log'}")
                     if res.exists():  # a result, but not a valid one: kept in summary.csv, marked failed
                         results[r] = json.loads(res.read_text())
                     continue
                 d = results[r] = json.loads(res.read_text())
-                print_fn(f"sweep: {r.name}: completion {d['completion_pct']} % in {d['iterations']} iterations, "
-                         f"map {(d.get('map_quality') or {}).get('occupied_precision')} "
-                         f"({time.monotonic() - t0:.0f} s wall)")
+                shown.run_done(f"{r.name}: completion {d['completion_pct']} % in {d['iterations']} iterations, "
+                               f"map {(d.get('map_quality') or {}).get('occupied_precision')} "
+                               f"({time.monotonic() - t0:.0f} s wall)")
     except KeyboardInterrupt:
         interrupted = True
-        print_fn("sweep: interrupted; stopping the runs in progress, summarising the finished ones")
+        shown.write("sweep: interrupted; stopping the runs in progress, summarising the finished ones")
     finally:
+        shown.close()
         for p, log, _ in running.values():  # interrupted: each run stops its own processes on SIGTERM
             if p.poll() is None:
                 p.terminate()
@@ -185,10 +204,7 @@ def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[
         signal.signal(signal.SIGTERM, old_term)
     rows = [row(r, results[r], exit_codes.get(r, 0)) for r in runs if r in results]
     good = [x for x in rows if x["status"] == "ok"]
-    with open(out / "summary.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=COLUMNS)
-        w.writeheader()
-        w.writerows(rows)
+    write_summary(out / "summary.csv", rows)
     print_fn("")
     print_fn(f"sweep: {scenario}, {len(good)} of {len(runs)} runs valid; per team size and range, mean (worst) over "
              f"the valid runs' seeds:")
@@ -200,7 +216,12 @@ def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[
                  f"({s['worst_ate_rmse_m_worst']}), max hops {s['radio_max_hops_worst']}")
     for r in failed:
         print_fn(f"sweep: FAILED {r.name}: {row(r, results[r], exit_codes[r])['problems'] if r in results else 'no result'}")
-    print_fn(f"sweep: every run in {out}/<run>/, one row per run in {out / 'summary.csv'}")
+    from relaymap.plots import write_plots  # matplotlib, only now
+
+    name = next((results[r].get("scenario") for r in runs if r in results), None)
+    plotted = write_plots(out, scenario=name)
+    print_fn(f"sweep: every run in {out}/<run>/, one row per run in {out / 'summary.csv'}, plots drawn from it: "
+             f"{', '.join(str(p) for p in plotted)}")
     if interrupted:
         return 130
     return 0 if not failed and len(good) == len(runs) else 1

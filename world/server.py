@@ -158,7 +158,8 @@ class WorldServer:
 
     def _ticks(self, t_wall0: float) -> None:
         w = self.world
-        next_progress = self.progress_every_s
+        next_progress = 0.0  # the first report right away: it gives the caps (relaymap/progress.py)
+        limits = w.scenario.limits
         while True:
             self._faults()
             self._admit_joining()
@@ -168,9 +169,11 @@ class WorldServer:
             if w.t >= next_progress:
                 next_progress += self.progress_every_s
                 wall = time.monotonic() - t_wall0
-                self.print(f"progress: iteration {self.rec.iterations} | coverage {self.rec.coverage:5.1f} % | "
-                           f"sim {w.t:7.1f} s | wall {wall:6.1f} s | rtf {w.t / max(wall, 1e-6):5.2f}x | "
-                           f"live {sorted(self.engine.live)}", flush=True)
+                # key=value, for relaymap/progress.py to parse and draw
+                self.print(f"progress: t={w.t:.1f} iteration={self.rec.iterations} coverage={self.rec.coverage:.1f} "
+                           f"wall={wall:.1f} rtf={w.t / max(wall, 1e-6):.2f} "
+                           f"live={','.join(map(str, sorted(self.engine.live)))} "
+                           f"cap_t={limits.max_sim_time_s:g} cap_iterations={limits.max_iterations}", flush=True)
             if self.engine.over is not None:
                 self.print(f"world: {self.engine.over}", flush=True)
                 return
