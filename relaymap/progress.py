@@ -135,7 +135,7 @@ class SweepProgress(_Bar):
         super().__init__(stream, print_fn)
         self.total, self.done, self.kept = total, kept, kept
         self.clock = clock
-        self.t0 = clock()
+        self.t0 = self._drawn = clock()
         if self.terminal:
             self._open(total=total, initial=kept, unit="run", desc="sweep")
 
@@ -146,6 +146,12 @@ class SweepProgress(_Bar):
         if ran <= 0:
             return None
         return (self.clock() - self.t0) / ran * (self.total - self.done)
+
+    def tick(self) -> None:
+        """Redraw the bar (elapsed and time left move while the runs do), at most once a second."""
+        if self.bar is not None and self.clock() - self._drawn >= 1.0:
+            self._drawn = self.clock()
+            self.bar.refresh()
 
     def run_done(self, message: str) -> None:
         """A run finished (or failed); ``message`` says how."""

@@ -170,6 +170,7 @@ def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[
                 p = subprocess.Popen(_command(scenario, r, out / r.name, extra), stdout=log, stderr=subprocess.STDOUT)
                 running[r] = (p, log, time.monotonic())
             time.sleep(0.2)
+            shown.tick()
             for r, (p, log, t0) in list(running.items()):
                 if p.poll() is None:
                     continue

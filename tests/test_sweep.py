@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
 import pytest
 
 from relaymap import sweep
@@ -64,7 +65,20 @@ def test_a_sweep_runs_each_combination_as_a_real_run_and_summarises_them(tmp_pat
         assert res["settings"]["slam"]["teammate_fixes"] is False  # the override reached every run
         assert res["sim_time_s"] <= 25.5 and float(r["completion_pct"]) == res["completion_pct"] > 0
         assert (out / f"n2_r3_s{r['seed']}" / "logs" / "robot2.log").exists()  # real processes, logged
+        assert int(r["bytes_map"]) == res["bytes_by_type"]["map"] > 0
+        # the world's progress reports, parsed and printed as plain lines (run.log is not a terminal)
+        assert "progress: iteration 0 | coverage " in (out / f"n2_r3_s{r['seed']}" / "run.log").read_text()
+        assert " of 25 s | wall " in (out / f"n2_r3_s{r['seed']}" / "run.log").read_text()
     assert "2 robots, 3 m, 2 runs" in p.stdout
+    assert "sweep: run 1/2 done: n2_r3_s" in p.stdout and "sweep: run 2/2 done: n2_r3_s" in p.stdout
+    # the plots, drawn from summary.csv: valid images, and the plotted mean is the CSV's
+    from relaymap import plots
+
+    for name in plots.NAMES:
+        assert cv2.imread(str(out / "plots" / f"{name}.png")) is not None, name
+    (ax,) = plots.figures(out)["completion_vs_range"].axes
+    (mean,) = [a for a in ax.get_children() if a.get_gid() == "mean_n2"]
+    assert list(mean.get_ydata()) == [pytest.approx(sum(float(r["completion_pct"]) for r in rows) / 2)]
     # --resume reads what is there instead of running it again
     again = subprocess.run(cmd + ["--resume"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert again.returncode == 0 and again.stdout.count("kept from an earlier sweep") == 2
