@@ -120,7 +120,7 @@ class RunProgress(_Bar):
         if self.bar is None:
             self._open(total=p.cap_t, unit="sim s", desc="run",
                        bar_format="{desc} {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} sim s "
-                                  "[{elapsed}<{remaining}] {postfix}" if p.cap_t else None)
+                                  "[{elapsed}<{remaining}{postfix}]" if p.cap_t else None)
         self.bar.n = min(p.t, p.cap_t) if p.cap_t else p.t
         self.bar.set_postfix_str(f"iteration {p.iteration}, coverage {p.coverage:.1f} %, rtf {p.rtf:.2f}x, "
                                  f"live {','.join(map(str, p.live))}", refresh=False)
