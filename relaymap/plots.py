@@ -50,6 +50,10 @@ def read_summary(path: Path) -> list[dict]:
     return rows
 
 
+def _team(n: int) -> str:
+    return f"{n} robot" if n == 1 else f"{n} robots"
+
+
 def _valid(rows: list[dict]) -> list[dict]:
     return [r for r in rows if r.get("status") == "ok"]
 
@@ -112,12 +116,12 @@ def completion_vs_range(rows: list[dict], scenario: str | None = None):
             below = [m - min(cells[x]) for m, x in zip(means, ranges)]
             above = [max(cells[x]) - m for m, x in zip(means, ranges)]
             bars = ax.errorbar(ranges, means, yerr=[below, above], fmt="-o", color=colour, capsize=4,
-                               label=f"{n} robots")
+                               label=_team(n))
             bars.lines[0].set_gid(f"mean_n{n}")
         thesis = published(scenario, n)
         if thesis:
             (line,) = ax.plot([x for x, _, _ in thesis], [c for _, _, c in thesis], linestyle="none", marker="*",
-                              markersize=11, color=colour, markerfacecolor="none", label=f"{n} robots: thesis")
+                              markersize=11, color=colour, markerfacecolor="none", label=f"{_team(n)}: thesis")
             line.set_gid(f"thesis_n{n}")
         if has_bound:
             bound: dict[float, list[float]] = {}
@@ -126,7 +130,7 @@ def completion_vs_range(rows: list[dict], scenario: str | None = None):
                     bound.setdefault(r["range_m"], []).append(r["bound_pct"])
             if bound:
                 (line,) = ax.plot(sorted(bound), [_mean(bound[x]) for x in sorted(bound)], linestyle="--",
-                                  color=colour, label=f"{n} robots: bound")
+                                  color=colour, label=f"{_team(n)}: bound")
                 line.set_gid(f"bound_n{n}")
     failed = [r for r in rows if r.get("status") != "ok" and r.get("completion_pct") is not None]
     if failed:
@@ -157,7 +161,7 @@ def completion_vs_time(rows: list[dict], sweep_dir: Path):
         ts, cs = completion_series(json.loads(path.read_text()))
         cell = (run.robots, run.range_m)
         (line,) = ax.plot(ts, cs, "-o", markersize=3, color=f"C{cells.index(cell) % 10}",
-                          label=None if cell in labelled else f"{run.robots} robots, {run.range_m:g} m")
+                          label=None if cell in labelled else f"{_team(run.robots)}, {run.range_m:g} m")
         line.set_gid(run.name)
         labelled.add(cell)
     if not labelled:
@@ -189,7 +193,7 @@ def radio_by_type(rows: list[dict]):
         bottom = [b + k for b, k in zip(bottom, kb)]
     if not cells:
         _no_runs(ax)
-    ax.set_xticks(x, [f"{n} robots\n{rng:g} m" for n, rng in cells])
+    ax.set_xticks(x, [f"{_team(n)}\n{rng:g} m" for n, rng in cells])
     ax.set_ylabel("radio kB sent per run (every hop counts)")
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize="small")
