@@ -294,8 +294,16 @@ def main(argv=None) -> int:
         runs = sweep.plan(robots, ranges, seeds)
         print(f"relaymap sweep: {scenarios[0].name}, robots {robots}, ranges {ranges} m, seeds {seeds}: "
               f"{len(runs)} runs, {args.jobs} at a time; results go to {out}", flush=True)
+        from world.reach_bound import reach_bound
+
+        bounds = {}
+        for sc in scenarios:  # one per team size and range, with the command line's overrides
+            b = reach_bound(sc)
+            bounds[(b.robots, b.range_m)] = round(b.bound_pct, 2)
+        print(f"relaymap sweep: reach bounds (docs/algorithms.md, \"The reach bound\"): "
+              f"{', '.join(f'{n} robots at {r:g} m {v:.1f} %' for (n, r), v in sorted(bounds.items()))}", flush=True)
         return sweep.sweep(args.scenario, runs, out, args.jobs, [*_override_args(args), *zenoh_args], args.resume,
-                           print_fn=lambda *a, **k: print(*a, flush=True))
+                           print_fn=lambda *a, **k: print(*a, flush=True), bounds=bounds)
     try:
         scenario = load_scenario(args.scenario, robots=args.robots, range_m=args.range_m, seed=args.seed,
                                  source=source, overrides=args.overrides)

@@ -43,6 +43,8 @@ COLUMNS = ["robots", "range_m", "seed", "status", "problems", "end_reason", "ite
 # radio bytes per message type (result.json bytes_by_type), one column each; any other type in bytes_other
 MESSAGE_TYPES = ["map", "frontiers", "passdown", "choice", "completion", "placement", "beacon", "ack"]
 COLUMNS += [f"bytes_{t}" for t in MESSAGE_TYPES] + ["bytes_other"]
+# the cell's reach bound (world/reach_bound.py) and the run's completion as a share of it
+COLUMNS += ["bound_pct", "completion_of_bound_pct"]
 
 
 def parse_seeds(items: list[str]) -> list[int]:
@@ -66,9 +68,10 @@ def plan(robots: list[int], ranges: list[float], seeds: list[int]) -> list[Run]:
     return [Run(n, r, s) for n, r, s in itertools.product(robots, ranges, seeds)]
 
 
-def row(run: Run, result: dict, exit_code: int = 0) -> dict:
+def row(run: Run, result: dict, exit_code: int = 0, bound_pct: float | None = None) -> dict:
     """One summary.csv row from a run's result.json and its exit code: ``status`` is ok only for a run
-    that ``relaymap run`` judged a valid result (relaymap.outcome)."""
+    that ``relaymap run`` judged a valid result (relaymap.outcome). ``bound_pct``: the reach bound of the
+    run's team size and range, if known."""
     outcome = result.get("outcome") or {"ok": exit_code == 0, "problems": []}
     problems = list(outcome.get("problems") or [])
     if exit_code != 0 and not problems:
@@ -93,6 +96,9 @@ def row(run: Run, result: dict, exit_code: int = 0) -> dict:
         "radio_relayed": radio.get("relayed"),
         "rejected_frames": sum((result.get("rejected_frames") or {}).values()),
         **by_type,
+        "bound_pct": bound_pct,
+        "completion_of_bound_pct": (round(100.0 * result["completion_pct"] / bound_pct, 2)
+                                    if bound_pct and isinstance(result.get("completion_pct"), (int, float)) else None),
     }
 
 
@@ -104,7 +110,8 @@ def summarize(rows: list[dict]) -> list[dict]:
     for (n, rng), group in itertools.groupby(sorted(rows, key=key), key=key):
         group = list(group)
         s = {"robots": n, "range_m": rng, "runs": len(group)}
-        for col, worst in (("completion_pct", min), ("iterations", max), ("occupied_precision", min),
+        for col, worst in (("completion_pct", min), ("completion_of_bound_pct", min), ("iterations", max),
+                           ("occupied_precision", min),
                            ("free_precision", min), ("worst_ate_rmse_m", max), ("radio_max_hops", max)):
             vals = [r[col] for r in group if isinstance(r[col], (int, float)) and math.isfinite(r[col])]
             s[f"{col}_mean"] = round(sum(vals) / len(vals), 4) if vals else None
@@ -136,12 +143,14 @@ def write_summary(path: Path, rows: list[dict]) -> None:
 
 
 def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[str] | None = None,
-          resume: bool = False, print_fn=print, stream=None) -> int:
+          resume: bool = False, print_fn=print, stream=None, bounds: dict | None = None) -> int:
     """Run ``runs`` (each ``relaymap run`` in ``out/<run.name>``), at most ``jobs`` at a time; write
     ``out/summary.csv``, print the per-configuration table of the valid runs and draw the plots in
     ``out/plots/``. With ``resume``, a run whose folder already holds a valid result.json is read, not
     run again. Progress goes to ``stream`` (default stdout): a bar over the runs on a terminal, else a
-    line per run. Returns 0 if every run gave a valid result, else 1."""
+    line per run. ``bounds``: {(robots, range_m): reach bound %} for summary.csv. Returns 0 if every run
+    gave a valid result, else 1."""
+    bounds = dict(bounds or {})
     extra = list(extra or [])
     out.mkdir(parents=True, exist_ok=True)
     todo = [r for r in runs if not (resume and _valid_result(out / r.name / "result.json"))]
@@ -203,15 +212,17 @@ def sweep(scenario: str, runs: list[Run], out: Path, jobs: int = 1, extra: list[
                 p.kill()
             log.close()
         signal.signal(signal.SIGTERM, old_term)
-    rows = [row(r, results[r], exit_codes.get(r, 0)) for r in runs if r in results]
+    rows = [row(r, results[r], exit_codes.get(r, 0), bounds.get((r.robots, r.range_m))) for r in runs if r in results]
     good = [x for x in rows if x["status"] == "ok"]
     write_summary(out / "summary.csv", rows)
     print_fn("")
     print_fn(f"sweep: {scenario}, {len(good)} of {len(runs)} runs valid; per team size and range, mean (worst) over "
              f"the valid runs' seeds:")
     for s in summarize(good):
+        bound = bounds.get((s["robots"], s["range_m"]))
+        of_bound = "" if bound is None else f" of a {bound:.1f} % bound ({s['completion_of_bound_pct_mean']} % of it)"
         print_fn(f"  {s['robots']} robots, {s['range_m']:g} m, {s['runs']} runs: completion "
-                 f"{s['completion_pct_mean']} % ({s['completion_pct_worst']}), iterations {s['iterations_mean']} "
+                 f"{s['completion_pct_mean']} % ({s['completion_pct_worst']}){of_bound}, iterations {s['iterations_mean']} "
                  f"({s['iterations_worst']}), occupied precision {s['occupied_precision_mean']} "
                  f"({s['occupied_precision_worst']}), worst robot ATE {s['worst_ate_rmse_m_mean']} m "
                  f"({s['worst_ate_rmse_m_worst']}), max hops {s['radio_max_hops_worst']}")

@@ -66,10 +66,16 @@ def test_a_sweep_runs_each_combination_as_a_real_run_and_summarises_them(tmp_pat
         assert res["sim_time_s"] <= 25.5 and float(r["completion_pct"]) == res["completion_pct"] > 0
         assert (out / f"n2_r3_s{r['seed']}" / "logs" / "robot2.log").exists()  # real processes, logged
         assert int(r["bytes_map"]) == res["bytes_by_type"]["map"] > 0
+        # the cell's reach bound, and the completion as a share of it
+        assert 0 < float(r["completion_pct"]) <= float(r["bound_pct"]) <= 100.0
+        assert float(r["completion_of_bound_pct"]) == pytest.approx(
+            100.0 * res["completion_pct"] / float(r["bound_pct"]), abs=0.01)
         # the world's progress reports, parsed and printed as plain lines (run.log is not a terminal)
         assert "progress: iteration 0 | coverage " in (out / f"n2_r3_s{r['seed']}" / "run.log").read_text()
         assert " of 25 s | wall " in (out / f"n2_r3_s{r['seed']}" / "run.log").read_text()
-    assert "2 robots, 3 m, 2 runs" in p.stdout
+    assert "2 robots, 3 m, 2 runs" in p.stdout and "reach bounds" in p.stdout and "% bound (" in p.stdout
+    (bound_line,) = [a for a in ax_children(out) if a.get_gid() == "bound_n2"]
+    assert list(bound_line.get_ydata()) == [pytest.approx(float(rows[0]["bound_pct"]))]
     assert "sweep: run 1/2 done: n2_r3_s" in p.stdout and "sweep: run 2/2 done: n2_r3_s" in p.stdout
     # the plots, drawn from summary.csv: valid images, and the plotted mean is the CSV's
     from relaymap import plots
@@ -82,6 +88,13 @@ def test_a_sweep_runs_each_combination_as_a_real_run_and_summarises_them(tmp_pat
     # --resume reads what is there instead of running it again
     again = subprocess.run(cmd + ["--resume"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert again.returncode == 0 and again.stdout.count("kept from an earlier sweep") == 2
+
+
+def ax_children(out):
+    from relaymap import plots
+
+    (ax,) = plots.figures(out)["completion_vs_range"].axes
+    return ax.get_children()
 
 
 def test_a_bad_sweep_value_names_the_flag(tmp_path):
