@@ -64,6 +64,12 @@ def _small_scenario(runs: Path) -> Path:
     return path
 
 
+def _faults(result: dict) -> dict:
+    """result.json's faults; reports of one sim time are listed as they reached the world, in no set order."""
+    f = result["faults"]
+    return {**f, "reports": sorted(f["reports"], key=lambda r: sorted(r.items()))}
+
+
 @pytest.fixture(scope="module")
 def native_result(tmp_path_factory):
     """`relaymap run` of the same scenario and seed, for the figures the compose run must repeat."""
@@ -117,7 +123,8 @@ def test_compose_up_runs_a_scenario_to_the_end_as_the_caller(docker_engine, fron
 
     result = json.loads((out / "result.json").read_text())
     assert (result["robots"], result["range_m"], result["seed"]) == (3, 3.0, 3)
-    same = set(result) - WALL_CLOCK - {"settings"}
+    same = set(result) - WALL_CLOCK - {"settings", "faults"}
     assert {k: result[k] for k in same} == {k: native_result.get(k) for k in same}
+    assert _faults(result) == _faults(native_result)
     settings = {k: v for k, v in result["settings"].items() if k not in ("file", "map")}
     assert settings == {k: v for k, v in native_result["settings"].items() if k not in ("file", "map")}
