@@ -115,8 +115,8 @@ def test_compose_up_runs_a_scenario_to_the_end_as_the_caller(docker_engine, fron
     out = runs / "compose"
     made = [out / name for name in ("result.json", "final.png", "map.yaml", "map.pgm")]
     creds = sorted((out / "credentials").iterdir())
-    assert [p.name for p in creds] == ["central.cred", "robot1.cred", "robot2.cred", "robot3.cred", "users.txt",
-                                       "world.cred"]
+    assert [p.name for p in creds] == ["central.cred", "operator.cred", "robot1.cred", "robot2.cred", "robot3.cred",
+                                       "users.txt", "world.cred"]
     for p in [out, *made, *creds]:
         assert (p.stat().st_uid, p.stat().st_gid) == (uid, gid), p
     assert all(p.stat().st_mode & 0o077 == 0 for p in creds)
