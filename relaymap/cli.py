@@ -92,6 +92,23 @@ def _credentials(robots: int, out: Path) -> int:
     return 0
 
 
+def _render(p: argparse.ArgumentParser, run_dir: Path, out: Path | None) -> int:
+    """``relaymap render``: the video of a recorded run."""
+    mcap = run_dir / "run.mcap"
+    if not mcap.is_file():
+        p.error(f"argument OUT: no recording {mcap} (record a run with relaymap run --record)")
+    from recording.render import RenderError, render
+
+    out = out or run_dir / "run.mp4"
+    try:
+        frames = render(mcap, out)
+    except RenderError as e:
+        print(f"relaymap render: error: {e}", file=sys.stderr)
+        return 2
+    print(f"relaymap render: {frames} frames (one per sim second) in {out}")
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="relaymap", description="Communication-constrained multi-robot exploration")
     sub = p.add_subparsers(dest="command", required=True)
@@ -108,6 +125,15 @@ def main(argv=None) -> int:
     run.add_argument("--no-auth", action="store_true",
                      help="an open router without credentials or access control (to measure what they cost; "
                           "any local process may then join the run)")
+    from recording.live_sink import DEFAULT_PORT as LIVE_PORT
+    from recording.live_sink import live_port
+
+    run.add_argument("--record", action="store_true",
+                     help="record the run as ROS 2 topics in OUT/run.mcap, for Foxglove, rerun or ros2 bag "
+                          "(docs/recording.md)")
+    run.add_argument("--live", type=live_port, nargs="?", const=LIVE_PORT, default=None, metavar="PORT",
+                     help=f"serve the same topics live to Foxglove over WebSocket on 127.0.0.1:PORT "
+                          f"(default {LIVE_PORT})")
     sw = sub.add_parser("sweep", help="one scenario over team sizes, ranges and seeds: a run each, and a summary")
     _scenario_flags(sw)
     sw.add_argument("--robots", type=positive_int, nargs="+", default=None,
@@ -137,7 +163,13 @@ def main(argv=None) -> int:
     ce.add_argument("--host", action="append", default=None,
                     help="a host name or IP address the processes are reached at (repeatable; default "
                          "localhost and 127.0.0.1)")
+    rd = sub.add_parser("render", help="make an MP4 of a recorded run (relaymap run --record): one frame per"
+                                       " sim second")
+    rd.add_argument("run_dir", type=Path, metavar="OUT", help="the run's results folder, with run.mcap")
+    rd.add_argument("--out", type=Path, default=None, help="the video file (default OUT/run.mp4)")
     args = p.parse_args(argv)
+    if args.command == "render":
+        return _render(rd, args.run_dir, args.out)
     if args.command == "credentials":
         return _credentials(args.robots, args.out)
     if args.command == "certificates":
@@ -199,6 +231,10 @@ def main(argv=None) -> int:
         world_args += ["--range", str(args.range_m)]
     if args.rtf is not None:
         world_args += ["--rtf", str(args.rtf)]
+    if args.record:
+        world_args += ["--record"]
+    if args.live is not None:
+        world_args += ["--live", str(args.live)]
     world_args += _override_args(args)
     from relaymap.launcher import Launcher
 

@@ -203,6 +203,8 @@ class Launcher:
             self.print(f"  radio impairments: dropped {other or 'nothing else'}; {radio.get('delayed', 0)} receptions "
                        f"delayed, mean delay {radio.get('mean_delay_s')} s")
         self.print(f"  results: {path}, {self.out / 'map.yaml'}, {self.out / 'final.png'}")
+        if (self.out / "run.mcap").exists():  # relaymap run --record (docs/recording.md)
+            self.print(f"  recording: {self.out / 'run.mcap'} (relaymap render {self.out} makes a video of it)")
         if not outcome.ok:
             for problem in outcome.problems:
                 self.print(f"relaymap: not a valid result: {problem}")

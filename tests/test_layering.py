@@ -2,9 +2,11 @@
 functions count too):
 
     relaymap (launcher, in-process runner)  ->  world | central | agents  ->  protocol  ->  mapcore
+    relaymap, world  ->  recording
 
 world, central and agents never import one another; protocol never imports a process package; mapcore
-(pure map algorithms) imports none of relaymap's packages.
+(pure map algorithms) imports none of relaymap's packages; recording (the run as ROS 2 topics) imports
+none either, and only the world and the relaymap command import it.
 """
 from __future__ import annotations
 
@@ -14,11 +16,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 # package -> the first-party packages it may not import
 FORBIDDEN = {
-    "agents": {"central", "world", "relaymap"},
-    "central": {"agents", "world", "relaymap"},
+    "agents": {"central", "world", "relaymap", "recording"},
+    "central": {"agents", "world", "relaymap", "recording"},
     "world": {"agents", "central", "relaymap"},
-    "protocol": {"agents", "central", "world", "relaymap"},
-    "mapcore": {"agents", "central", "world", "relaymap", "protocol"},
+    "protocol": {"agents", "central", "world", "relaymap", "recording"},
+    "mapcore": {"agents", "central", "world", "relaymap", "protocol", "recording"},
+    # the run as ROS 2 topics (MCAP, live view, video): below world and relaymap, fed plain data
+    "recording": {"agents", "central", "world", "relaymap", "protocol", "mapcore"},
 }
 
 

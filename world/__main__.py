@@ -11,6 +11,8 @@ from protocol.cli import (add_common, endpoint, non_negative_int, own_credential
                           positive_int, setup_logging)
 from protocol.codec import encode
 from protocol.session import DEFAULT_ENDPOINT, RouterSecurity, open_client, open_router
+from recording.live_sink import DEFAULT_PORT as LIVE_PORT
+from recording.live_sink import live_port
 from world.configs import mission_config, robot_config, with_overrides
 from world.faults import FaultError, FaultSchedule
 from world.faults import parse as parse_fault
@@ -63,8 +65,44 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--no-auth", action="store_true",
                    help="an open router: any process that reaches the port may join, read the ground truth and "
                         "forge messages (protocol experiments only)")
+    p.add_argument("--record", action="store_true",
+                   help="record the run as ROS 2 topics in OUT/run.mcap (needs --out; docs/recording.md)")
+    p.add_argument("--live", type=live_port, nargs="?", const=LIVE_PORT, default=None, metavar="PORT",
+                   help=f"serve the same topics to Foxglove over WebSocket on 127.0.0.1:PORT (default {LIVE_PORT})")
     add_common(p, connect=False)
     return p
+
+
+def run_feed(args, scenario, world):
+    """The recording's and live view's feed (world/run_feed.py) for --record and --live, or None; a file
+    that cannot be made or a port that is taken stops with SystemExit(2) and says which flag."""
+    if not args.record and args.live is None:
+        return None
+    from recording.topics import Topics
+    from world.run_feed import RunFeed, metadata
+
+    sinks = []
+    try:
+        if args.record:
+            from recording.mcap_sink import McapSink
+
+            flag = "--record"
+            args.out.mkdir(parents=True, exist_ok=True)
+            sinks.append(McapSink(args.out / "run.mcap", metadata(scenario, args.seed)))
+            print(f"world: recording to {args.out / 'run.mcap'}", flush=True)
+        if args.live is not None:
+            from recording.live_sink import LiveSink
+
+            flag = "--live"
+            sinks.append(LiveSink(args.live))
+            print(f"world: live view on ws://127.0.0.1:{sinks[-1].port} (in Foxglove: open connection, "
+                  f"Foxglove WebSocket)", flush=True)
+    except (OSError, RuntimeError) as e:  # the file cannot be made, or the live port is taken
+        for sink in sinks:
+            sink.close()
+        print(f"python -m world: error: argument {flag}: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    return RunFeed(world, Topics(sinks))
 
 
 def parse_args(argv=None):
@@ -109,6 +147,8 @@ def main(argv=None) -> int:
     if schedule.pending and not args.supervised:
         p.error("faults need a supervisor to send the signals: run them with relaymap run --fault (or give "
                 "--supervised and answer the world's requests)")
+    if args.record and args.out is None:
+        p.error("argument --record: needs --out (the recording goes to OUT/run.mcap)")
     tls = own_tls(p, args.tls, access.WORLD_USER, args.connect or args.listen)
     if args.connect:
         own = own_credentials(p, args.credentials, access.WORLD_USER)
@@ -123,6 +163,7 @@ def main(argv=None) -> int:
             print("world: WARNING: the router is open (--no-auth): any local process can join and forge messages",
                   file=sys.stderr, flush=True)
         session = open_router(args.listen, security, tls)
+    feed = None
     try:
         mission = encode(mission_config(scenario, world))
         robot_cfg = {i: encode(robot_config(scenario, world, i)) for i in world.robots}
@@ -138,9 +179,10 @@ def main(argv=None) -> int:
         print(f"world: scenario {scenario.name}, {len(world.robots)} robots, range {scenario.radio.range_m} m, "
               f"seed {args.seed}; router on {args.connect or args.listen}", flush=True)
         recorder = Recorder(scenario, world, args.seed)
+        feed = run_feed(args, scenario, world)
         server = WorldServer(session, world, recorder, out_dir=args.out, liveness_s=args.liveness,
                              startup_s=args.startup_timeout, rtf=args.rtf, faults=schedule,
-                             supervisor=sys.stdin if args.supervised else None)
+                             supervisor=sys.stdin if args.supervised else None, feed=feed)
         result = server.run()
         queryable.undeclare()
         if result is None:
@@ -154,6 +196,8 @@ def main(argv=None) -> int:
         print("world: interrupted", file=sys.stderr)
         return 130
     finally:
+        if feed is not None:
+            feed.close()
         session.close()
 
 

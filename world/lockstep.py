@@ -49,9 +49,10 @@ class Lockstep:
     not wait) a reply to an earlier tick is taken too, and its frames go out with the next delivery.
     """
 
-    def __init__(self, world: World, recorder: Recorder, accept_late: bool = False):
+    def __init__(self, world: World, recorder: Recorder, accept_late: bool = False, feed=None):
         self.world = world
         self.rec = recorder
+        self.feed = feed  # the recording's and live view's feed (world/run_feed.py), or None
         self.accept_late = accept_late
         self.expected = {CENTRAL, *world.robots}
         self.alive: set[int] = set()  # liveliness token seen
@@ -134,13 +135,19 @@ class Lockstep:
                 self.rec.end_reason = msg.reason
         elif kind == "map":
             self.rec.on_map(msg)
+            if self.feed is not None:
+                self.feed.on_merged_map(msg)
         elif kind == "iteration":
             self.rec.on_iteration(msg)
+            if self.feed is not None:
+                self.feed.on_iteration(msg)
         elif kind == "placement":
             self.rec.on_placement(msg)
         elif kind == "estimate":
             if node is not None and node == msg.robot:
                 self.rec.on_estimate(msg)
+                if self.feed is not None:
+                    self.feed.on_estimate(msg)
         elif kind == "stats":
             if node is not None and node == msg.node:
                 self.rec.on_stats(msg)
@@ -168,10 +175,14 @@ class Lockstep:
         for rid in sorted(w.robots):
             if rid in self.live:
                 odom, scan = w.sense(rid)
+                if self.feed is not None and scan is not None:
+                    self.feed.on_scan(rid, scan)
                 out.append((keys.sensors(rid), encode(Sensors(k, w.t, odom, None if scan is None else scan.tobytes()))))
         for n in sorted(self.live):
             out.append((keys.radio_rx(n), encode(RxBatch(k, self.rx_next.get(n, [])))))
         out.append((keys.CLOCK, encode(Tick(k, w.t))))
+        if self.feed is not None:
+            self.feed.on_tick(self.live)
         return out
 
     def waiting(self) -> set[int]:
@@ -203,6 +214,8 @@ class Lockstep:
             late = self.tx.pop(old)  # late answers (real-time mode): send them now
             for n, frames in late.items():
                 replies.setdefault(n, []).extend(frames)
+        if self.feed is not None:
+            self.feed.on_air({n: f for n, f in replies.items() if n in self.live})
         self.rx_next = w.deliver({n: f for n, f in replies.items() if n in self.live}, self.live)
         w.step({r: self.cmds.get(r, (0.0, 0.0)) for r in w.robots if r in self.live})
         self.rec.on_tick()

@@ -32,11 +32,11 @@ class WorldServer:
     def __init__(self, session: zenoh.Session, world: World, recorder: Recorder, *, out_dir: Path | None,
                  liveness_s: float = 20.0, startup_s: float = 120.0, rtf: float | None = None,
                  progress_every_s: float = 10.0, print_fn=print, faults: FaultSchedule | None = None,
-                 supervisor=None):
+                 supervisor=None, feed=None):
         self.s = session
         self.world = world
         self.rec = recorder
-        self.engine = Lockstep(world, recorder, accept_late=rtf is not None)
+        self.engine = Lockstep(world, recorder, accept_late=rtf is not None, feed=feed)
         self.out_dir = out_dir
         self.liveness_s = liveness_s
         self.startup_s = startup_s
