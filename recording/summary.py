@@ -15,6 +15,7 @@ def summarize(path: Path) -> dict:
         reader = make_reader(f)
         summary = reader.get_summary()
         meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        profile = reader.get_header().profile
     stats = summary.statistics
     schemas = summary.schemas
     topics = {}
@@ -24,4 +25,4 @@ def summarize(path: Path) -> dict:
     span_s = (stats.message_end_time - stats.message_start_time) / 1e9 if stats.message_count else 0.0
     return {"bytes": path.stat().st_size, "messages": stats.message_count, "start_s": stats.message_start_time / 1e9,
             "end_s": stats.message_end_time / 1e9, "span_s": span_s, "topics": topics,
-            "metadata": meta.get(METADATA_NAME, {}), "profile": reader.get_header().profile}
+            "metadata": meta.get(METADATA_NAME, {}), "profile": profile}
