@@ -73,6 +73,7 @@ class Scene:
         self.chains: list = []
         self.goals: list = []
         self.iteration = 0
+        self.source: tuple | None = None  # the radio source, where central stands
 
 
 def _robot(topic: str) -> int | None:
@@ -143,14 +144,16 @@ def _draw(scene: Scene, canvas: Canvas, t: float) -> np.ndarray:
         cv2.circle(img, c, radius, colour, -1, cv2.LINE_AA)
         cv2.line(img, c, canvas.px(x + 0.35 * math.cos(th), y + 0.35 * math.sin(th)), (0, 0, 0), 2, cv2.LINE_AA)
         cv2.putText(img, str(r), (c[0] + radius, c[1] - radius), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1, cv2.LINE_AA)
+    if scene.source is not None:
+        cv2.drawMarker(img, canvas.px(*scene.source), (0, 0, 0), cv2.MARKER_TRIANGLE_UP, 14, 2)
     cv2.putText(img, f"t = {t:5.0f} s   iteration {scene.iteration}", (10, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6,
                 (0, 0, 0), 1, cv2.LINE_AA)
     return img
 
 
 def render(mcap_path: Path, out_path: Path, fps: int = FPS) -> int:
-    """Writes the video of the recording at ``mcap_path`` to ``out_path``; returns its frame count (one
-    per whole sim second from 0 to the last message)."""
+    """Writes the video of the recording at ``mcap_path`` to ``out_path``; returns its frame count: one
+    per whole sim second from 0 to the last message's, each showing what had happened by then."""
     import cv2
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
@@ -171,7 +174,9 @@ def render(mcap_path: Path, out_path: Path, fps: int = FPS) -> int:
             writer = cv2.VideoWriter(str(out_path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (canvas.w, canvas.h))
             if not writer.isOpened():
                 raise RenderError(f"cannot write the video {out_path}")
-            scene, frame, decoders = Scene(), 0, {}
+            scene, frame, decoders, t = Scene(), 0, {}, 0.0
+            if "source" in meta:
+                scene.source = tuple(json.loads(meta["source"]))
             try:
                 for schema, channel, message in reader.iter_messages(log_time_order=True):
                     t = message.log_time / 1e9
@@ -181,8 +186,9 @@ def render(mcap_path: Path, out_path: Path, fps: int = FPS) -> int:
                     if schema.id not in decoders:
                         decoders[schema.id] = factory.decoder_for(channel.message_encoding, schema)
                     _apply(scene, canvas, channel.topic, schema.name, message.data, decoders[schema.id])
-                writer.write(_draw(scene, canvas, frame))
-                frame += 1
+                while frame <= t + 1e-9:  # the last whole second
+                    writer.write(_draw(scene, canvas, frame))
+                    frame += 1
             finally:
                 writer.release()
         except McapError as e:
