@@ -203,7 +203,7 @@ class Launcher:
             self.print(f"  radio impairments: dropped {other or 'nothing else'}; {radio.get('delayed', 0)} receptions "
                        f"delayed, mean delay {radio.get('mean_delay_s')} s")
         self.print(f"  results: {path}, {self.out / 'map.yaml'}, {self.out / 'final.png'}")
-        if (self.out / "run.mcap").exists():  # relaymap run --record (docs/recording.md)
+        if "--record" in self.world_args and (self.out / "run.mcap").exists():  # docs/recording.md
             self.print(f"  recording: {self.out / 'run.mcap'} (relaymap render {self.out} makes a video of it)")
         if not outcome.ok:
             for problem in outcome.problems:
