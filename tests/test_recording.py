@@ -157,3 +157,52 @@ def test_record_needs_out_and_the_world_says_so():
     proc = subprocess.run([sys.executable, "-m", "world", "--scenario", "house", "--no-auth", "--record"], cwd=ROOT,
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "--record" in proc.stderr and "--out" in proc.stderr
+
+
+class ListSink:
+    """A sink that keeps (topic, schema, time) of everything written."""
+
+    def __init__(self):
+        self.got = []
+
+    def wants(self, topic, schema, state):
+        return True
+
+    def write(self, topic, schema, data, t, state):
+        self.got.append((topic, schema, t))
+
+    def close(self):
+        pass
+
+
+def test_the_feed_reads_the_air_once_per_frame_and_skips_what_does_not_decode(tmp_path):
+    import zlib
+
+    from protocol.codec import deflate_cells, encode
+    from protocol.messages import KIND_DATA, Frame, MapUpdate
+    from recording.topics import Topics
+    from world.radio import Transmission
+    from world.run_feed import RunFeed
+    from world.scenario import load_scenario
+    from world.sim import World
+
+    sc = load_scenario(str(corridor_scenario(tmp_path)), robots=2, range_m=3.0, seed=3)
+    world = World(sc, 3)
+    sink = ListSink()
+    feed = RunFeed(world, Topics([sink]))
+
+    def frame(src, seq, payload, origin=None, ptype="map"):
+        origin = src if origin is None else origin
+        raw = encode(Frame(src, 0, KIND_DATA, origin, 0, seq, 16, 1, ptype, payload))
+        return Transmission(src=src, dst=0, data=raw, kind=ptype, origin=origin)
+
+    grid = np.zeros((20, 30), np.int8)
+    good = encode(MapUpdate(1, 5, 1.0, 20, 30, 0.05, (-0.5, -0.5), deflate_cells(grid)))
+    bomb = encode(MapUpdate(2, 1, 1.0, 100_000, 100_000, 0.05, (0.0, 0.0), zlib.compress(bytes(10**6))))
+    feed.on_air({1: [Transmission(1, 0, b"\xc1junk", "map", 1), frame(1, 7, good)],
+                 2: [frame(2, 7, good, origin=1), frame(2, 8, bomb), frame(2, 9, b"\x93not a map")]})
+    feed.on_air({1: [frame(1, 7, good)]})  # a retransmission: the same (kind, origin, seq)
+    older = encode(MapUpdate(1, 4, 1.0, 20, 30, 0.05, (-0.5, -0.5), deflate_cells(grid)))
+    feed.on_air({1: [frame(1, 10, older)]})  # an older version than the one recorded
+    assert [g[0] for g in sink.got] == ["/robot1/map"]
+    assert feed.undecoded == 3  # the junk frame, the map too large for the building, the broken payload
