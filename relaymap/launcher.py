@@ -120,11 +120,8 @@ class Launcher:
                 self.print(f"relaymap: the world did not start; see {self.out / 'logs' / 'world.log'}")
                 self._echo_world(world)
                 return EXIT_NO_RESULT
-            if self.auth:
-                self.print(f"relaymap: control it with relaymap ctl --port {self.port} --credentials "
-                           f"{self.out / 'credentials' / 'operator.cred'} status|pause|resume|home")
-            else:
-                self.print(f"relaymap: control it with relaymap ctl --port {self.port} status|pause|resume|home")
+            creds = f" --credentials {self.out / 'credentials' / 'operator.cred'}" if self.auth else ""
+            self.print(f"relaymap: control it with relaymap ctl --port {self.port}{creds} status|pause|resume|home")
             state = self.out / "state"
             sup = self.supervisor
             sup.start_node(0, "central", "central", ["--connect", endpoint, "--out", str(self.out),
