@@ -10,9 +10,10 @@ visibility is the same ray march. So the bound is 100 % exactly when the chain r
 a run's completion can approach it but, up to the merged map's own errors, not pass it.
 
 Chain reachability is a breadth-first search over the samples by hops: hop 1 is the samples linked to
-the source, hop j + 1 the samples linked to one of hop j's, up to n hops. It is a bound on what any
-policy can reach with this team and radio, not a plan: it assumes the relays stand still wherever they
-are needed and ignores the time it takes.
+the source, hop j + 1 the samples linked to one of hop j's, up to n hops. It bounds what the team sees
+while its chain holds, not a plan: it assumes the relays stand still wherever they are needed and
+ignores the time it takes. A robot that drives out of reach, maps, and brings its map back in reach can
+see more (docs/algorithms.md, "The reach bound").
 """
 from __future__ import annotations
 
