@@ -214,9 +214,10 @@ class Lockstep:
             late = self.tx.pop(old)  # late answers (real-time mode): send them now
             for n, frames in late.items():
                 replies.setdefault(n, []).extend(frames)
+        on_air = {n: f for n, f in replies.items() if n in self.live}
         if self.feed is not None:
-            self.feed.on_air({n: f for n, f in replies.items() if n in self.live})
-        self.rx_next = w.deliver({n: f for n, f in replies.items() if n in self.live}, self.live)
+            self.feed.on_air(on_air)
+        self.rx_next = w.deliver(on_air, self.live)
         w.step({r: self.cmds.get(r, (0.0, 0.0)) for r in w.robots if r in self.live})
         self.rec.on_tick()
         out = []
