@@ -43,4 +43,4 @@ def replan(plan: Plan, lost: int, gone: set[int], completed: set[int]) -> Plan |
     rev = fl.revision + 1
     return Plan(FrontierList(fl.iteration, rev, rest, fl.source, fl.range_m, fl.points,
                              {r: fl.transforms[r] for r in rest}, fl.w_r, fl.w_n),
-                PassDown(fl.iteration, rev, list(pd.poses)))
+                PassDown(fl.iteration, rev, list(pd.poses), list(pd.kinds)))

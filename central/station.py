@@ -11,14 +11,16 @@ import math
 
 import numpy as np
 
-from central import featuremerge
+from central import featuremerge, greedy_policy
 from central.merge import merge_known
 from central.planning import frontier_points
 from central.replan import Plan, replan
+from central.tree_policy import TreePolicy
+from mapcore.relay_tree import HOLD, VIEW
 from protocol import keys
 from mapcore.grid import GridMeta
-from protocol.codec import FrameError, RejectLog, deflate_cells, encode, inflate_map
-from protocol.messages import (ChoiceReport, Completion, End, EvalIteration, EvalMap, EvalPlacement, EvalTeamEvent,
+from protocol.codec import FrameError, RejectLog, decode, deflate_cells, encode, inflate_map
+from protocol.messages import (BeaconInfo, ChoiceReport, Completion, End, EvalIteration, EvalMap, EvalPlacement, EvalTeamEvent,
                                FrontierList, Home, MapUpdate, MissionConfig, PassDown, Placement)
 from protocol.node import TickInput, TickOutput
 from protocol.presence import Presence
@@ -27,6 +29,9 @@ from protocol.routing import Router
 
 log = logging.getLogger("central")
 HOME_END = "sent home by the operator"
+REACH_END = "no frontier within the team's reach"
+IDLE_KINDS = ("start", HOLD)  # a robot with nothing to do this iteration (Algorithm 7's last case, or a hold)
+GOAL_KINDS = ("direct", "relay", "backup", VIEW)  # goals at a frontier: their failures and visits count
 
 
 class Station:
@@ -74,6 +79,11 @@ class Station:
         # the operator's "go home" (relaymap ctl home, handed on by the world): asked, then under way
         self.home_asked = False
         self.homed: set[int] = set()  # robots that reported back from their start
+        # who goes where (docs/algorithms.md, "Policies"); the relay tree also says what is within reach
+        self.tree = TreePolicy(mission.source, mission.range_m, mission.lidar_range_m, mission.robot_radius,
+                               mission.min_frontier_cells, mission.occlusion)
+        self.expected: dict[tuple[float, float], list] = {}  # a view's goal -> the cells it should reveal
+        self.reach = None  # tree_policy.Reach at the last plan
         if not self.features:
             self._set_transforms({r: tuple(p) for r, p in mission.start_poses.items()})
 
@@ -289,14 +299,22 @@ class Station:
                 return
             return self._end(t, out, "no robot map reached central")
         grid, meta = merged
-        points = [p for p in frontier_points(grid, meta, self.m.source, self.m.robot_radius, self.m.min_frontier_cells,
-                                             self.m.max_frontier_points)
-                  if not self._blacklisted(p[0], p[1])]
-        if not points:
-            return self._end(t, out, "no frontiers left")
         # robots central cannot reach now sit this iteration out (they drive back toward the source)
         order = [r for r in sorted(self.m.robots)
                  if r in self.transforms and self.router.next_hop(r, t) is not None]
+        if self.m.policy == "thesis":
+            points = [p for p in frontier_points(grid, meta, self.m.source, self.m.robot_radius,
+                                                 self.m.min_frontier_cells, self.m.max_frontier_points)
+                      if not self._blacklisted(p[0], p[1])]
+            if not points:
+                return self._end(t, out, "no frontiers left")
+            poses, kinds = [], []
+        else:
+            points = []
+            if order:
+                poses, kinds, n_views = self._posts(grid, meta, order, t)
+                if n_views == 0 and len(order) == len(self.m.robots):
+                    return self._end(t, out, REACH_END if self.m.policy == "tree" else "no frontiers left")
         if not order:
             self._to("initial", t)
             log.warning("no robot reachable at sim %.1f s; waiting", t)
@@ -307,10 +325,44 @@ class Station:
         self.last_order = order
         fl = FrontierList(self.iteration, 0, order, self.m.source, self.m.range_m, points,
                           {r: tuple(self.transforms[r]) for r in order}, self.m.w_r, self.m.w_n)
-        self._hand(Plan(fl, PassDown(self.iteration, 0, [])))
+        self._hand(Plan(fl, PassDown(self.iteration, 0, poses, kinds)))
         self._to("running", t)
-        log.info("iteration %d: %d frontier points sent to robot %d", self.iteration, len(points), order[0])
-        out.publish.append((keys.EVAL_ITERATION, encode(EvalIteration(self.iteration, t, len(points), {}))))
+        if self.m.policy == "thesis":
+            log.info("iteration %d: %d frontier points sent to robot %d", self.iteration, len(points), order[0])
+        else:
+            log.info("iteration %d (%s policy): posts %s sent to robot %d", self.iteration, self.m.policy,
+                     dict(zip(order, kinds)), order[0])
+        n_goals = len(points) if self.m.policy == "thesis" else sum(1 for k in kinds if k == VIEW)
+        out.publish.append((keys.EVAL_ITERATION, encode(EvalIteration(self.iteration, t, n_goals, {}))))
+
+    def _posts(self, grid, meta, order: list[int], t: float):
+        """The relay-tree (or greedy) posts of the robots of ``order``: (poses, kinds, views)."""
+        robot_xy = [self._robot_xy(r, t) for r in order]
+        if self.m.policy == "tree":
+            tp = self.tree.plan(grid, meta, robot_xy, self._blacklisted)
+            self.reach = tp.reach
+            posts = tp.posts
+            self.expected = {(round(posts[k].xy[0], 3), round(posts[k].xy[1], 3)): cells
+                             for k, cells in tp.expected.items()}
+        else:
+            posts = greedy_policy.plan(grid, meta, self.m.source, robot_xy, self.m.robot_radius,
+                                       self.m.min_frontier_cells, self._blacklisted)
+        return [p.xy for p in posts], [p.kind for p in posts], sum(1 for p in posts if p.kind == VIEW)
+
+    def _robot_xy(self, robot: int, t: float) -> tuple[float, float]:
+        """Where ``robot`` is (common frame): its newest beacon, else where its last goal was, else its start."""
+        heard = self.router.heard.get(robot)
+        if heard is not None and heard[0]:
+            try:
+                info = decode(heard[0], BeaconInfo)
+                return (float(info.x), float(info.y))
+            except FrameError as e:
+                self.rejects.reject(f"beacon from {robot}", e.reason)
+        done = self.completions.get(robot)
+        if done is not None:
+            return (float(done.goal[0]), float(done.goal[1]))
+        T = self.transforms[robot]
+        return (float(T[0]), float(T[1]))
 
     def _to(self, state: str, t: float) -> None:
         self.state, self.state_t = state, t
@@ -368,16 +420,22 @@ class Station:
 
     def _end_iteration(self, t: float, out: TickOutput) -> None:
         for c in self.completions.values():
-            if c.kind in ("direct", "relay", "backup"):
+            if c.kind in GOAL_KINDS:
                 self.visited.append(tuple(c.goal))
                 if c.status == "failed":
                     self.tried.append(tuple(c.goal))
-        self._merged()
+        merged = self._merged()
+        if merged is not None:
+            for c in self.completions.values():
+                cells = self.expected.get((round(c.goal[0], 3), round(c.goal[1], 3)))
+                if c.kind == VIEW and c.status == "arrived" and cells:
+                    self.tree.viewed(merged[0], merged[1], cells)
+        self.expected = {}
         out.publish.append((keys.EVAL_MAP, self._eval_map(t, final=False)))
         kinds = {r: c.kind for r, c in self.completions.items()}
         out.publish.append((keys.EVAL_ITERATION, encode(EvalIteration(self.iteration, t, -1, kinds))))
         log.info("iteration %d done at sim %.1f s: %s", self.iteration, t, kinds)
-        self.idle = bool(self.last_order) and all(kinds.get(r) == "start" for r in self.last_order)
+        self.idle = bool(self.last_order) and all(kinds.get(r) in IDLE_KINDS for r in self.last_order)
         if self.idle:
             # Algorithm 7's last case for the whole team ends the run. With robots missing from the
             # hierarchy (out of reach, or lost), it ends once they have been lost for missing_wait_s
@@ -387,7 +445,7 @@ class Station:
             missing = set(self.m.robots) - set(self.last_order)
             gone = all(t - self.presence.lost_at.get(r, t) >= self.m.missing_wait_s for r in missing)
             if gone or self.all_start_streak >= self.m.end_streak:
-                return self._end(t, out, "every robot defaulted to its start")
+                return self._end(t, out, REACH_END if self.m.policy == "tree" else "every robot defaulted to its start")
         else:
             self.all_start_streak = 0
         self._to("gather", t)
@@ -398,8 +456,24 @@ class Station:
         log.info("run ends at sim %.1f s after %d iterations: %s", t, self.iteration, reason)
         if self.merged is None:
             self._merged()
+        reach = self._reach_at_end()
         out.publish += self._final_map(t)
-        out.publish.append((keys.CONTROL_END, encode(End(reason, self.iteration, t))))
+        out.publish.append((keys.CONTROL_END, encode(End(reason, self.iteration, t, *reach))))
+        if reach[0] > 0:
+            log.warning("run ends with %d unknown cells within the team's reach (%d unobservable)", *reach)
+
+    def _reach_at_end(self) -> tuple[int, int]:
+        """What a lidar could still see from places the team's chain reaches (central/tree_policy.py), on
+        the final merged map: (unknown cells, cells found unobservable). The relay tree ends only when this
+        is below a robot's worth; the thesis policy may end with more (docs/algorithms.md, "No early end")."""
+        if self.merged is None:
+            return (-1, -1)
+        grid, meta = self.merged
+        team = [r for r in sorted(self.m.robots) if r in self.transforms]
+        if not team:
+            return (-1, -1)
+        reach = self.tree.plan(grid, meta, [self._robot_xy(r, self.t) for r in team], self._blacklisted).reach
+        return (reach.cells, reach.unobservable)
 
     def on_shutdown(self) -> list:
         """The world ended the run (its sim-time cap, or a stop): what to publish before leaving. The

@@ -50,6 +50,7 @@ class Choice:
     frontiers: list[FrontierPoint]
     passdown: list[tuple[float, float]]
     chosen_index: int | None = None
+    passdown_kinds: list[str] = field(default_factory=list)  # what each pass-down pose is, if planned centrally
 
 
 def _xy(p) -> tuple[float, float]:
@@ -75,6 +76,7 @@ def choose(
     start_pose,
     w_r: float = 1.0,
     w_n: float = 1.0,
+    passdown_kinds=(),
 ) -> Choice:
     """Algorithm 6 (Choose Frontier Point). The inputs are not modified.
 
@@ -91,12 +93,14 @@ def choose(
     """
     frontiers = list(frontiers)
     passdown = [_xy(p) for p in passdown]
+    kinds = [str(k) for k in passdown_kinds]
     if passdown:
         pose = passdown[0]
         idx = _match(frontiers, pose)
         if idx is not None:
             del frontiers[idx]
-        return Choice(pose, "passdown", frontiers, passdown[1:], idx)
+        # a centrally planned post (the relay tree, greedy) keeps the kind central gave it
+        return Choice(pose, kinds[0] if kinds else "passdown", frontiers, passdown[1:], idx, kinds[1:])
 
     n = len(frontiers)
     max_relays = max(0, int(robots_below))

@@ -46,24 +46,10 @@ class DistanceField:
         return path
 
 
-def distance_field(passable: np.ndarray, source_cell, resolution: float, *,
-                   corner_cutting: bool = False) -> DistanceField:
-    """8-connected Dijkstra from ``source_cell`` over ``passable`` (straight step = resolution,
-    diagonal step = sqrt(2) * resolution), for the shortest collision-free paths of thesis Algorithm 7.
-
-    A diagonal step needs both cells it squeezes between to be passable unless ``corner_cutting`` is
-    True, so a path never slips through the corner where two blocked cells touch. If the source is not
-    passable the search is seeded from the nearest passable cell.
-    """
-    passable = np.asarray(passable, dtype=bool)
+def _grid_graph(passable: np.ndarray, resolution: float, corner_cutting: bool):
+    """The 8-connected graph of ``passable`` cells: (csr graph, node id per cell or -1, flat cell per node)."""
     h, w = passable.shape
     n_cells = h * w
-    dist = np.full((h, w), np.inf)
-    pred = np.full((h, w), -1, dtype=np.int64)
-    seed = nearest_true(passable, source_cell)
-    if seed is None:
-        return DistanceField(dist, pred, None)
-
     # Compact node ids for passable cells only, so the graph stays small on mostly-blocked maps.
     node_of = np.full(n_cells, -1, dtype=np.int64)
     cells = np.flatnonzero(passable.ravel())
@@ -91,6 +77,49 @@ def distance_field(passable: np.ndarray, source_cell, resolution: float, *,
     wt = np.concatenate(wt)
     graph = csr_matrix((wt, (src, dst)), shape=(cells.size, cells.size))
 
+    return graph, node_grid, cells
+
+
+def distances_from(passable: np.ndarray, cells, resolution: float) -> np.ndarray:
+    """(K, H, W): the shortest collision-free drive from each of ``cells`` (rows, cols) to every cell, as
+    ``distance_field`` measures it (inf where it cannot drive; from the nearest passable cell when a
+    start cell is not passable)."""
+    passable = np.asarray(passable, dtype=bool)
+    h, w = passable.shape
+    out = np.full((len(cells), h, w), np.inf)
+    graph, node_grid, flat = _grid_graph(passable, resolution, False)
+    starts, rows = [], []
+    for k, cell in enumerate(cells):
+        seed = nearest_true(passable, tuple(int(v) for v in cell))
+        if seed is not None:
+            starts.append(int(node_grid[seed]))
+            rows.append(k)
+    if starts:
+        d = dijkstra(graph, directed=True, indices=starts)
+        for k, row in zip(rows, d):
+            out[k].ravel()[flat] = row
+    return out
+
+
+def distance_field(passable: np.ndarray, source_cell, resolution: float, *,
+                   corner_cutting: bool = False) -> DistanceField:
+    """8-connected Dijkstra from ``source_cell`` over ``passable`` (straight step = resolution,
+    diagonal step = sqrt(2) * resolution), for the shortest collision-free paths of thesis Algorithm 7.
+
+    A diagonal step needs both cells it squeezes between to be passable unless ``corner_cutting`` is
+    True, so a path never slips through the corner where two blocked cells touch. If the source is not
+    passable the search is seeded from the nearest passable cell.
+    """
+    passable = np.asarray(passable, dtype=bool)
+    h, w = passable.shape
+    n_cells = h * w
+    dist = np.full((h, w), np.inf)
+    pred = np.full((h, w), -1, dtype=np.int64)
+    seed = nearest_true(passable, source_cell)
+    if seed is None:
+        return DistanceField(dist, pred, None)
+
+    graph, node_grid, cells = _grid_graph(passable, resolution, corner_cutting)
     d, p = dijkstra(graph, directed=True, indices=int(node_grid[seed]), return_predecessors=True)
     dist.ravel()[cells] = d
     reached = p >= 0

@@ -16,14 +16,14 @@ def choose_from(fl: FrontierList, pd: PassDown, robot: int) -> Choice:
     below = len(fl.order) - fl.order.index(robot) - 1
     T = fl.transforms[robot]
     return choose(points_from_rows(fl.points), [tuple(p) for p in pd.poses], tuple(fl.source), fl.range_m,
-                  below, (T[0], T[1]), w_r=fl.w_r, w_n=fl.w_n)
+                  below, (T[0], T[1]), w_r=fl.w_r, w_n=fl.w_n, passdown_kinds=pd.kinds)
 
 
 def handed_on(fl: FrontierList, choice: Choice) -> tuple[FrontierList, PassDown]:
     """The lists the robot that made ``choice`` from ``fl`` hands to the next robot of the order."""
     nxt = FrontierList(fl.iteration, fl.revision, fl.order, fl.source, fl.range_m, rows_from_points(choice.frontiers),
                        fl.transforms, fl.w_r, fl.w_n)
-    return nxt, PassDown(fl.iteration, fl.revision, [tuple(p) for p in choice.passdown])
+    return nxt, PassDown(fl.iteration, fl.revision, [tuple(p) for p in choice.passdown], list(choice.passdown_kinds))
 
 
 def handed_to(fl: FrontierList, pd: PassDown) -> dict[int, tuple[FrontierList, PassDown]]:

@@ -6,6 +6,8 @@ EvalIteration, EvalStats, EvalEstimate, EvalTeamEvent, End, Shutdown.
 """
 from __future__ import annotations
 
+import dataclasses
+
 from mapcore.choice import FrontierPoint
 from protocol.codec import (BOOL, BYTES, FINITE, FLOAT, INT, STR, dict_of, floats, list_of, message,
                             optional)
@@ -156,14 +158,17 @@ class ChoiceReport:
     kind: str
 
 
-@message("passdown", iteration=INT, revision=INT, poses=list_of(floats(2), 1024))
+@message("passdown", iteration=INT, revision=INT, poses=list_of(floats(2), 1024), kinds=list_of(STR, 1024))
 class PassDown:
     """Algorithm 6/7: the PassDownPathList for the next robot (common frame), of the same revision as
-    the FrontierList it goes with."""
+    the FrontierList it goes with. A central-planned policy (relay tree, greedy) hands every robot of the
+    order its post this way, one pose each in order, and ``kinds`` says what each pose is (a view, a
+    relay post, a hold); Algorithm 6's relays have no kinds."""
 
     iteration: int
     revision: int
     poses: list
+    kinds: list = dataclasses.field(default_factory=list)
 
 
 @message("completion", iteration=INT, robot=INT, status=STR, kind=STR, map_version=INT,
@@ -290,13 +295,17 @@ class EvalEstimate:
     pose: tuple
 
 
-@message("end", reason=STR, iteration=INT, t=FINITE)
+@message("end", reason=STR, iteration=INT, t=FINITE, within_reach=INT, unobservable=INT)
 class End:
-    """Central ends the run."""
+    """Central ends the run. ``within_reach``: unknown cells of the merged map that a lidar sees from a
+    place a chain of the team reaches (central/tree_policy.py), at the end; ``unobservable``: cells left
+    out of that after views in vain; -1 when not computed."""
 
     reason: str
     iteration: int
     t: float
+    within_reach: int = -1
+    unobservable: int = -1
 
 
 @message("operator_command", command=STR)
@@ -387,7 +396,8 @@ class RobotConfig:
          range_m=FINITE, max_iterations=INT, max_sim_time_s=FINITE, min_frontier_cells=INT,
          robot_radius=FINITE, merge=STR, dt=FINITE, w_r=FINITE, w_n=FINITE, max_frontier_points=INT,
          gather_wait_s=FINITE, end_streak=INT, iteration_timeout_s=FINITE, max_map_side_m=FINITE,
-         lost_after_s=FINITE, lost_wait_s=FINITE, missing_wait_s=FINITE)
+         lost_after_s=FINITE, lost_wait_s=FINITE, missing_wait_s=FINITE, policy=STR, lidar_range_m=FINITE,
+         occlusion=BOOL)
 class MissionConfig:
     """What central's mission file says: where it stands, the team, known start poses, radio range, caps,
     and the timing of its iterations (the scenario's ``hierarchy`` section). ``max_map_side_m`` bounds a
@@ -413,3 +423,6 @@ class MissionConfig:
     lost_after_s: float  # a robot not heard this long is lost (protocol/presence.py)
     lost_wait_s: float  # how long an iteration waits for a lost robot that had chosen its goal
     missing_wait_s: float  # a team with nothing left to do waits this long for lost robots before ending
+    policy: str = "tree"  # who goes where (docs/algorithms.md, "Policies"): tree, thesis or greedy
+    lidar_range_m: float = 3.5  # what a viewpoint sees (the relay-tree policy)
+    occlusion: bool = False  # radio hops need line of sight (the relay-tree policy plans them so)

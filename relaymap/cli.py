@@ -19,6 +19,9 @@ def _scenario_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--teammate-fixes", choices=["on", "off"], default=None,
                    help="SLAM fixes from teammates seen in the scan, or each robot on its own odometry and"
                         " lidar only (default: the scenario's, else on)")
+    p.add_argument("--policy", choices=["tree", "thesis", "greedy"], default=None,
+                   help="who goes where: tree (relay tree over viewpoints, the default), thesis (Algorithms 6"
+                        " and 7), greedy (nearest frontier, radio ignored); short for --set hierarchy.policy=")
     p.add_argument("--max-sim-time", type=positive_float, default=None, help="cap on sim time (s)")
     p.add_argument("--max-iterations", type=positive_int, default=None, help="cap on iterations")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -45,6 +48,8 @@ def _override_args(args) -> list[str]:
         out += ["--max-iterations", str(args.max_iterations)]
     for f in getattr(args, "fault", []):
         out += ["--fault", f]
+    if getattr(args, "policy", None) is not None:
+        out += ["--set", f"hierarchy.policy={args.policy}"]
     for o in args.overrides:
         out += ["--set", o]
     return out

@@ -18,7 +18,8 @@ EXIT_ABNORMAL = 3
 EXIT_INTERRUPTED = 130
 
 # the thesis's ends, and the operator's "go home" (relaymap ctl home): the run ended as its user asked
-NORMAL_ENDS = ("no frontiers left", "every robot defaulted to its start", "sent home by the operator")
+NORMAL_ENDS = ("no frontiers left", "every robot defaulted to its start", "sent home by the operator",
+               "no frontier within the team's reach")
 # end reason prefix -> the command-line cap that makes ending there normal
 CAP_ENDS = {"sim time cap": "--max-sim-time", "iteration cap": "--max-iterations"}
 

@@ -23,7 +23,8 @@ def mission_config(scenario, world) -> MissionConfig:
                          scenario.limits.max_iterations, scenario.limits.max_sim_time_s,
                          scenario.frontiers.min_size_cells, scenario.robot.radius, scenario.merge, world.dt, h.w_r,
                          h.w_n, h.max_frontier_points, h.gather_wait_s, h.end_streak, h.iteration_timeout_s,
-                         max_map_side_m(scenario), h.lost_after_s, h.lost_wait_s, h.missing_wait_s)
+                         max_map_side_m(scenario), h.lost_after_s, h.lost_wait_s, h.missing_wait_s, h.policy,
+                         scenario.lidar.range_max, bool(scenario.radio.occlusion))
 
 
 def max_map_side_m(scenario) -> float:

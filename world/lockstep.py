@@ -133,6 +133,7 @@ class Lockstep:
             if self.end is None:
                 self.end = msg
                 self.rec.end_reason = msg.reason
+                self.rec.end_reach = {"within_reach_cells": msg.within_reach, "unobservable_cells": msg.unobservable}
         elif kind == "map":
             self.rec.on_map(msg)
             if self.feed is not None:

@@ -39,6 +39,7 @@ class Recorder:
         self.coverage = 0.0
         self.stats: dict[int, dict] = {}
         self.end_reason = None
+        self.end_reach = {"within_reach_cells": None, "unobservable_cells": None}  # at central's end (End)
         self.choices: list[dict] = []
         # per robot, per lidar tick: true pose and odometry in the robot's own frame, and its estimate
         self.start = {i: r.pose for i, r in world.robots.items()}
@@ -153,6 +154,10 @@ class Recorder:
             "merge": {"mode": self.scenario.merge,
                       **{str(r): self.merge.get(r, {"placed_at_s": None}) for r in sorted(self.world.robots)}},
             "end_reason": self.end_reason,
+            # what was still within the team's reach when central ended the run (docs/algorithms.md, "No
+            # early end"): unknown cells a chain-reachable place sees, and cells found unobservable
+            "end_reach": self.end_reach,
+            "policy": self.scenario.hierarchy.policy,
             "iteration_log": self.choices,
             # the scenario as run, command-line overrides included (noise, radio, teammate fixes, caps)
             "settings": self.scenario.to_dict(),

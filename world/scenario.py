@@ -113,6 +113,7 @@ class HierarchySpec:
     lost_after_s: float = 5.0           # a teammate not heard this long is lost (protocol/presence.py)
     lost_wait_s: float = 60.0           # an iteration waits this long for a lost robot that had chosen
     missing_wait_s: float = 300.0       # a team with nothing left to do waits this long for lost robots
+    policy: str = "tree"                # who goes where: tree (relay tree), thesis (Algorithms 6, 7), greedy
 
 
 @dataclass(frozen=True)
@@ -252,6 +253,13 @@ def _prob_below_1(v):
     return (None if ok else "must be a number in [0, 1)"), (float(v) if _is_num(v) else v)
 
 
+POLICIES = ("tree", "thesis", "greedy")  # docs/algorithms.md, "Policies"
+
+
+def _policy(v):
+    return (None if v in POLICIES else f"must be one of {', '.join(POLICIES)}"), v
+
+
 def _radio_model(v):
     return (None if v in RADIO_MODELS else f"must be one of {', '.join(RADIO_MODELS)}"), v
 
@@ -274,7 +282,7 @@ _SECTIONS = {
     "hierarchy": (HierarchySpec, {"max_frontier_points": _pos_int, "gather_wait_s": _nonneg_num, "end_streak": _pos_int,
                                   "iteration_timeout_s": _pos_num, "w_r": _nonneg_num, "w_n": _nonneg_num,
                                   "lost_after_s": _pos_num, "lost_wait_s": _nonneg_num,
-                                  "missing_wait_s": _nonneg_num}),
+                                  "missing_wait_s": _nonneg_num, "policy": _policy}),
     "deadlines": (DeadlinesSpec, {k.name: _pos_num for k in dataclasses.fields(DeadlinesSpec)}),
 }
 _TOP_KEYS = {"name", "description", "map", "unknown_is_solid", "source", "robots", "merge", "faults", *_SECTIONS}

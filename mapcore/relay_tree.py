@@ -1,0 +1,97 @@
+"""The relay-tree plan: which viewpoints a team of n robots can hold at once, and who holds each post.
+
+Beyond thesis Algorithms 6 and 7 (docs/algorithms.md, "The relay-tree policy"). Algorithm 6 chains a
+robot to the source only through other frontier points and Algorithm 7 only at a spacing of r along one
+path, one chain per robot. Here relays may stand at any reachable place (a node of the relay graph,
+mapcore/relay_graph.py) and branches share them: the posts form a tree rooted at the source.
+
+Greedy, one branch at a time: with the posts held so far as seeds, a breadth-first search gives every
+node's fewest extra hops (= robots: the viewpoint and its new relays). Among the nodes the robots left can
+reach, the viewpoint with the best ``viewpoints.score`` (unknown cells it would reveal that the posts so
+far do not, less a cost per metre of travel) becomes a post, with its chain. It stops when the robots are
+used up or no viewpoint reveals ``min_gain`` new cells. A relay sees too: what its post reveals counts as
+covered. Posts then go to robots by least total travel (the assignment problem, scipy's
+``linear_sum_assignment``); a robot without a post holds where it stands.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from mapcore.relay_graph import RelayGraph
+from mapcore.viewpoints import score
+
+VIEW, RELAY, HOLD = "view", "relay_post", "hold"  # the kinds of post a robot is given
+_FAR = 1e9  # the assignment's cost of a post a robot cannot drive to
+
+
+@dataclass(frozen=True)
+class Post:
+    node: int  # relay graph node (-1 for a hold: where the robot stands)
+    xy: tuple[float, float]
+    kind: str  # VIEW, RELAY or HOLD
+    gain: int = 0  # unknown cells it reveals that the posts chosen before it do not (a VIEW's)
+
+
+def choose_posts(graph: RelayGraph, seen: list[np.ndarray], robots: int, travel_m: np.ndarray,
+                 min_gain: int) -> list[Post]:
+    """The posts of the tree (module docstring), views and relays, at most ``robots`` of them.
+
+    ``seen[i]``: flat indices of the unknown cells node i would reveal (viewpoints.visible_unknown);
+    ``travel_m[i]``: the shortest drive to node i from the nearest robot (inf: no robot can drive there).
+    """
+    posts: list[Post] = []
+    held: list[int] = []
+    covered = np.zeros(0, dtype=np.int64)
+    left = int(robots)
+    n = len(graph)
+    while left > 0 and n:
+        hops = graph.hops_from(held)
+        best, best_value, best_gain = -1, -np.inf, 0
+        for i in range(n):
+            need = hops.hops[i]
+            if need < 1 or need > left or not np.isfinite(travel_m[i]) or len(seen[i]) < min_gain:
+                continue
+            gain = int(len(seen[i]) - np.count_nonzero(np.isin(seen[i], covered, assume_unique=True)))
+            if gain < min_gain:
+                continue
+            value = score(gain, travel_m[i])
+            if value > best_value:
+                best, best_value, best_gain = i, value, gain
+        if best < 0:
+            break
+        chain = hops.chain(best)
+        for k, node in enumerate(chain):
+            xy = (float(graph.xy[node, 0]), float(graph.xy[node, 1]))
+            posts.append(Post(node, xy, VIEW if k == 0 else RELAY, best_gain if k == 0 else 0))
+            held.append(node)
+            covered = np.union1d(covered, seen[node])
+        left -= len(chain)
+    return posts
+
+
+def assign(posts: list[Post], travel_m: np.ndarray) -> dict[int, int]:
+    """Post index -> robot row, least total travel. ``travel_m[k, node]``: robot k's shortest drive to
+    the node (inf: it cannot drive there). Needs at least as many robots as posts."""
+    if not posts:
+        return {}
+    cost = np.array([[travel_m[k, p.node] for p in posts] for k in range(travel_m.shape[0])], dtype=np.float64)
+    cost = np.where(np.isfinite(cost), cost, _FAR)
+    rows, cols = linear_sum_assignment(cost)
+    return {int(c): int(r) for r, c in zip(rows, cols)}
+
+
+def plan(graph: RelayGraph, seen: list[np.ndarray], robot_xy: list[tuple[float, float]], travel_m: np.ndarray,
+         min_gain: int) -> list[Post]:
+    """Each robot's post (one per row of ``robot_xy``, in that order): the tree of ``choose_posts``
+    assigned by ``assign``, and HOLD where the robot stands for a robot without one."""
+    k = len(robot_xy)
+    nearest = travel_m.min(axis=0) if k else np.zeros(len(graph))
+    posts = choose_posts(graph, seen, k, nearest, min_gain)
+    who = assign(posts, travel_m)
+    out = [Post(-1, (float(x), float(y)), HOLD) for x, y in robot_xy]
+    for i, row in who.items():
+        out[row] = posts[i]
+    return out
