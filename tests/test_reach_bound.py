@@ -8,7 +8,8 @@ from mapcore.grid import GridMeta
 from mapcore.mapio import save_map
 from world.geometry import boundary_segments
 from world.radio import medium_for
-from world.reach_bound import hop_levels, reach_bound
+from mapcore.relay_graph import hop_levels
+from world.reach_bound import reach_bound
 from world.scenario import load_scenario
 
 RES = 0.05

@@ -14,24 +14,8 @@ import numpy as np
 from scipy import ndimage
 
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world, world_to_cell
+from mapcore.relay_graph import sample_positions
 from mapcore.traversability import reachable_free, solid_mask
-
-def sample_positions(reachable: np.ndarray, meta: GridMeta, stride_m: float) -> np.ndarray:
-    """One reachable cell per stride x stride block (the one nearest the block centre): (K, 2) rows, cols."""
-    k = max(1, int(round(stride_m / meta.resolution)))
-    rr, cc = np.nonzero(reachable)
-    if rr.size == 0:
-        return np.zeros((0, 2), dtype=np.int64)
-    br, bc = rr // k, cc // k
-    # A lattice alone would skip reachable strips narrower than the stride; per-block picks cannot.
-    d = (rr - (br * k + (k - 1) / 2)) ** 2 + (cc - (bc * k + (k - 1) / 2)) ** 2
-    block = br * (reachable.shape[1] // k + 1) + bc
-    order = np.lexsort((d, block))
-    first = np.ones(order.size, dtype=bool)
-    first[1:] = block[order][1:] != block[order][:-1]
-    pick = order[first]
-    return np.stack([rr[pick], cc[pick]], axis=1)
-
 
 def visible_cells(grid: np.ndarray, meta: GridMeta, reachable: np.ndarray, range_max: float = 3.5,
                   stride_m: float = 0.25, n_beams: int = 360) -> np.ndarray:

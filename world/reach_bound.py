@@ -21,11 +21,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
-from mapcore.grid import GridMeta
+from mapcore.relay_graph import cell_centres, hop_levels, sample_positions
 from mapcore.traversability import reachable_free
-from world.evaluate import complete_mask_cached, sample_positions, visible_cells
+from world.evaluate import complete_mask_cached, visible_cells
 from world.geometry import boundary_segments
 from world.radio import medium_for
 
@@ -46,42 +45,6 @@ class Bound:
                 "positions": self.positions, "samples": self.samples, "hops_needed": self.hops_needed}
 
 
-def sample_xy(cells: np.ndarray, meta: GridMeta) -> np.ndarray:
-    """World coordinates of the centres of ``cells`` ((K, 2) rows, cols)."""
-    return np.column_stack([meta.origin_x + (cells[:, 1] + 0.5) * meta.resolution,
-                            meta.origin_y + (cells[:, 0] + 0.5) * meta.resolution])
-
-
-def hop_levels(xy: np.ndarray, source_xy, range_m: float, linked, max_hops: int) -> np.ndarray:
-    """For each point of ``xy``, the fewest chain hops from ``source_xy`` (each hop within ``range_m``
-    and ``linked(a, b)`` for (P, 2) arrays of endpoints, returning (P,) bools), or 0 if more than
-    ``max_hops`` are needed or none reaches it."""
-    level = np.zeros(len(xy), dtype=np.int32)
-    if len(xy) == 0 or max_hops < 1:
-        return level
-    tree = cKDTree(xy)
-    src = np.asarray(source_xy, dtype=np.float64)
-    near = np.asarray(tree.query_ball_point(src, range_m), dtype=np.int64)
-    ok = near[linked(np.repeat(src[None], len(near), axis=0), xy[near])] if len(near) else near
-    level[ok] = 1
-    frontier = ok
-    for hop in range(2, max_hops + 1):
-        if len(frontier) == 0:
-            break
-        pairs = tree.query_ball_point(xy[frontier], range_m)
-        a = np.repeat(frontier, [len(p) for p in pairs])
-        b = np.fromiter((j for p in pairs for j in p), dtype=np.int64, count=len(a))
-        fresh = level[b] == 0
-        a, b = a[fresh], b[fresh]
-        good = np.zeros(len(a), dtype=bool)
-        for i in range(0, len(a), 200_000):  # bounded memory for the wall tests
-            good[i:i + 200_000] = linked(xy[a[i:i + 200_000]], xy[b[i:i + 200_000]])
-        new = np.unique(b[good])
-        level[new] = hop
-        frontier = new
-    return level
-
-
 def reach_bound(scenario, robots: int | None = None, range_m: float | None = None,
                 max_hops_probe: int = 64) -> Bound:
     """The reach bound of ``scenario`` (world/scenario.py) for a team of ``robots`` at radio range
@@ -91,7 +54,7 @@ def reach_bound(scenario, robots: int | None = None, range_m: float | None = Non
     grid, meta = scenario.grid, scenario.meta
     reach = reachable_free(grid, meta, scenario.source, scenario.robot.radius)
     cells = sample_positions(reach, meta, STRIDE_M)
-    xy = sample_xy(cells, meta)
+    xy = cell_centres(cells, meta)
     medium = medium_for(radio, boundary_segments(grid, meta, scenario.unknown_is_solid), seed=0, dt=0.1)
     levels = hop_levels(xy, scenario.source, radio.range_m, medium.linked_many, max(n, max_hops_probe))
     reached = (levels >= 1) & (levels <= n)
