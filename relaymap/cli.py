@@ -172,7 +172,8 @@ def _bound(p: argparse.ArgumentParser, args, source) -> int:
             radio = "disk through walls" if sc.radio.model == "disk" and not sc.radio.occlusion else (
                 "line-of-sight disk" if sc.radio.model == "disk" else "path loss through walls")
             print(f"relaymap bound: {sc.name}, {n} robot{'' if n == 1 else 's'}, range {b['range_m']:g} m ({radio}): {b['bound_pct']:.2f} % "
-                  f"of m_complete; {b['positions']} of {b['samples']} sample positions within {n} hops", flush=True)
+                  f"of m_complete ({b['connected_pct']:.2f} % without leaving the chain's reach); {b['positions']} of "
+                  f"{b['samples']} sample positions within {n} hops", flush=True)
     if args.json:
         print(json.dumps(rows))
     return 0

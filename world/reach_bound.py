@@ -21,6 +21,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from mapcore.relay_graph import cell_centres, hop_levels, sample_positions
 from mapcore.traversability import reachable_free
@@ -39,10 +42,14 @@ class Bound:
     positions: int  # chain-reachable sample positions
     samples: int  # every robot-reachable sample position (what m_complete is seen from)
     hops_needed: int  # chain hops to reach every sample that any number of robots reaches; 0 if none
+    # the share seen from the chain-reachable positions a robot can drive to without leaving the chain's
+    # reach (the ones that join the source's by steps between neighbouring positions)
+    connected_pct: float = 0.0
 
     def to_dict(self) -> dict:
         return {"robots": self.robots, "range_m": self.range_m, "bound_pct": round(self.bound_pct, 2),
-                "positions": self.positions, "samples": self.samples, "hops_needed": self.hops_needed}
+                "connected_pct": round(self.connected_pct, 2), "positions": self.positions,
+                "samples": self.samples, "hops_needed": self.hops_needed}
 
 
 def reach_bound(scenario, robots: int | None = None, range_m: float | None = None,
@@ -61,12 +68,33 @@ def reach_bound(scenario, robots: int | None = None, range_m: float | None = Non
     complete = complete_mask_cached(scenario.name, grid, meta, scenario.source, scenario.robot.radius,
                                     range_max=scenario.lidar.range_max)
     total = int(np.count_nonzero(complete))
-    mask = np.zeros(grid.shape, dtype=bool)
-    mask[cells[reached, 0], cells[reached, 1]] = True
-    seen = visible_cells(grid, meta, mask, range_max=scenario.lidar.range_max, stride_m=STRIDE_M)
-    pct = 100.0 * int(np.count_nonzero(seen & complete)) / total if total else 0.0
+    def share(which: np.ndarray) -> float:
+        mask = np.zeros(grid.shape, dtype=bool)
+        mask[cells[which, 0], cells[which, 1]] = True
+        seen = visible_cells(grid, meta, mask, range_max=scenario.lidar.range_max, stride_m=STRIDE_M)
+        return 100.0 * int(np.count_nonzero(seen & complete)) / total if total else 0.0
+
+    pct = share(reached)
+    connected = _driven_within_reach(xy, reached, scenario.source)
     return Bound(n, float(radio.range_m), pct, int(np.count_nonzero(reached)), len(cells),
-                 int(levels.max()) if levels.size else 0)
+                 int(levels.max()) if levels.size else 0, share(connected) if connected.any() else 0.0)
+
+
+def _driven_within_reach(xy: np.ndarray, reached: np.ndarray, source_xy) -> np.ndarray:
+    """The chain-reachable positions joined to the one nearest the source by steps between neighbouring
+    positions (one stride apart, diagonals included) that all stay chain-reachable: where a team that
+    keeps its chain at every moment can drive."""
+    idx = np.flatnonzero(reached)
+    out = np.zeros(len(xy), dtype=bool)
+    if idx.size == 0:
+        return out
+    pts = xy[idx]
+    pairs = cKDTree(pts).query_pairs(STRIDE_M * 1.5 + 1e-6, output_type="ndarray")
+    graph = csr_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(idx), len(idx)))
+    _, label = connected_components(graph, directed=False)
+    start = int(np.argmin(((pts - np.asarray(source_xy)) ** 2).sum(axis=1)))
+    out[idx[label == label[start]]] = True
+    return out
 
 
 def _with_range(radio, range_m: float):
