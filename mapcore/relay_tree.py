@@ -10,7 +10,8 @@ node's fewest extra hops (= robots: the viewpoint and its new relays). Among the
 reach, the viewpoint with the best ``viewpoints.score`` (unknown cells it would reveal that the posts so
 far do not, less a cost per metre of travel) becomes a post, with its chain. It stops when the robots are
 used up or no viewpoint reveals ``min_gain`` new cells. A relay sees too: what its post reveals counts as
-covered. Posts then go to robots by least total travel (the assignment problem, scipy's
+covered. When no view within reach is worth a robot, one robot goes beyond reach (``excursion``). Posts
+then go to robots by least total travel (the assignment problem, scipy's
 ``linear_sum_assignment``); a robot without a post holds where it stands.
 """
 from __future__ import annotations
@@ -72,6 +73,30 @@ def choose_posts(graph: RelayGraph, seen: list[np.ndarray], robots: int, travel_
     return posts
 
 
+def excursion(graph: RelayGraph, seen: list[np.ndarray], robots: int, travel_m: np.ndarray,
+               min_gain: int) -> list[Post]:
+    """When no view within the chain's reach is worth a robot: the best view a robot can drive to beyond
+    it (``viewpoints.score``), and the other robots as relays on its chain from the source, as far out as
+    they go. The robot maps out of reach and its map reaches central once it is back in reach (a robot
+    without a route turns back after ``agents.deadlines.STRANDED_S``; the routing holds its frames until
+    then). Empty when no view anywhere reveals ``min_gain`` cells."""
+    if robots < 1 or not len(graph):
+        return []
+    best, best_value = -1, -np.inf
+    for i in range(len(graph)):
+        if len(seen[i]) >= min_gain and np.isfinite(travel_m[i]):
+            value = score(len(seen[i]), travel_m[i])
+            if value > best_value:
+                best, best_value = i, value
+    if best < 0:
+        return []
+    xy = lambda node: (float(graph.xy[node, 0]), float(graph.xy[node, 1]))  # noqa: E731
+    posts = [Post(best, xy(best), VIEW, int(len(seen[best])))]
+    chain = graph.hops_from().chain(best)[1:]  # toward the source; empty when the source is out of reach
+    posts += [Post(node, xy(node), RELAY) for node in chain[::-1][:robots - 1]]
+    return posts
+
+
 def assign(posts: list[Post], travel_m: np.ndarray) -> dict[int, int]:
     """Post index -> robot row, least total travel. ``travel_m[k, node]``: robot k's shortest drive to
     the node (inf: it cannot drive there). Needs at least as many robots as posts."""
@@ -90,6 +115,8 @@ def plan(graph: RelayGraph, seen: list[np.ndarray], robot_xy: list[tuple[float, 
     k = len(robot_xy)
     nearest = travel_m.min(axis=0) if k else np.zeros(len(graph))
     posts = choose_posts(graph, seen, k, nearest, min_gain)
+    if not any(p.kind == VIEW for p in posts):
+        posts = excursion(graph, seen, k, nearest, min_gain)
     who = assign(posts, travel_m)
     out = [Post(-1, (float(x), float(y)), HOLD) for x, y in robot_xy]
     for i, row in who.items():

@@ -216,3 +216,20 @@ def test_brute_force_tree_is_no_better_on_a_small_map():
             if all(any(math.dist((xs[i], 0.0), q) <= 2.0 and q[0] < xs[i] for q in held) for i in combo):
                 best = max(best, len(np.unique(np.concatenate([seen[i] for i in combo]))))
     assert got == best
+
+
+def test_a_view_beyond_reach_is_an_excursion_with_relays_toward_it():
+    g, xs = _corridor_graph()
+    seen = [np.zeros(0, dtype=np.int64) for _ in xs]
+    seen[-1] = np.arange(50)  # the far end needs 5 hops; a team of 3 has 3
+    travel = np.vstack([xs, xs, xs])
+    posts = plan(g, seen, [(0.5, 0.0)] * 3, travel, min_gain=8)
+    kinds = sorted(p.kind for p in posts)
+    assert kinds == [RELAY, RELAY, VIEW]
+    view = next(p for p in posts if p.kind == VIEW)
+    relays = sorted(p.xy[0] for p in posts if p.kind == RELAY)
+    assert view.xy == (10.0, 0.0)
+    assert relays[0] <= 2.0 and relays[1] - relays[0] <= 2.0  # a chain from the source, as far as it goes
+    # nothing worth a robot anywhere: no posts at all, every robot holds
+    none = plan(g, [np.zeros(0, dtype=np.int64) for _ in xs], [(0.5, 0.0)], travel[:1], min_gain=8)
+    assert [p.kind for p in none] == [HOLD]
