@@ -29,7 +29,7 @@ from mapcore.traversability import traversable
 from mapcore.viewpoints import visible_unknown
 
 STRIDE_M = 0.25  # relay graph spacing (as the reach bound's sample positions)
-LINK_MARGIN_M = 0.25  # planned hops are this much shorter than the range: robots stop within 0.25 m of a post
+LINK_MARGIN_M = 0.1  # planned hops are this much shorter than the range (0.25 m measured worse: house 2 robots at 3 m 55.6 % against 65.3 %)
 UNSEEN_TRIES = 2  # a cell in view of this many completed views and still unknown is not planned for again
 
 

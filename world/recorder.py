@@ -33,6 +33,7 @@ class Recorder:
             range_max=scenario.lidar.range_max)
         self.paths: dict[int, list[tuple[float, float]]] = {i: [r.pose[:2]] for i, r in world.robots.items()}
         self.completion_per_iteration: list[float] = []
+        self.timeline: list[tuple[float, float]] = []  # (sim time, completion %) at every merged map
         self.iterations = 0
         self.iteration_started = 0
         self.last_map: tuple[np.ndarray, GridMeta] | None = None
@@ -88,6 +89,7 @@ class Recorder:
         meta = GridMeta(msg.resolution, msg.origin[0], msg.origin[1])
         self.last_map = (grid, meta)
         self.coverage = evaluate.completion_pct(grid, meta, self.complete, self.scenario.meta)
+        self.timeline.append((round(msg.t, 2), round(self.coverage, 2)))
         if not msg.final and msg.iteration >= 1:
             while len(self.completion_per_iteration) < msg.iteration:
                 self.completion_per_iteration.append(round(self.coverage, 2))
@@ -132,6 +134,8 @@ class Recorder:
             "iterations": self.iterations,
             "completion_pct": round(self.coverage, 2),
             "completion_per_iteration": self.completion_per_iteration,
+            # sim time at which central's merged map first showed 50 / 90 / 95 % (None: never)
+            "time_to_pct_s": {str(p): next((t for t, c in self.timeline if c >= p), None) for p in (50, 90, 95)},
             "sim_time_s": round(sim_t, 2),
             "wall_time_s": round(wall_time_s, 2),
             "real_time_factor": round(sim_t / wall_time_s, 2) if wall_time_s > 0 else None,
