@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from relaymap.launcher import free_port
+from relaymap.outcome import NORMAL_ENDS
 from test_integration import corridor_scenario
 from world.faults import FaultError, FaultSchedule, parse, parse_request, request
 
@@ -65,7 +66,7 @@ def test_a_robot_killed_holding_the_frontier_list_is_noticed_and_replanned_aroun
     assert outage["back_at_s"] is None
     assert 0 < outage["noticed"]["central"]["after_s"] <= 5.0 and outage["noticed"]["2"]["after_s"] <= 5.0
     assert outage["replans"] and "robots [2] handed what robot 1 was" in outage["replans"][0]
-    assert r["end_reason"] in ("every robot defaulted to its start", "no frontiers left")
+    assert r["end_reason"] in NORMAL_ENDS
     assert r["supervision"] == {"robot1": {"crashes": [], "fault_kills": 1, "lost": True}}
     later = [it for it in r["iteration_log"] if it["iteration"] > 2 and it["frontiers"] == -1]
     assert later and all(set(it["choices"]) <= {"2"} for it in later)  # the dead robot is in no later iteration
@@ -80,7 +81,7 @@ def test_central_killed_is_restarted_from_its_saved_state_and_the_run_completes(
     assert outage["node"] == "central" and outage["back_at_s"] == pytest.approx(outage["down_at_s"] + 5.0, abs=0.15)
     assert r["supervision"]["central"] == {"crashes": [], "fault_kills": 1, "lost": False}
     assert r["iterations"] >= 3 and (tmp_path / "out" / "map.yaml").exists()
-    assert r["end_reason"] in ("every robot defaulted to its start", "no frontiers left")
+    assert r["end_reason"] in NORMAL_ENDS
     for robot in ("1", "2"):
         assert r["delivery"][robot]["maps"]["lost"] == 0, r["delivery"]
 

@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 from relaymap.launcher import free_port
+from relaymap.outcome import NORMAL_ENDS
 from test_integration import corridor_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,7 +25,7 @@ def test_a_run_over_a_lossy_slow_narrow_radio_completes_and_loses_nothing(tmp_pa
     assert radio["dropped_random"] > 0 and radio["dropped_burst"] > 0 and radio["delayed"] > 0
     assert radio["mean_delay_s"] > 0.1  # more than the lockstep's own one tick
     assert r["iterations"] >= 2 and r["completion_pct"] > 50.0
-    assert r["end_reason"] in ("every robot defaulted to its start", "no frontiers left")
+    assert r["end_reason"] in NORMAL_ENDS
     for robot in ("1", "2"):
         for kind, row in r["delivery"][robot].items():
             assert row["lost"] == 0, (robot, kind, row)
