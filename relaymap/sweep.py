@@ -45,6 +45,8 @@ MESSAGE_TYPES = ["map", "frontiers", "passdown", "choice", "completion", "placem
 COLUMNS += [f"bytes_{t}" for t in MESSAGE_TYPES] + ["bytes_other"]
 # the cell's reach bound (world/reach_bound.py) and the run's completion as a share of it
 COLUMNS += ["bound_pct", "completion_of_bound_pct"]
+# who went where (docs/algorithms.md, "Policies"), and when the merged map first showed 90 %
+COLUMNS += ["policy", "time_to_90_pct_s"]
 
 
 def parse_seeds(items: list[str]) -> list[int]:
@@ -99,6 +101,8 @@ def row(run: Run, result: dict, exit_code: int = 0, bound_pct: float | None = No
         "bound_pct": bound_pct,
         "completion_of_bound_pct": (round(100.0 * result["completion_pct"] / bound_pct, 2)
                                     if bound_pct and isinstance(result.get("completion_pct"), (int, float)) else None),
+        "policy": result.get("policy"),
+        "time_to_90_pct_s": (result.get("time_to_pct_s") or {}).get("90"),
     }
 
 
