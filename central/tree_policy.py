@@ -11,7 +11,7 @@ work as for the thesis policy.
 The same search says what lies within the team's reach at all: the unknown cells seen from a node a chain
 of at most n robots reaches. The run ends only when that is nothing worth a robot (``min_frontier_cells``
 new cells), so it never ends while a frontier it could see is within reach. Cells a robot stood in view of
-and still did not see (twice) are unobservable from where robots can stand, and are not planned for again.
+and still did not see are unobservable from where robots can stand, and are not planned for again.
 """
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ from mapcore.viewpoints import visible_unknown
 
 STRIDE_M = 0.25  # relay graph spacing (as the reach bound's sample positions)
 LINK_MARGIN_M = 0.1  # planned hops are this much shorter than the range (0.25 m measured worse: house 2 robots at 3 m 55.6 % against 65.3 %)
-UNSEEN_TRIES = 2  # a cell in view of this many completed views and still unknown is not planned for again
+UNSEEN_TRIES = 1  # a cell in view of this many completed views and still unknown is not planned for again (2 wasted iterations: house 3 robots at 2 m hit the 40-iteration cap)
 
 
 @dataclass(frozen=True)
