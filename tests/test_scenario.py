@@ -83,7 +83,7 @@ def test_many_robots_fit_in_house():
 def test_full_file(tmp_path):
     s = load_scenario(str(_scen(tmp_path, BASE)))
     assert s.name == "t" and s.radio == type(s.radio)(range_m=3.0, occlusion=False, drop_prob=0.1)
-    assert s.lidar.beams == 360 and s.limits.max_iterations == 40 and s.frontiers.min_size_cells == 8
+    assert s.lidar.beams == 360 and s.limits.max_iterations == 100 and s.frontiers.min_size_cells == 8
     assert s.slam.teammate_fixes is True
     assert load_scenario(str(_scen(tmp_path, BASE + "slam: {teammate_fixes: false}\n"))).slam.teammate_fixes is False
     _check_poses(s)

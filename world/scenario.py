@@ -90,7 +90,7 @@ class LidarSpec:
 
 @dataclass(frozen=True)
 class Limits:
-    max_iterations: int = 40
+    max_iterations: int = 100
     max_sim_time_s: float = 3600.0
     central_grace_s: float = 60.0  # the world ends a run whose central has been gone this long (sim time)
 
