@@ -428,7 +428,9 @@ class Station:
         if merged is not None:
             for c in self.completions.values():
                 cells = self.expected.get((round(c.goal[0], 3), round(c.goal[1], 3)))
-                if c.kind == VIEW and c.status == "arrived" and cells:
+                # reached or not: a view that failed leads where its robot cannot drive (its own map
+                # blocks the way), and planning it again would only fail again
+                if c.kind == VIEW and cells:
                     self.tree.viewed(merged[0], merged[1], cells)
         self.expected = {}
         out.publish.append((keys.EVAL_MAP, self._eval_map(t, final=False)))
