@@ -15,6 +15,7 @@ from agents import deadlines
 from agents.mapping import LogOddsGrid
 from agents.matefix import MateFixParams, carried_forward, carried_var, fit_disc, fix_tracked
 from agents.local_explore import pick_local_goal
+from agents.phantom_filter import drop_phantoms, erase_seen_side
 from agents.modes import START, Act, Decision, Mode, Modes, Tick
 from agents.navigator import Navigator
 from agents.slam import PoseTracker, SlamConfig, compose, relative
@@ -63,6 +64,8 @@ class Robot:
         # SLAM as every robot runs it (SlamConfig's defaults), with what the scenario sets
         self.tracker = PoseTracker(self.grid, SlamConfig(range_max=cfg.lidar_range_max, mate_fix=bool(cfg.teammate_fixes)))
         self.odom_at_estimate = None  # odometry reading at the tracker's last update
+        self.phantom_discs = 0  # robot-sized discs left out of the map by shape (agents/phantom_filter.py)
+        self._phantom_log_t = 0.0
         self._mate_tracks: dict = {}  # teammate id -> agents.matefix.MateTrack (teammate fixes)
         # fixes from teammates in view (agents/matefix.py), as the scenario's slam.teammate_fixes says
         self.teammate_fixes = self.tracker.config.mate_fix
@@ -132,7 +135,18 @@ class Robot:
                 ends = self._beam_ends(inp.scan) if mates else None  # for the fixes and the mask alike
                 seen = self._mates_seen(inp.scan, ends, mates, t) if self.teammate_fixes and mates else []
                 self._forget_unheard_mates(mates)
-                self.pose = self.tracker.update(odom, self._mask_teammates(inp.scan, ends, mates))
+                # teammates heard are masked at their beacons; any seen but not heard by their shape
+                scan, phantoms = drop_phantoms(self._mask_teammates(inp.scan, ends, mates), self.pose,
+                                               self.cfg.radius, self.grid.logodds, self.grid.meta)
+                self.phantom_discs += len(phantoms)
+                if phantoms and t >= self._phantom_log_t:
+                    self._phantom_log_t = t + 10.0
+                    log.info("robot %d: %d robot-sized discs in view left out of the map so far", self.id,
+                             self.phantom_discs)
+                for _, centre in phantoms:  # and what a scan that missed one drew of it is taken back
+                    self.map_dirty |= erase_seen_side(self.grid.logodds, self.grid.meta, self.pose, centre,
+                                                      self.cfg.radius) > 0
+                self.pose = self.tracker.update(odom, scan)
                 if seen:
                     self.pose = self._fix_from_mates(seen, t)
                 self.odom_at_estimate = odom
@@ -151,6 +165,7 @@ class Robot:
         st = dict(self.router.stats)
         st.update(self.router.delivery_stats())
         st["map_version"] = self.map_version
+        st["phantom_discs"] = self.phantom_discs
         for k, v in self.tracker.stats.items():
             if isinstance(v, (int, float)):
                 st[f"slam_{k}"] = v
