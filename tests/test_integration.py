@@ -43,7 +43,7 @@ def corridor_scenario(tmp: Path) -> Path:
         "source": [1.2, 2.2],
         "robots": {"count": 2, "placement": "near_source", "spacing_m": 0.6},
         "radio": {"range_m": 3.0},
-        "limits": {"max_iterations": 8, "max_sim_time_s": 900},
+        "limits": {"max_iterations": 40, "max_sim_time_s": 900},
     }
     path = tmp / "corridor.yaml"
     path.write_text(yaml.safe_dump(sc))
