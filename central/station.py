@@ -38,7 +38,6 @@ class Station:
     node_id = 0  # central is node 0 (protocol/snapshot.py checks a saved state against it)
     INITIAL_WAIT_S = 10.0
     SETTLE_TIMEOUT_S = 15.0
-    RETRY_S = 1.0  # with no robot reachable, an iteration is tried again this often
     BLACKLIST_M = 0.6  # frontier points this close to a goal failed twice are dropped
     BLACKLIST_TRIES = 2  # failures
     BLACKLIST_VISITS = 3  # arrivals or failures: a frontier that survives three visits cannot be seen
@@ -75,7 +74,6 @@ class Station:
         self.transforms: dict[int, tuple] = {}
         self._relative: dict[int, tuple] = {}
         self._next_place_t = 0.0
-        self._next_try_t = 0.0  # no iteration is tried before this (every robot was out of reach)
         self._waiting_for_robots = False
         self._placement_reported = False
         self._changed = True
@@ -245,8 +243,7 @@ class Station:
                 self._end(t, out, HOME_END)
         elif self.state == "initial":
             ready = len(self.maps) == len(robots) and len(self.transforms) == len(robots)
-            if ((ready or t - self.state_t > self.INITIAL_WAIT_S) and self.anchor in self.maps
-                    and t >= self._next_try_t):
+            if (ready or t - self.state_t > self.INITIAL_WAIT_S) and self.anchor in self.maps:
                 self._start_iteration(t, out)
         elif self.state == "running":
             done = all(r in self.completions or self._given_up(r, t) for r in self.last_order)
@@ -320,9 +317,8 @@ class Station:
                 if n_views == 0 and len(order) == len(self.m.robots):
                     return self._end(t, out, REACH_END if self.m.policy == "tree" else "no frontiers left")
         if not order:
-            # every robot is out of reach (beyond the chain, or lost): try again each RETRY_S, say so once
+            # every robot is out of reach (beyond the chain, or lost): try again next tick, say so once
             self._to("initial", t)
-            self._next_try_t = t + self.RETRY_S
             if not self._waiting_for_robots:
                 log.warning("no robot reachable at sim %.1f s; waiting", t)
             self._waiting_for_robots = True
