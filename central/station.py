@@ -451,7 +451,11 @@ class Station:
                 self.all_start_streak += 1
             missing = set(self.m.robots) - set(self.last_order)
             gone = all(t - self.presence.lost_at.get(r, t) >= self.m.missing_wait_s for r in missing)
-            if gone or self.all_start_streak >= self.m.end_streak:
+            # the relay tree sends robots beyond reach: a missing robot that is lost is most likely on its
+            # way back with its map, so only missing_wait_s ends the run while one is (the streak ended
+            # runs with a robot's maps still out: house 4 robots at 2 m, seed 1, lost 134 maps)
+            away = self.m.policy == "tree" and any(r in self.presence.lost for r in missing)
+            if gone or (self.all_start_streak >= self.m.end_streak and not away):
                 return self._end(t, out, REACH_END if self.m.policy == "tree" else "every robot defaulted to its start")
         else:
             self.all_start_streak = 0
