@@ -75,6 +75,8 @@ class Station:
         self._relative: dict[int, tuple] = {}
         self._next_place_t = 0.0
         self._waiting_for_robots = False
+        self.back_at: dict[int, float] = {}  # robot -> when it was last heard again after being lost
+        self._next_try_t = 0.0  # no iteration is tried before this (waiting for a returning robot's map)
         self._placement_reported = False
         self._changed = True
         # the operator's "go home" (relaymap ctl home, handed on by the world): asked, then under way
@@ -243,7 +245,8 @@ class Station:
                 self._end(t, out, HOME_END)
         elif self.state == "initial":
             ready = len(self.maps) == len(robots) and len(self.transforms) == len(robots)
-            if (ready or t - self.state_t > self.INITIAL_WAIT_S) and self.anchor in self.maps:
+            if ((ready or t - self.state_t > self.INITIAL_WAIT_S) and self.anchor in self.maps
+                    and t >= self._next_try_t):
                 self._start_iteration(t, out)
         elif self.state == "running":
             done = all(r in self.completions or self._given_up(r, t) for r in self.last_order)
@@ -315,6 +318,12 @@ class Station:
             if order:
                 poses, kinds, n_views = self._posts(grid, meta, order, t)
                 if n_views == 0 and len(order) == len(self.m.robots):
+                    back = [r for r in order if self.map_sent_t.get(r, -1.0) < self.back_at.get(r, -1.0)]
+                    if back and t - max(self.back_at[r] for r in back) < self.SETTLE_TIMEOUT_S:
+                        # a robot back from beyond reach has not sent a map since: it may bring more
+                        self._to("initial", t)
+                        self._next_try_t = t + 1.0
+                        return
                     return self._end(t, out, REACH_END if self.m.policy == "tree" else "no frontiers left")
         if not order:
             # every robot is out of reach (beyond the chain, or lost): try again next tick, say so once
@@ -385,6 +394,8 @@ class Station:
         of an iteration it had not completed has the robots below it re-planned (central/replan.py)."""
         for e in self.presence.update(self.router.heard, t):
             log.warning("sim %.1f s: robot %d %s", t, e.about, "lost" if e.event == "lost" else "heard again")
+            if e.event == "back":
+                self.back_at[e.about] = t
             out.publish.append((keys.eval_team(0), encode(EvalTeamEvent(0, t, e.about, e.event, ""))))
             if e.event != "lost" or self.state != "running" or e.about in self.completions or self.plan is None:
                 continue
