@@ -24,7 +24,7 @@ from mapcore import geodesic
 from mapcore.frontiers import frontier_mask
 from mapcore.grid import UNKNOWN, GridMeta, world_to_cell
 from mapcore.relay_graph import RelayGraph, cell_centres, disk, line_of_sight, sample_positions
-from mapcore.relay_tree import HOLD, VIEW, Post, plan
+from mapcore.relay_tree import VIEW, Post, plan
 from mapcore.traversability import traversable
 from mapcore.viewpoints import visible_unknown
 
@@ -139,6 +139,3 @@ class TreePolicy:
                 key = self._cell_key(x, y, res)
                 self.unseen[key] = self.unseen.get(key, 0) + 1
 
-
-def holds_only(posts: list[Post]) -> bool:
-    return all(p.kind == HOLD for p in posts)

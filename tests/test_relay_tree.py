@@ -10,7 +10,7 @@ import pytest
 from central import greedy_policy
 from central.tree_policy import UNSEEN_TRIES, TreePolicy
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
-from mapcore.relay_graph import RelayGraph, cell_centres, disk, hop_levels, line_of_sight
+from mapcore.relay_graph import RelayGraph, disk, hop_levels, line_of_sight
 from mapcore.relay_tree import HOLD, RELAY, VIEW, assign, choose_posts, plan
 from mapcore.viewpoints import score, visible_unknown
 from protocol.hierarchy import handed_to
