@@ -168,11 +168,6 @@ class RelayGraph:
     def __len__(self) -> int:
         return len(self.xy)
 
-    def neighbours(self, i: int) -> np.ndarray:
-        """The nodes node ``i`` links (the source, ``len(self)``, among them if it links it)."""
-        m = self.adjacency
-        return m.indices[m.indptr[i]:m.indptr[i + 1]]
-
     def hops_from(self, seeds=()) -> Hops:
         """Fewest hops to every node from the source (hop 1: the nodes the source links) and from the
         ``seeds``, nodes already held (hop 0): the chain a new branch of a relay tree needs."""
@@ -184,9 +179,3 @@ class RelayGraph:
         parent = pred[:n].astype(np.int64)
         parent[(parent == n) | (parent < 0)] = -1
         return Hops(hops, parent)
-
-    def nearest(self, xy) -> int:
-        """The node nearest ``xy`` (-1 for an empty graph)."""
-        if self._tree is None:
-            return -1
-        return int(self._tree.query(np.asarray(xy, dtype=np.float64))[1])
