@@ -24,16 +24,17 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def corridor_scenario(tmp: Path) -> Path:
-    """A 14 m x 2.4 m corridor with two side rooms; the source at the west end."""
+    """A 10 m x 2.4 m corridor with a side room; the source at the west end. Two robots at 3 m reach all of it
+    only through a relay, and the chain reaches every part, so a run needs no excursions and ends soon."""
     res = 0.05
-    W, H = int(15.0 / res), int(5.0 / res)
+    W, H = int(11.0 / res), int(5.0 / res)
     g = np.full((H, W), 100, np.int8)
     meta = GridMeta(res, 0.0, 0.0)
 
     def free(x0, y0, x1, y1):
         g[int(y0 / res):int(y1 / res), int(x0 / res):int(x1 / res)] = 0
 
-    free(0.5, 1.0, 14.5, 3.4)  # corridor
+    free(0.5, 1.0, 10.5, 3.4)  # corridor
     free(5.0, 3.5, 7.0, 4.6)  # room north
     free(5.6, 3.3, 6.5, 3.6)  # its door
     save_map(tmp / "corridor_map.yaml", g, meta)
