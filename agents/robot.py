@@ -183,9 +183,13 @@ class Robot:
         x, y = from_frame(self.transform, self.pose[0], self.pose[1])
         # the direction of travel, so that a listener can carry the position forward (reversing: turned)
         heading = self.pose[2] + self.transform[2] + (math.pi if self.last_cmd[0] < 0 else 0.0)
-        self.router.beacon_payload = encode(BeaconInfo(x, y, moving, path[:64], abs(self.last_cmd[0]),
-                                                       self.tracker.unconstrained_m, t,
-                                                       math.atan2(math.sin(heading), math.cos(heading))))
+        info = BeaconInfo(x, y, moving, path[:64], abs(self.last_cmd[0]), self.tracker.unconstrained_m, t,
+                          math.atan2(math.sin(heading), math.cos(heading)))
+        self.router.beacon_payload = encode(info)
+        # the team beyond the neighbours gets it without the path: yielding needs a path only from a
+        # teammate close enough to be in the way, which is within radio range (docs/architecture.md)
+        info.path = []
+        self.router.beacon_brief = encode(info)
 
     def teammates(self, t: float) -> list[Mate]:
         """Teammates in this robot's frame, from their beacons (no ground truth)."""

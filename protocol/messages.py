@@ -204,6 +204,26 @@ class BeaconInfo:
     heading: float = 0.0
 
 
+MAX_ROUTE_ENTRIES = 4096
+
+
+@message("beacon_vector", info=BYTES, brief=BYTES, origins=list_of(INT, MAX_ROUTE_ENTRIES),
+         seqs=list_of(INT, MAX_ROUTE_ENTRIES), hops=list_of(INT, MAX_ROUTE_ENTRIES),
+         briefs=list_of(BYTES, MAX_ROUTE_ENTRIES))
+class BeaconVector:
+    """A beacon's payload (protocol/routing.py): the sender's ``info`` for its neighbours (a robot's
+    ``BeaconInfo``), its ``brief`` for the rest of the team (the same without the path), and its distance
+    vector: for each origin it has a fresh route to, the newest sequence number it heard of it, its hops
+    to it, and that origin's brief. The four lists run in parallel."""
+
+    info: bytes
+    brief: bytes
+    origins: list
+    seqs: list
+    hops: list
+    briefs: list
+
+
 @message("placement", transforms=dict_of(INT, floats(3)))
 class Placement:
     """Central tells the robots where their frames sit in the common frame (known start poses)."""

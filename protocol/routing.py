@@ -1,12 +1,20 @@
-"""The routing layer every node runs: beacons, next hops, forwarding and reliable delivery.
+"""The routing layer every node runs: distance-vector beacons, next hops, forwarding and reliable delivery.
 
-Zenoh does not relay between peers (REFERENCE.md), so multi-hop relaying is ours. The design follows
-B.A.T.M.A.N. at the robots' timescale:
+Zenoh does not relay between peers (REFERENCE.md), so multi-hop relaying is ours. Routes come from a
+destination-sequenced distance vector (DSDV, Perkins & Bhagwat 1994) at the robots' timescale:
 
-- Every node broadcasts an originator beacon every ``beacon_period`` sim seconds. A node that hears a
-  beacon of origin O with a newer sequence number (or the same one over fewer hops) takes the sender as
-  its next hop toward O, and re-broadcasts it once with one more hop. Routes and neighbours expire
-  after ``route_timeout`` / ``neighbour_timeout`` without news.
+- Every node broadcasts one beacon every ``beacon_period`` sim seconds, to its neighbours only. It
+  carries the node's own sequence number, its ``beacon_payload`` (for a robot its position and path) and
+  ``beacon_brief`` (the same without the path), and its distance vector: for every origin it has a fresh
+  route to, the newest sequence number it heard of it, its hop count and the origin's brief.
+- A node takes a neighbour as its next hop toward O when the neighbour offers a newer sequence number
+  of O than the route it has, or the same one over fewer hops. Only the origin advances its number, and
+  a route is fresh for ``route_timeout`` after its newest number was learned: so routes cannot loop on
+  stale news and a departed node's routes die everywhere within ``route_timeout`` plus the news's age.
+  Neighbours expire after ``neighbour_timeout`` without a frame.
+- A node sends one beacon per period whatever the team's size, and a beacon's size grows with the
+  number of origins: radio traffic per node grows linearly with the team (flooding every beacon, the
+  B.A.T.M.A.N.-like scheme this replaced, grew with its square; docs/architecture.md, "Routing").
 - Data frames go hop by hop to the next hop toward their target, with a TTL, and relays suppress
   duplicates by (origin, sequence number) within ``forward_hold``. A relay with no route holds a frame
   for up to ``buffer_s`` (store and forward).
@@ -23,7 +31,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from protocol.codec import FrameError, decode, encode
-from protocol.messages import BROADCAST, KIND_BEACON, KIND_DATA, Ack, Frame
+from protocol.messages import BROADCAST, KIND_BEACON, KIND_DATA, Ack, BeaconVector, Frame
 
 PTYPE_ACK = "ack"
 PTYPE_BEACON = "beacon"
@@ -74,7 +82,8 @@ class Router:
         self._beacon_seq = 0
         # stagger beacons so that nodes do not all transmit in the same tick
         self._next_beacon = (node_id % 5) * beacon_period / 5
-        self._rebroadcast: dict[int, int] = {}
+        self._newest: dict[int, int] = {}  # origin -> the newest sequence number heard of it
+        self._briefs: dict[int, bytes] = {}  # origin -> its brief with that number
         self._seq = 0
         self._outbox: dict[int, _Pending] = {}
         self._out: list[Frame] = []
@@ -82,12 +91,15 @@ class Router:
         self._forwarded: dict[tuple[int, int], float] = {}
         self._seen: dict[int, set[int]] = {}
         self._seen_floor: dict[int, int] = {}
-        # the application may put a small payload (e.g. its position) into its own beacons; what others
-        # put in theirs is kept here as origin -> (payload, sim time heard)
+        # the application's own beacon contents: ``beacon_payload`` for the neighbours, ``beacon_brief``
+        # (smaller) for the whole team. What the others said is kept as origin -> (payload, sim time its
+        # newest sequence number was learned): a neighbour's payload, else the brief that came along
         self.beacon_payload = b""
+        self.beacon_brief = b""
         self.heard: dict[int, tuple[bytes, float]] = {}
         self.stats = {"delivered": 0, "max_hops": 0, "forwarded": 0, "retransmissions": 0,
-                      "duplicates": 0, "dropped_ttl": 0, "dropped_noroute": 0, "bad_ack": 0}
+                      "duplicates": 0, "dropped_ttl": 0, "dropped_noroute": 0, "bad_ack": 0,
+                      "bad_beacon": 0}
         # what became of each reliable message, for the evaluator's ``delivery``: per (ptype, target) how
         # many were sent, acknowledged, replaced by a newer one before their ack; per (ptype, origin) how
         # many distinct ones this node received
@@ -168,9 +180,11 @@ class Router:
     def poll(self, t: float) -> list[Frame]:
         """Frames to transmit now: due beacons, forwards, acks, and (re)transmissions of the outbox."""
         if t + 1e-9 >= self._next_beacon:
-            self._beacon_seq += 1
+            # numbered by sim time (ms): a node restarted without its saved state still numbers above
+            # everything it sent before, which DSDV needs, since only a newer number makes a route
+            self._beacon_seq = max(self._beacon_seq + 1, int(t * 1000))
             self._out.append(Frame(self.id, BROADCAST, KIND_BEACON, self.id, BROADCAST, self._beacon_seq,
-                                   self.ttl, 1, PTYPE_BEACON, self.beacon_payload))
+                                   1, 1, PTYPE_BEACON, encode(self._vector(t))))
             self._next_beacon = max(self._next_beacon + self.beacon_period, t)
         if self._held:
             keep = []
@@ -236,21 +250,44 @@ class Router:
         _count(self.received, (f.ptype, f.origin))
         return [Delivered(f.origin, f.ptype, f.payload, f.hops, f.seq)]
 
+    def _vector(self, t: float) -> BeaconVector:
+        """This node's beacon: its own contents and every fresh route it holds (DSDV's advertisement)."""
+        fresh = [(o, r) for o, r in sorted(self.routes.items())
+                 if t - r.t <= self.route_timeout and r.hops < self.ttl and self._alive(r.next_hop, t)]
+        return BeaconVector(self.beacon_payload, self.beacon_brief, [o for o, _ in fresh],
+                            [r.seq for _, r in fresh], [r.hops for _, r in fresh],
+                            [self._briefs.get(o, b"") for o, _ in fresh])
+
     def _on_beacon(self, f: Frame, t: float) -> None:
         if f.origin == self.id:
             return
-        r = self.routes.get(f.origin)
-        if (r is None or f.seq > r.seq or (f.seq == r.seq and f.hops < r.hops)
-                or t - r.t > self.route_timeout):
-            self.routes[f.origin] = Route(f.src, f.hops, f.seq, t)
-        elif f.seq == r.seq and f.src == r.next_hop:
-            r.t = t
-        if f.seq > self._rebroadcast.get(f.origin, 0):
-            self._rebroadcast[f.origin] = f.seq
-            self.heard[f.origin] = (f.payload, t)
-            if f.ttl > 1:
-                self._out.append(Frame(self.id, BROADCAST, KIND_BEACON, f.origin, BROADCAST, f.seq, f.ttl - 1,
-                                       f.hops + 1, PTYPE_BEACON, f.payload))
+        try:
+            if f.origin != f.src:
+                raise FrameError("a beacon names another node as its origin")
+            v = decode(f.payload, BeaconVector)
+            if not len(v.origins) == len(v.seqs) == len(v.hops) == len(v.briefs):
+                raise FrameError("distance vector lists of unequal length")
+        except FrameError:
+            self.stats["bad_beacon"] += 1
+            return
+        self._learn(f.src, f.seq, 1, f.src, v.info, v.brief, t)  # the sender itself, one hop away
+        for origin, seq, hops, brief in zip(v.origins, v.seqs, v.hops, v.briefs):
+            if origin not in (self.id, f.src) and hops >= 1:
+                self._learn(origin, seq, hops + 1, f.src, brief, brief, t)
+
+    def _learn(self, origin: int, seq: int, hops: int, via: int, payload: bytes, brief: bytes, t: float) -> None:
+        """DSDV's rule: a newer number of ``origin`` is a new route (fresh from now); the same number over
+        fewer hops a better next hop (as fresh as before). Nothing else refreshes a route, so two nodes
+        cannot keep each other's stale routes alive."""
+        r = self.routes.get(origin)
+        if r is None or seq > r.seq:
+            self.routes[origin] = Route(via, hops, seq, t)
+        elif seq == r.seq and hops < r.hops:
+            r.next_hop, r.hops = via, hops
+        if seq > self._newest.get(origin, 0):
+            self._newest[origin] = seq
+            self.heard[origin] = (payload, t)
+            self._briefs[origin] = brief
 
     def _forward(self, f: Frame, t: float) -> None:
         if f.ttl <= 1:

@@ -3,7 +3,7 @@ import math
 
 
 from protocol.codec import decode, encode
-from protocol.messages import BROADCAST, Frame
+from protocol.messages import BROADCAST, BeaconVector, Frame
 from protocol.routing import Router
 
 DT = 0.1
@@ -141,12 +141,65 @@ def test_frames_for_other_link_destinations_are_ignored():
     assert 4 not in rt.neighbours
 
 
-def test_beacon_payload_reaches_nodes_beyond_one_hop():
+def test_the_brief_reaches_the_whole_chain_and_the_payload_only_neighbours():
     net = chain()
-    net.routers[3].beacon_payload = b"pose3"
-    net.step(20)
+    net.routers[3].beacon_payload = b"pose3 and path"
+    net.routers[3].beacon_brief = b"pose3"
+    net.step(30)
+    assert net.routers[2].heard[3][0] == b"pose3 and path"
     payload, t_heard = net.routers[0].heard[3]
-    assert payload == b"pose3" and net.t - t_heard < 1.0
+    assert payload == b"pose3" and net.t - t_heard < 2.0  # three hops of half-second beacons at most
+
+
+def test_each_node_sends_one_beacon_a_period_whatever_the_team_size():
+    """Traffic per node grows linearly with the team: one beacon per period, an entry per origin in it."""
+    for n in (4, 12):
+        net = Net({i: (3.0 * i, 0) for i in range(n)})
+        net.step(40)  # converged: 4 s
+        net.transmissions.clear()
+        net.step(50)  # 5 s
+        beacons = [f for f in net.transmissions if f.kind == "beacon"]
+        per_node = {i: sum(1 for f in beacons if f.src == i) for i in range(n)}
+        assert set(per_node.values()) == {10}, per_node
+        assert all(f.origin == f.src and f.ttl == 1 for f in beacons)  # never relayed
+        assert net.routers[0].routes[n - 1].hops == n - 1  # yet the far end is known, hop by hop
+        entries = len(decode(beacons[-1].payload, BeaconVector).origins)
+        assert entries == n - 1
+
+
+def test_routes_to_a_departed_node_die_and_do_not_loop():
+    """0 - 1 - 2 - 3; node 0 leaves. Nobody may keep a route to it alive by echoing it back and forth."""
+    net = chain()
+    net.step(30)
+    net.pos.pop(0)
+    del net.routers[0]
+    net.inbox.pop(0)
+    for _ in range(10):
+        net.step(5)
+        for n in (1, 2, 3):
+            hop = net.routers[n].next_hop(0, net.t)
+            assert hop is None or hop < n, (n, hop, net.t)  # only ever toward where 0 was
+    assert all(net.routers[n].next_hop(0, net.t) is None for n in (1, 2, 3))
+
+
+def test_a_forged_or_garbled_beacon_is_counted_and_changes_nothing():
+    rt = Router(5)
+    vec = encode(BeaconVector(b"", b"", [9], [1], [1], [b""]))
+    rt.receive(Frame(4, BROADCAST, "beacon", 7, BROADCAST, 3, 1, 1, "beacon", vec), 0.0)  # 4 speaks for 7
+    rt.receive(Frame(4, BROADCAST, "beacon", 4, BROADCAST, 3, 1, 1, "beacon", b"\xc1"), 0.0)
+    uneven = encode(BeaconVector(b"", b"", [9, 8], [1], [1], [b""]))
+    rt.receive(Frame(4, BROADCAST, "beacon", 4, BROADCAST, 3, 1, 1, "beacon", uneven), 0.0)
+    assert rt.stats["bad_beacon"] == 3 and rt.routes == {} and rt.heard == {}
+
+
+def test_a_neighbour_restarted_afresh_is_taken_back_with_its_lower_numbers():
+    net = Net({0: (0, 0), 1: (3, 0)})
+    net.step(30)
+    net.routers[1] = Router(1)  # a new process without saved state: its numbers start again at 1
+    net.inbox[1] = []
+    net.routers[1].beacon_payload = b"new"
+    net.step(30)
+    assert net.routers[0].heard[1][0] == b"new" and net.routers[0].next_hop(1, net.t) == 1
 
 
 def test_every_reliable_message_is_counted_sent_acked_superseded_or_pending_and_received_once():
