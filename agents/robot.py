@@ -67,6 +67,7 @@ class Robot:
         self.phantom_discs = 0  # robot-sized discs left out of the map by shape (agents/phantom_filter.py)
         self._phantom_log_t = 0.0
         self._mate_tracks: dict = {}  # teammate id -> agents.matefix.MateTrack (teammate fixes)
+        self._beacons: dict = {}  # teammate id -> (beacon payload, its decoded BeaconInfo): decoded once
         # fixes from teammates in view (agents/matefix.py), as the scenario's slam.teammate_fixes says
         self.teammate_fixes = self.tracker.config.mate_fix
         self.last_cmd = (0.0, 0.0)
@@ -131,10 +132,11 @@ class Robot:
             # with known start poses arrives well before; with feature merging it follows the map)
             if odom is not None and t >= deadlines.MAP_AFTER_S:
                 changes = self.tracker.map_changes
-                mates = self.teammates(t)
+                heard = self.teammates(t)
+                self._forget_unheard_mates(heard)
+                mates = self._in_view(heard)
                 ends = self._beam_ends(inp.scan) if mates else None  # for the fixes and the mask alike
                 seen = self._mates_seen(inp.scan, ends, mates, t) if self.teammate_fixes and mates else []
-                self._forget_unheard_mates(mates)
                 # teammates heard are masked at their beacons; any seen but not heard by their shape
                 scan, phantoms = drop_phantoms(self._mask_teammates(inp.scan, ends, mates), self.pose,
                                                self.cfg.radius, self.grid.logodds, self.grid.meta)
@@ -199,16 +201,31 @@ class Robot:
         for origin, (payload, heard) in sorted(self.router.heard.items()):
             if origin in (self.id, CENTRAL) or t - heard > self.TEAMMATE_FRESH_S or not payload:
                 continue
-            try:
-                info = decode(payload, BeaconInfo)
-            except FrameError as e:
-                self.rejects.reject(f"beacon from {origin}", e.reason)
-                continue
+            cached = self._beacons.get(origin)
+            if cached is not None and cached[0] == payload:
+                info = cached[1]
+            else:
+                try:
+                    info = decode(payload, BeaconInfo)
+                except FrameError as e:
+                    self.rejects.reject(f"beacon from {origin}", e.reason)
+                    continue
+                self._beacons[origin] = (payload, info)
             T = self.transform
             path = [to_frame(T, info.path[i], info.path[i + 1]) for i in range(0, len(info.path) - 1, 2)]
             out.append(Mate(origin, *to_frame(T, info.x, info.y), info.moving, path, info.speed, info.drift_m,
                             info.t, info.heading - T[2]))
         return out
+
+    # a teammate's beaconed position may lag by a second or so of driving (its beacon's age, hop by hop)
+    IN_VIEW_MARGIN_M = 1.0
+
+    def _in_view(self, mates: list[Mate]) -> list[Mate]:
+        """The teammates this scan can see at all: within lidar range, give or take their beacon's lag.
+        The others cannot be in it, and checking each scan against the whole team grew with its size."""
+        reach = self.cfg.lidar_range_max + self.TEAMMATE_MASK_M + self.IN_VIEW_MARGIN_M
+        x, y = self.pose[0], self.pose[1]
+        return [m for m in mates if math.hypot(m.x - x, m.y - y) < reach]
 
     def _mates_seen(self, scan: np.ndarray, ends, mates: list[Mate], t: float):
         """``mates`` whose disc this scan sees: (mate, disc centre in the body frame) for each one whose hits

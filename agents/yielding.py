@@ -46,10 +46,22 @@ def in_the_way(xy, mates: list[Mate], conflict_m: float = CONFLICT_M) -> bool:
     return False
 
 
+def near(mates: list[Mate], xy, reach_m: float) -> list[Mate]:
+    """The teammates that stand, or will drive, within ``reach_m`` of ``xy``: the only ones a refuge
+    search around ``xy`` must keep clear of (checking every teammate grew with the team)."""
+    out = []
+    for m in mates:
+        if math.hypot(m.x - xy[0], m.y - xy[1]) < reach_m or any(
+                math.hypot(px - xy[0], py - xy[1]) < reach_m for px, py in m.path):
+            out.append(m)
+    return out
+
+
 def refuge(grid: np.ndarray, meta: GridMeta, xy, mates: list[Mate], robot_radius: float,
            clear_m: float = REFUGE_CLEAR_M, search_m: float = SEARCH_M):
     """The nearest known-free cell reachable from ``xy`` that keeps ``clear_m`` from every moving
     teammate's path and from every teammate; None if there is none within ``search_m``."""
+    mates = near(mates, xy, search_m * math.sqrt(2) + clear_m)
     res = meta.resolution
     r, c = world_to_cell(meta, xy[0], xy[1])
     n = int(search_m / res)

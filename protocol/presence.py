@@ -1,7 +1,7 @@
 """Who of the team is still there, as a node learns it from the radio alone.
 
-Every node floods an originator beacon every half second (protocol/routing.py), so a teammate that is
-alive and connected to us by any chain of links is heard several times a second. ``Presence`` calls a
+Every node beacons its distance vector every half second (protocol/routing.py), so news of a teammate
+that is alive and connected to us by any chain of links arrives about twice a second. ``Presence`` calls a
 teammate *lost* once nothing of it has been heard for ``timeout_s`` sim seconds, and *back* as soon as it
 is heard again. A robot that drove out of every chain looks the same as a dead one: a real team cannot
 tell them apart either, and treats both alike (docs/algorithms.md, "Losing a robot").

@@ -3,7 +3,7 @@ import math
 
 import numpy as np
 
-from agents.yielding import Mate, in_the_way, refuge, upcoming
+from agents.yielding import Mate, in_the_way, near, refuge, upcoming
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 
 RES = 0.05
@@ -37,6 +37,15 @@ def test_refuge_is_the_alcove_not_behind_the_mover():
     assert spot[1] > 1.0, spot  # in the alcove, off the corridor
     for px, py in mover.path:
         assert math.hypot(spot[0] - px, spot[1] - py) >= 0.75
+
+
+def test_only_teammates_near_enough_to_matter_are_checked_and_the_refuge_stays_the_same():
+    g, meta = corridor_with_alcove()
+    mover = Mate(1, 3.0, 0.5, True, [(3.0 + 0.3 * i, 0.5) for i in range(9)])
+    far = [Mate(10 + i, 30.0 + i, 20.0, True, [(30.0 + i, 21.0)]) for i in range(30)]
+    coming = Mate(50, 40.0, 0.5, True, [(40.0, 0.5), (9.0, 0.5)])  # far away, but its path passes close
+    assert [m.id for m in near([mover, *far, coming], (4.4, 0.5), 6.4)] == [1, 50]
+    assert refuge(g, meta, (4.4, 0.5), [mover, *far], 0.2) == refuge(g, meta, (4.4, 0.5), [mover], 0.2)
 
 
 def test_no_refuge_when_boxed_in():
