@@ -23,8 +23,14 @@ log = logging.getLogger("protocol.session")
 
 
 def _defaults(mode: str) -> dict:
-    """relaymap's own settings under a --zenoh-config file: its mode, no discovery."""
-    return {"mode": mode, "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}}}
+    """relaymap's own settings under a --zenoh-config file: its mode, no discovery, no shared memory.
+
+    Zenoh's shared-memory transport (on by default) gives every process a 16 MiB pool and maps the pool
+    of each peer it hears a message over 3 KiB from, all counted in its RSS: 32 MiB in a robot, up to
+    30 times that in the world of a 30-robot run (experiments.md, "Scale"). Between hosts it does
+    nothing; a deployment file may turn it back on."""
+    return {"mode": mode, "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+            "transport": {"shared_memory": {"enabled": False}}}
 
 
 def _layered(mode: str, direction: str, endpoint: str | None, zenoh_file: dict | None,

@@ -51,18 +51,20 @@ def test_objects_merge_key_by_key_and_lists_are_replaced():
 
 
 def test_without_a_file_the_configuration_is_as_before():
-    """What relaymap set before a file could be given, built key by key on zenoh's defaults."""
+    """What relaymap sets when no file is given, built key by key on zenoh's defaults."""
     tls = NodeTls(Path("/d/ca.pem"), Path("/d/robot1.pem"), Path("/d/robot1.key"))
     router = zenoh.Config()
     router.insert_json5("mode", '"router"')
     router.insert_json5("scouting/multicast/enabled", "false")
     router.insert_json5("scouting/gossip/enabled", "false")
+    router.insert_json5("transport/shared_memory/enabled", "false")
     router.insert_json5("listen/endpoints", json.dumps([DEFAULT_ENDPOINT]))
     assert json.loads(str(router_config())) == json.loads(str(router))
     client = zenoh.Config()
     client.insert_json5("mode", '"client"')
     client.insert_json5("scouting/multicast/enabled", "false")
     client.insert_json5("scouting/gossip/enabled", "false")
+    client.insert_json5("transport/shared_memory/enabled", "false")
     client.insert_json5("connect/endpoints", '["tls/world.lab:7447"]')
     client.insert_json5("transport/link/tls", json.dumps({
         "root_ca_certificate": "/d/ca.pem", "connect_certificate": "/d/robot1.pem",
@@ -85,6 +87,11 @@ def test_the_file_sets_what_relaymap_leaves_to_zenoh():
         conf(zenoh.Config(), "transport/link/tx/queue/size/data_low")  # zenoh's default beside it stays
     assert conf(c, "queries_default_timeout") == 2500
     assert conf(c, "mode") == "client" and conf(c, "scouting/multicast/enabled") is False
+    # no shared memory unless a file asks for it: its pools count in every process's RSS
+    assert conf(c, "transport/shared_memory/enabled") is False
+    assert conf(router_config(None), "transport/shared_memory/enabled") is False
+    shm = {"transport": {"shared_memory": {"enabled": True}}}
+    assert conf(client_config(zenoh_file=shm), "transport/shared_memory/enabled") is True
 
 
 def test_an_endpoint_flag_wins_and_without_it_the_file_wins():
