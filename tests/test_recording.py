@@ -206,3 +206,22 @@ def test_the_feed_reads_the_air_once_per_frame_and_skips_what_does_not_decode(tm
     feed.on_air({1: [frame(1, 10, older)]})  # an older version than the one recorded
     assert [g[0] for g in sink.got] == ["/robot1/map"]
     assert feed.undecoded == 3  # the junk frame, the map too large for the building, the broken payload
+
+
+def test_the_feed_takes_a_robot_s_path_from_its_beacon_s_own_info(tmp_path):
+    from protocol.codec import encode
+    from protocol.messages import BROADCAST, KIND_BEACON, BeaconInfo, BeaconVector, Frame
+    from recording.topics import Topics
+    from world.radio import Transmission
+    from world.run_feed import RunFeed
+    from world.scenario import load_scenario
+    from world.sim import World
+
+    sc = load_scenario(str(corridor_scenario(tmp_path)), robots=2, range_m=3.0, seed=3)
+    feed = RunFeed(World(sc, 3), Topics([ListSink()]))
+    info = encode(BeaconInfo(2.0, 2.2, True, [2.5, 2.2, 3.0, 2.2], 0.2, 0.0, 1.0, 0.0))
+    brief = encode(BeaconInfo(5.0, 2.2, True, [], 0.2, 0.0, 1.0, 0.0))  # robot 2's, relayed in the vector
+    vec = encode(BeaconVector(info, b"", [2], [900], [1], [brief]))
+    raw = encode(Frame(1, BROADCAST, KIND_BEACON, 1, BROADCAST, 1000, 1, 1, "beacon", vec))
+    feed.on_air({1: [Transmission(1, BROADCAST, raw, "beacon", 1)]})
+    assert feed.paths == {1: [(2.0, 2.2), (2.5, 2.2), (3.0, 2.2)]}

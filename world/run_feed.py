@@ -16,7 +16,7 @@ from pathlib import Path
 
 from mapcore.poses import compose
 from protocol.codec import FrameError, decode, inflate_map
-from protocol.messages import KIND_BEACON, BeaconInfo, Completion, Frame, FrontierList, MapUpdate, PassDown
+from protocol.messages import KIND_BEACON, BeaconInfo, BeaconVector, Completion, Frame, FrontierList, MapUpdate, PassDown
 from world.configs import max_map_side_m
 from world.sim import CENTRAL
 
@@ -123,7 +123,10 @@ class RunFeed:
         t = self.world.t
         if f.kind == KIND_BEACON:
             if f.origin in self.start and f.payload:
-                info = decode(f.payload, BeaconInfo)
+                info_bytes = decode(f.payload, BeaconVector).info  # the sender's own, path included
+                if not info_bytes:
+                    return
+                info = decode(info_bytes, BeaconInfo)
                 self.paths[f.origin] = [(info.x, info.y)] + list(zip(info.path[0::2], info.path[1::2]))
         elif f.ptype == "map":
             msg = decode(f.payload, MapUpdate)
