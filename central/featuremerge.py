@@ -12,7 +12,13 @@ spanning tree of accepted pairs and refined (each map re-aligned by ICP on the o
 - each hypothesis is refined by ICP on occupied cells and then verified geometrically: walls of one map
   must land on walls of the other, not in its free space. A pair with two distinct hypotheses that both
   pass (self-similar rooms) is rejected as ambiguous rather than guessed;
-- a map connected to the anchor by no accepted pair is left out, never placed by a guess.
+- a map connected to the anchor by no accepted pair is left out, never placed by a guess;
+- pairs are matched only while they join two groups of maps not yet connected (n - 1 accepted pairs
+  place n maps, against n (n - 1) / 2 matched before), and a pair that joins two groups must agree with
+  every map of both where they overlap (a crop of one office fits an identical one down the corridor);
+- the correlative search tries only the rotations that line up the two maps' wall orientations;
+- incremental: features, pair results and whole results are cached by map content (MergeCache), so a
+  re-merge matches only new or changed maps, and a pair whose prior still verifies skips the search.
 
 A transform ``(x, y, theta)`` maps a robot frame to the common frame, ``p_common = R(theta) p + (x, y)``
 (docs/architecture.md "Conventions"); the common frame is the anchor robot's frame.
@@ -25,13 +31,16 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy import fft as scipy_fft
 from scipy.spatial import cKDTree
 
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 from mapcore.poses import compose, invert, wrap_angle
 from mapcore.registration import icp, kabsch, transform_points
 
-__all__ = ["PairMatch", "estimate_pair", "estimate_transforms"]
+from central.mergecache import LRU, map_key
+
+__all__ = ["MergeCache", "PairMatch", "estimate_pair", "estimate_transforms"]
 
 # Feature matching (map_merge uses ratio 0.7, >= 6 matches, RANSAC 3 px / 2000 iterations / 0.99).
 RATIO = 0.75
@@ -78,6 +87,10 @@ ICP_FINAL_POINTS = 6000
 START_AREA_M = 4.0
 START_AREA_MIN_CELLS = 300
 JOINT_ROUNDS = 1
+# Two groups of maps joined by a pair disagree where a map of one lays a wall this long across the
+# other's free space (twice the pair gate's patch: the maps in between were not matched directly).
+CONSISTENT_BLOB_M = 2.0 * MAX_CONFLICT_BLOB_M
+JOINT_BOX_MARGIN_M = 1.0      # others whose walls' box is farther than this from a map's cannot pull it
 # Correlative hypotheses (small maps give ORB too few repeatable corners): every rotation, FFT over
 # translations, on a coarse likelihood field of a's walls minus a penalty for b's walls in a's rooms.
 CORR_RES_M = 0.1
@@ -88,6 +101,16 @@ CORR_PEAKS = 24               # distinct peaks kept as hypotheses (the runners-u
 CORR_DISTINCT_M = 0.5
 CORR_DISTINCT_RAD = math.radians(10.0)
 CORR_MIN_SCORE = 0.25        # mean field value of b's walls at the peak
+# Rotations the correlative search tries: only those that line up the two maps' wall orientations, the
+# peaks of the circular correlation of their orientation histograms (2 degree bins over 180 degrees,
+# each peak also at +180 degrees and with SPEC_SPREAD bins either side: within 1 degree of the truth on
+# 48 random crops of 4 buildings, as the full sweep); every rotation if a map has
+# too few walls for a histogram.
+SPEC_BINS = 90
+SPEC_PEAKS = 4                # at most this many peaks (a Manhattan building has 2: 0 and 90 degrees)
+SPEC_PEAK_FRAC = 0.4          # of the best peak's correlation
+SPEC_SPREAD = 2
+FA_SIZES = 4                  # FFTs of a map's field kept, one per FFT size (memory: ~1 MB each)
 ORB_FEATURES = 3000
 ORB_PATCH = 31
 ORB_LEVELS = 6
@@ -165,9 +188,36 @@ class _MapData:
     """A map with its keypoints in metres (own frame) and its occupied cells, for matching."""
 
     def __init__(self, grid, meta, work_res):
-        grid = np.asarray(grid)
+        # A copy: the features are cached by content and computed lazily, so the caller's array may not
+        # change under them.
+        grid = np.array(grid, copy=True)
         self.grid, self.meta = grid, meta
-        wg, wm = _resample(grid, meta, work_res)
+        self.work_res = work_res
+        self._kp = self._desc = None
+        self._spectrum = None
+        self._fa = {}
+        occ = (grid != FREE) & (grid != UNKNOWN)
+        rr, cc = np.nonzero(occ)
+        self.occ = np.column_stack((meta.origin_x + (cc + 0.5) * meta.resolution,
+                                    meta.origin_y + (rr + 0.5) * meta.resolution))
+        self._tree = False
+        # Cell classes: 0 unknown, 1 free, 2 occupied; distance (cells) to the nearest occupied cell.
+        self.cls = np.zeros(grid.shape, np.uint8)
+        self.cls[grid == FREE] = 1
+        self.cls[occ] = 2
+        self.dist = cv2.distanceTransform((~occ).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        self._coarse = None
+
+    @property
+    def tree(self):
+        if self._tree is False:
+            self._tree = cKDTree(self.occ) if len(self.occ) else None
+        return self._tree
+
+    def _features(self):
+        """ORB keypoints (metres, own frame) and descriptors, computed on first use: a pair whose prior
+        still verifies, and a map already placed, never need them."""
+        wg, wm = _resample(self.grid, self.meta, self.work_res)
         # Padded so that walls at the map's edge still get keypoints (ORB skips a border of a patch).
         img = cv2.copyMakeBorder(_render(wg), ORB_PATCH, ORB_PATCH, ORB_PATCH, ORB_PATCH,
                                  cv2.BORDER_CONSTANT, value=255)
@@ -175,22 +225,52 @@ class _MapData:
         if kps:
             # (col, row) of the work grid, cell centres at integers
             uv = np.array([k.pt for k in kps], np.float64) - ORB_PATCH
-            self.kp = np.column_stack((wm.origin_x + (uv[:, 0] + 0.5) * wm.resolution,
-                                       wm.origin_y + (uv[:, 1] + 0.5) * wm.resolution))
-            self.desc = desc
+            self._kp = np.column_stack((wm.origin_x + (uv[:, 0] + 0.5) * wm.resolution,
+                                        wm.origin_y + (uv[:, 1] + 0.5) * wm.resolution))
+            self._desc = desc
         else:
-            self.kp, self.desc = np.zeros((0, 2)), None
-        occ = (grid != FREE) & (grid != UNKNOWN)
-        rr, cc = np.nonzero(occ)
-        self.occ = np.column_stack((meta.origin_x + (cc + 0.5) * meta.resolution,
-                                    meta.origin_y + (rr + 0.5) * meta.resolution))
-        self.tree = cKDTree(self.occ) if len(self.occ) else None
-        # Cell classes: 0 unknown, 1 free, 2 occupied; distance (cells) to the nearest occupied cell.
-        self.cls = np.zeros(grid.shape, np.uint8)
-        self.cls[grid == FREE] = 1
-        self.cls[occ] = 2
-        self.dist = cv2.distanceTransform((~occ).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-        self._coarse = None
+            self._kp, self._desc = np.zeros((0, 2)), False
+
+    @property
+    def kp(self):
+        if self._kp is None:
+            self._features()
+        return self._kp
+
+    @property
+    def desc(self):
+        if self._kp is None:
+            self._features()
+        return None if self._desc is False else self._desc
+
+    def spectrum(self):
+        """Wall orientation histogram (SPEC_BINS bins over [0, pi), zero mean, unit norm) of the coarse
+        walls: gradient directions of the blurred wall mask, weighted by squared magnitude. Walls of b
+        rotated by theta land on a's walls only where a's histogram is b's shifted by theta (mod pi),
+        as in Carpin's Hough-spectrum map merging (2008)."""
+        if self._spectrum is None:
+            g, _ = _resample(self.grid, self.meta, max(CORR_RES_M, self.meta.resolution))
+            img = cv2.GaussianBlur((g == OCCUPIED).astype(np.float32), (0, 0), 1.5)
+            gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3)
+            gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3)
+            w = gx * gx + gy * gy
+            keep = w > 1e-6
+            ang = np.mod(np.arctan2(gy[keep], gx[keep]), math.pi)
+            h, _ = np.histogram(ang, bins=SPEC_BINS, range=(0.0, math.pi), weights=w[keep])
+            # circular smoothing over one bin either side
+            h = 0.25 * np.roll(h, 1) + 0.5 * h + 0.25 * np.roll(h, -1)
+            h = h - h.mean()
+            n = float(np.linalg.norm(h))
+            self._spectrum = h / n if n > 0 else None
+        return self._spectrum
+
+    def field_fft(self, shape):
+        """rfft2 of the coarse field at the FFT size ``shape`` (the last FA_SIZES sizes kept)."""
+        if shape not in self._fa:
+            if len(self._fa) >= FA_SIZES:
+                self._fa.pop(next(iter(self._fa)))
+            self._fa[shape] = scipy_fft.rfft2(self.coarse()[0], shape)
+        return self._fa[shape]
 
     def coarse(self):
         """(field, meta, wall points) at CORR_RES_M for the correlative search: the field is
@@ -270,7 +350,7 @@ def _verify(a: _MapData, b: _MapData, T_a_b):
     b_occ = both & (bcls == 2)
     n_occ = int(a_occ.sum() + b_occ.sum())
     if n_occ == 0:
-        return 0.0, 1.0, overlap, 0
+        return 0.0, 1.0, overlap, 0, 0.0
     matched = int((a_occ & (bdist <= tol)).sum() + (b_occ & (a.dist <= tol)).sum())
     bad = (a_occ & (bcls == 1) & (bdist > tol)) | (b_occ & (a.cls == 1) & (a.dist > tol))
     conflict = int((a_occ & (bcls == 1) & (bdist > tol)).sum() + (b_occ & (a.cls == 1) & (a.dist > tol)).sum())
@@ -308,19 +388,18 @@ def _correlative(a: _MapData, b: _MapData):
     ha, wa = fa.shape
     ext = int(math.ceil(2.0 * np.abs(pb - pb.mean(0)).max() / res)) + 3   # any rotation of b fits
     sh, sw = cv2.getOptimalDFTSize(ha + ext), cv2.getOptimalDFTSize(wa + ext)
-    Fa = np.fft.rfft2(fa, (sh, sw))
+    Fa = a.field_fft((sh, sw))
     centre = pb.mean(0)
     q0 = pb - centre
     n = float(len(pb))
     cands = []
-    for th in np.arange(-math.pi, math.pi, CORR_STEP_RAD):
+    for th in _rotations(a, b):
         c, s = math.cos(th), math.sin(th)
         q = np.column_stack((c * q0[:, 0] - s * q0[:, 1], s * q0[:, 0] + c * q0[:, 1]))
         qmin = q.min(0)
         u = np.floor((q - qmin) / res).astype(np.int64)
-        img = np.zeros((sh, sw), np.float32)
-        np.add.at(img, (u[:, 1], u[:, 0]), 1.0)
-        corr = np.fft.irfft2(Fa * np.conj(np.fft.rfft2(img)), (sh, sw)) / n
+        img = np.bincount(u[:, 1] * sw + u[:, 0], minlength=sh * sw).astype(np.float32).reshape(sh, sw)
+        corr = scipy_fft.irfft2(Fa * np.conj(scipy_fft.rfft2(img)), (sh, sw)) / n
         # corr[dr, dc]: b's point in raster cell u lands on a's cell u + (dc, dr); negative shifts wrap.
         flat = np.argpartition(corr.ravel(), -3)[-3:]
         cx, cy = c * centre[0] - s * centre[1], s * centre[0] + c * centre[1]
@@ -342,21 +421,49 @@ def _correlative(a: _MapData, b: _MapData):
     return out
 
 
+def _rotations(a: _MapData, b: _MapData):
+    """The rotations of b into a that the correlative search tries (radians, on its 2 degree grid)."""
+    full = np.arange(-math.pi, math.pi, CORR_STEP_RAD)
+    ha, hb = a.spectrum(), b.spectrum()
+    if ha is None or hb is None:
+        return full
+    # corr[k] = sum_i ha[i + k] hb[i]: b's orientation phi appears in a at phi + k bins.
+    corr = np.fft.irfft(np.fft.rfft(ha) * np.conj(np.fft.rfft(hb)), SPEC_BINS)
+    peaks = [k for k in range(SPEC_BINS)
+             if corr[k] > 0 and corr[k] >= corr[k - 1] and corr[k] >= corr[(k + 1) % SPEC_BINS]]
+    if not peaks:
+        return full
+    best = max(corr[k] for k in peaks)
+    peaks = sorted((k for k in peaks if corr[k] >= SPEC_PEAK_FRAC * best), key=lambda k: -corr[k])[:SPEC_PEAKS]
+    n = len(full)                                          # grid steps over 360 degrees
+    per_bin = (math.pi / SPEC_BINS) / CORR_STEP_RAD        # grid steps per histogram bin
+    steps = set()
+    for k in peaks:
+        for d in range(-SPEC_SPREAD, SPEC_SPREAD + 1):
+            j = int(round((k + d) * per_bin))
+            for half in (0, n // 2):
+                steps.add((j + half + n // 2) % n)         # full[0] is -pi
+    return full[sorted(steps)]
+
+
 def _estimate(a: _MapData, b: _MapData, prior=None):
     """Best verified T_a_b as a PairMatch, or None if no hypothesis or more than one distinct one passes.
 
     ``prior`` is an earlier T_a_b, tried as one more hypothesis (it is verified like the others). A pair
-    whose prior still verifies skips the correlative search (it had it when it was first accepted)."""
+    whose prior still verifies on its own skips the feature matching and the correlative search (it
+    had them when it was first accepted, and the placement is checked against the other maps again in
+    ``estimate_transforms``); one whose prior fails gets the full search, the prior among its
+    hypotheses."""
     if prior is not None:
-        m = _estimate_from(a, b, prior, correlative=False)
+        m = _estimate_from(a, b, prior, correlative=False, features=False)
         if m is not None and _close(m.T, prior):
             return m
     return _estimate_from(a, b, prior, correlative=True)
 
 
-def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool):
+def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool, features: bool = True):
     res = max(a.meta.resolution, b.meta.resolution)
-    pairs = _match(a, b)
+    pairs = _match(a, b) if features else np.zeros((0, 2), np.int64)
     n = len(pairs)
     hyps = []                                              # (T, inliers)
     if n >= MIN_MATCHES:
@@ -446,12 +553,41 @@ def estimate_pair(grid_a, meta_a: GridMeta, grid_b, meta_b: GridMeta, prior=None
 
 # ------------------------------------------------------------------------------------------ all maps
 
-def estimate_transforms(maps, anchor: int | None = None, previous: dict | None = None) -> dict:
+class MergeCache:
+    """What ``estimate_transforms`` keeps between calls, keyed by map content (central.mergecache):
+    each map's features per working resolution, each pair's result (a PairMatch or None) and the last
+    result per set of maps. A map that comes back unchanged is not worked on again; a pair of unchanged
+    maps is not matched again; an unchanged set of maps gives the same transforms at once."""
+
+    def __init__(self, maps: int = 64, pairs: int = 8192, results: int = 8):
+        self.features = LRU(maps)
+        self.pairs = LRU(pairs)
+        self.results = LRU(results)
+        self.matched = 0                                   # pairs matched (not found in the cache)
+
+    def clear(self):
+        self.features.clear()
+        self.pairs.clear()
+        self.results.clear()
+        self.matched = 0
+
+
+_CACHE = MergeCache()
+
+
+def estimate_transforms(maps, anchor: int | None = None, previous: dict | None = None,
+                        cache: MergeCache | None | bool = None) -> dict:
     """Transforms ``{robot id: (x, y, theta)}`` of every map placeable in the anchor's frame.
 
     ``maps`` is ``{robot id: (grid, GridMeta)}``. The anchor (default: the lowest id whose map knows a
     cell) gets (0, 0, 0). Maps joined to it by no chain of accepted pairs are left out. ``previous`` (an
     earlier result) supplies one more hypothesis per pair, verified like the feature ones.
+
+    Incremental: ``cache`` (default: the module's; ``False``: none, every pair matched afresh) holds the
+    features and pair results of maps seen before, by content, so only new or changed maps are matched.
+    Pairs are matched only while they join two maps not yet connected by accepted pairs: a spanning
+    tree needs n - 1 edges, not n (n - 1) / 2. Pairs with a prior (both maps in ``previous``) go first,
+    since a prior that still verifies needs no correlative search.
     """
     ids = sorted(i for i, (g, m) in maps.items() if np.any(np.asarray(g) != UNKNOWN))
     if anchor is None:
@@ -460,40 +596,75 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
         anchor = ids[0]
     if anchor not in ids:
         return {}
-    cache = {}
+    if cache is False:
+        cache = MergeCache(maps=len(ids) * 2 + 2, pairs=1, results=1)
+    elif cache is None:
+        cache = _CACHE
+    keys = {i: map_key(*maps[i]) for i in ids}
+    whole = (anchor, tuple((i, keys[i]) for i in ids))
+    done = cache.results.get(whole)
+    if done is not None:
+        return dict(done)
 
     def data(i, res):                                      # features per map and working resolution
-        if (i, res) not in cache:
-            cache[(i, res)] = _MapData(maps[i][0], maps[i][1], res)
-        return cache[(i, res)]
+        k = (keys[i], res)
+        d = cache.features.get(k)
+        if d is None:
+            d = _MapData(maps[i][0], maps[i][1], res)
+            cache.features.put(k, d)
+        return d
 
     previous = previous or {}
+    # Components of accepted pairs, each with its members' poses in the frame of its root.
+    comp = {i: {i: (0.0, 0.0, 0.0)} for i in ids}
+    root = {i: i for i in ids}
 
-    edges = {}                                             # (i, j) with i < j -> PairMatch (T_i_j)
-    for i, j in itertools.combinations(ids, 2):
+    def join(i, j, m):
+        """Accept m (T_i_j) if the two components it joins agree where their maps overlap."""
+        if m is None or root[i] == root[j]:
+            return
+        A, B = comp[root[i]], comp[root[j]]
+        # pose of B's members in A's root frame: P_i T_i_j inv(P_j) P_k
+        link = compose(compose(A[i], m.T), invert(B[j]))
+        moved = {k: compose(link, P) for k, P in B.items()}
+        if not _consistent(A, moved, lambda k: data(k, maps[k][1].resolution)):
+            return                                         # a chain elsewhere says this pair is wrong
+        ra, rb = root[i], root[j]
+        A.update(moved)
+        for k in moved:
+            root[k] = ra
+        del comp[rb]
+
+    pairs = list(itertools.combinations(ids, 2))
+    res_of = {(i, j): min(maps[i][1].resolution, maps[j][1].resolution) for i, j in pairs}
+    todo = []
+    for i, j in pairs:                                     # unchanged pairs: their result as it was
+        k = (keys[i], keys[j], res_of[(i, j)])
+        if k in cache.pairs:
+            join(i, j, cache.pairs.get(k))
+        else:
+            todo.append((i, j))
+    # With a prior first, then the rest, each only while it would join two components.
+    todo.sort(key=lambda p: not (p[0] in previous and p[1] in previous))
+    for i, j in todo:
+        if root[i] == root[j]:
+            continue
         prior = None
         if i in previous and j in previous:
             prior = compose(invert(previous[i]), previous[j])
-        res = min(maps[i][1].resolution, maps[j][1].resolution)
+        res = res_of[(i, j)]
         m = _estimate(data(i, res), data(j, res), prior)
-        if m is not None:
-            edges[(i, j)] = m
+        cache.matched += 1
+        # A pair's result depends on its prior only when the prior verifies, and then it is the same
+        # placement; kept by content, so a changed map misses.
+        cache.pairs.put((keys[i], keys[j], res), m)
+        join(i, j, m)
 
-    def edge_T(i, j):                                      # T_i_j from either stored direction
-        return edges[(i, j)].T if (i, j) in edges else invert(edges[(j, i)].T)
-
-    # Maximum spanning tree by confidence from the anchor (Prim).
-    placed = {anchor: (0.0, 0.0, 0.0)}
-    while True:
-        best = None
-        for (i, j), m in edges.items():
-            for u, v in ((i, j), (j, i)):
-                if u in placed and v not in placed and (best is None or m.confidence > best[0]):
-                    best = (m.confidence, u, v)
-        if best is None:
-            break
-        _, u, v = best
-        placed[v] = compose(placed[u], edge_T(u, v))
+    # The anchor's component, in the anchor's frame: a spanning tree of accepted, consistent pairs.
+    A = comp[root[anchor]]
+    to_anchor = invert(A[anchor])
+    placed = {k: compose(to_anchor, P) for k, P in A.items()}
+    placed[anchor] = (0.0, 0.0, 0.0)
 
     if len(placed) > 1:
         # Refined on the maps themselves rather than by a pose graph over the pair estimates: those
@@ -502,17 +673,61 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
         own = {i: data(i, maps[i][1].resolution) for i in placed}
         for _ in range(JOINT_ROUNDS):
             placed = _joint_icp(placed, anchor, own)
-    return {i: (float(t[0]), float(t[1]), float(wrap_angle(t[2]))) for i, t in placed.items()}
+    out = {i: (float(t[0]), float(t[1]), float(wrap_angle(t[2]))) for i, t in placed.items()}
+    cache.results.put(whole, dict(out))
+    return out
+
+
+def _consistent(A, B, data):
+    """Whether two groups of placed maps (``{id: pose}`` in one frame) agree: no map of one puts a long
+    wall in the other's free space (conflict over MAX_CONFLICT and a patch over CONSISTENT_BLOB_M).
+    A pair check alone cannot see that a crop of one office fits an identical office down the corridor;
+    the maps already joined to either side can, where they overlap the other side's."""
+    def box(k, P):
+        g, m = data(k).grid, data(k).meta
+        h, w = g.shape
+        c = np.array([[m.origin_x, m.origin_y], [m.origin_x + w * m.resolution, m.origin_y],
+                      [m.origin_x, m.origin_y + h * m.resolution],
+                      [m.origin_x + w * m.resolution, m.origin_y + h * m.resolution]])
+        p = transform_points(P, c)
+        return p.min(0), p.max(0)
+
+    boxes = {k: box(k, P) for k, P in {**A, **B}.items()}
+    for k, Pk in A.items():
+        for l, Pl in B.items():
+            (lo_k, hi_k), (lo_l, hi_l) = boxes[k], boxes[l]
+            if not (np.all(lo_k <= hi_l) and np.all(lo_l <= hi_k)):
+                continue
+            a, b = data(k), data(l)
+            _, conflict, overlap, n_occ, blob = _verify(a, b, compose(invert(Pk), Pl))
+            if (_enough_overlap(a, overlap, n_occ, 0.5) and conflict > MAX_CONFLICT
+                    and blob > CONSISTENT_BLOB_M):
+                return False
+    return True
 
 
 def _joint_icp(placed, anchor, data):
     """Align each placed map's walls near its start (START_AREA_M) against the others' occupied cells
     in the common frame, a bounded nudge."""
     out = dict(placed)
+
+    def box(j):                                            # walls' bounding box in the common frame
+        p = transform_points(out[j], data[j].occ)
+        return p, p.min(0) - JOINT_BOX_MARGIN_M, p.max(0) + JOINT_BOX_MARGIN_M
+
     for i in placed:
         if i == anchor:
             continue
-        others = [transform_points(out[j], data[j].occ) for j in placed if j != i and len(data[j].occ)]
+        if not len(data[i].occ):
+            continue
+        _, lo, hi = box(i)
+        # Only maps whose walls come near i's: no others can be within the ICP gates.
+        others = []
+        for j in placed:
+            if j != i and len(data[j].occ):
+                p, lo_j, hi_j = box(j)
+                if np.all(lo_j <= hi) and np.all(lo <= hi_j):
+                    others.append(p)
         if not others:
             continue
         dst = np.concatenate(others)

@@ -232,3 +232,82 @@ def test_anchor_is_lowest_robot_with_a_map(world):
     assert e[0] <= TOL_M and e[1] <= TOL_DEG
     assert estimate_transforms({}) == {}
     assert estimate_transforms({5: empty}) == {}
+
+
+# ------------------------------------------------------------------ incremental merging (issue 21)
+
+from bench.bench_featuremerge_scale import team_maps  # noqa: E402
+from central.featuremerge import MergeCache, _MapData, _rotations  # noqa: E402
+from mapcore.poses import wrap_angle  # noqa: E402
+
+
+def truth_of(poses, anchor=1):
+    return {r: compose(invert(poses[anchor]), p) for r, p in poses.items()}
+
+
+@pytest.mark.parametrize("name", ["office_map", "house_map", "aws_bookstore", "tb3_sandbox"])
+def test_rotation_candidates_hold_the_true_rotation(world, name):
+    # The correlative search tries only rotations that line the walls up; the true one must be among
+    # them, within the 2-degree grid of the full sweep (1 degree).
+    wg, wm = world(name)
+    rng = np.random.default_rng(7)
+    for _ in range(6):
+        pa = (rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-math.pi, math.pi))
+        pb = (rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-math.pi, math.pi))
+        a = _MapData(*robot_map(wg, wm, frac_box(wg, wm, 0, 0, 0.6, 1), pa), wm.resolution)
+        b = _MapData(*robot_map(wg, wm, frac_box(wg, wm, 0.4, 0, 1, 1), pb), wm.resolution)
+        th = compose(invert(pa), pb)[2]
+        rots = _rotations(a, b)
+        assert len(rots) <= 48
+        assert min(abs(math.degrees(wrap_angle(r - th))) for r in rots) <= 1.0
+
+
+def test_incremental_equals_fresh_and_skips_unchanged(world):
+    maps = four_robots(world, "office_map", POSES)
+    fresh = estimate_transforms(maps, cache=False)
+    cache = MergeCache()
+    first = estimate_transforms(maps, cache=cache)
+    assert set(first) == set(fresh) == {1, 2, 3, 4}
+    for rid in first:
+        e = error(first[rid], fresh[rid])
+        assert e[0] <= 0.02 and e[1] <= 0.5
+    n = cache.matched
+    again = estimate_transforms(maps, previous=first, cache=cache)
+    assert again == first and cache.matched == n          # nothing new: nothing matched
+    # The cache is by content: the same maps in new arrays (as decoded from new frames) still hit.
+    copies = {r: (g.copy(), m) for r, (g, m) in maps.items()}
+    assert estimate_transforms(copies, previous=first, cache=cache) == first and cache.matched == n
+
+
+def test_changed_map_is_rematched_and_agrees_with_fresh(world):
+    wg, wm = world("office_map")
+    maps, poses = team_maps(wg, wm, 8, seed=2)
+    cache = MergeCache()
+    T = estimate_transforms(maps, cache=cache)
+    truth = truth_of(poses)
+    # Robot 8's map grows by 1 m on every side: new content.
+    grown, _ = team_maps(wg, wm, 8, seed=2, grow=1.0, only={8})
+    n = cache.matched
+    T2 = estimate_transforms(grown, previous=T, cache=cache)
+    assert cache.matched - n <= 7                          # only pairs with robot 8
+    fresh = estimate_transforms(grown, cache=False)
+    assert set(T2) == set(fresh) and set(T2) >= set(T)
+    for rid in T2:
+        e = error(T2[rid], fresh[rid])
+        assert e[0] <= TOL_M and e[1] <= TOL_DEG
+        e = error(T2[rid], truth[rid])
+        assert e[0] <= TOL_M and e[1] <= TOL_DEG, f"robot {rid}: {e}"
+
+
+@pytest.mark.parametrize("name,seed", [("office_map", 3), ("house_map", 4)])
+def test_team_of_crops_never_merges_wrongly(world, name, seed):
+    # Twelve robot-sized crops (6 to 10 m) of a building with rows of identical offices: a crop may
+    # fit an office down the corridor as well as its own; no map may be placed there.
+    wg, wm = world(name)
+    maps, poses = team_maps(wg, wm, 12, seed=seed)
+    T = estimate_transforms(maps, cache=False)
+    truth = truth_of(poses)
+    assert len(T) >= 6
+    for rid, t in T.items():
+        e = error(t, truth[rid])
+        assert e[0] <= TOL_M and e[1] <= TOL_DEG, f"{name} robot {rid}: {e[0]:.3f} m {e[1]:.2f} deg"
