@@ -19,8 +19,9 @@ Prints:
    with the previous transforms, and one with nothing changed;
 3. the 4-map office merge of bench/bench_merge.py: fresh, and re-merged with the previous transforms
    after every map has grown (all four changed), each against the baseline on the same input.
-Every merge is checked: a placed map more than 0.10 m / 2 degrees off the truth is a wrong merge and
-the exit status is 1; unplaced maps are counted (never guessed) and listed.
+Every merge is checked: a placed map more than 0.10 m / 2 degrees off the truth fails it (exit status
+1), printed as a WRONG MERGE beyond 0.5 m / 5 degrees and as "over tolerance" below; unplaced maps
+are counted (never guessed) and listed.
 """
 from __future__ import annotations
 
@@ -94,7 +95,9 @@ def check(T, poses, label):
         if e[0] > TOL_M or e[1] > TOL_DEG:
             wrong.append((rid, e))
     for rid, e in wrong:
-        print(f"  WRONG MERGE {label}: robot {rid} off by {e[0]:.3f} m {e[1]:.2f} deg")
+        # a wrong place (another office) or only beyond the tolerance (chained error); both fail
+        kind = "WRONG MERGE" if e[0] > 0.5 or e[1] > 5.0 else "over tolerance"
+        print(f"  {kind} {label}: robot {rid} off by {e[0]:.3f} m {e[1]:.2f} deg")
     return len(T), len(wrong), worst
 
 
