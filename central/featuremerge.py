@@ -36,7 +36,7 @@ from scipy.spatial import cKDTree
 
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 from mapcore.poses import compose, invert, wrap_angle
-from mapcore.registration import icp, kabsch, transform_points
+from mapcore.registration import GridNN, icp, kabsch, transform_points
 
 from central.mergecache import LRU, map_key
 
@@ -79,6 +79,7 @@ SAME_TH_RAD = math.radians(5.0)
 # Final joint refinement may only nudge a verified placement.
 MAX_REFINE_T_M = 0.25
 MAX_REFINE_TH_RAD = math.radians(3.0)
+ICP_GATES = (4.0, 2.0, 1.5)   # shrinking distance gates, in cells of the coarser map
 ICP_MAX_POINTS = 1500         # per hypothesis; the final joint refinement uses more
 ICP_FINAL_POINTS = 6000
 # The final refinement aligns the walls near each robot's start: the transform is the start pose, and a
@@ -87,6 +88,7 @@ ICP_FINAL_POINTS = 6000
 START_AREA_M = 4.0
 START_AREA_MIN_CELLS = 300
 JOINT_ROUNDS = 1
+JOINT_GATES = (2.0, 1.5)
 # Two groups of maps joined by a pair disagree where a map of one lays a wall this long across the
 # other's free space (twice the pair gate's patch: the maps in between were not matched directly).
 CONSISTENT_BLOB_M = 2.0 * MAX_CONFLICT_BLOB_M
@@ -114,6 +116,10 @@ FA_SIZES = 4                  # FFTs of a map's field kept, one per FFT size (me
 ORB_FEATURES = 3000
 ORB_PATCH = 31
 ORB_LEVELS = 6
+# Keypoints per map for the cheap overlap score that orders the pairs (estimate_transforms): the mutual
+# matches of 300 give the same top of the ranking as all of them, at a tenth of the cost.
+SCORE_FEATURES = 300
+ORDER_BY_SCORE = True
 
 
 @dataclass(frozen=True)
@@ -200,7 +206,7 @@ class _MapData:
         rr, cc = np.nonzero(occ)
         self.occ = np.column_stack((meta.origin_x + (cc + 0.5) * meta.resolution,
                                     meta.origin_y + (rr + 0.5) * meta.resolution))
-        self._tree = False
+        self._nn = {}
         # Cell classes: 0 unknown, 1 free, 2 occupied; distance (cells) to the nearest occupied cell.
         self.cls = np.zeros(grid.shape, np.uint8)
         self.cls[grid == FREE] = 1
@@ -208,11 +214,13 @@ class _MapData:
         self.dist = cv2.distanceTransform((~occ).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
         self._coarse = None
 
-    @property
-    def tree(self):
-        if self._tree is False:
-            self._tree = cKDTree(self.occ) if len(self.occ) else None
-        return self._tree
+    def nn(self, reach):
+        """Nearest-wall look-up (GridNN) of the occupied cells, for ICP queries within ``reach`` metres
+        of them; None without walls."""
+        if reach not in self._nn:
+            # On the map's own lattice: a wall cell's centre is then the nearest wall to any query in it.
+            self._nn[reach] = GridNN(self.occ, self.meta.resolution, reach) if len(self.occ) else None
+        return self._nn[reach]
 
     def _features(self):
         """ORB keypoints (metres, own frame) and descriptors, computed on first use: a pair whose prior
@@ -228,14 +236,23 @@ class _MapData:
             self._kp = np.column_stack((wm.origin_x + (uv[:, 0] + 0.5) * wm.resolution,
                                         wm.origin_y + (uv[:, 1] + 0.5) * wm.resolution))
             self._desc = desc
+            strongest = np.argsort([-k.response for k in kps], kind="stable")[:SCORE_FEATURES]
+            self._top = desc[strongest]
         else:
-            self._kp, self._desc = np.zeros((0, 2)), False
+            self._kp, self._desc, self._top = np.zeros((0, 2)), False, None
 
     @property
     def kp(self):
         if self._kp is None:
             self._features()
         return self._kp
+
+    @property
+    def top_desc(self):
+        """Descriptors of the SCORE_FEATURES strongest keypoints (by FAST response), or None."""
+        if self._kp is None:
+            self._features()
+        return self._top
 
     @property
     def desc(self):
@@ -497,7 +514,7 @@ def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool, features:
         # A cheap look before ICP: a hypothesis whose walls barely meet is not worth refining.
         if _verify(a, b, T0)[0] < PRECHECK_AGREEMENT:
             continue
-        T = icp(T0, b.occ, a.tree, a.occ, res, max_points=ICP_MAX_POINTS)
+        T = icp(T0, b.occ, a.nn(ICP_GATES[0] * res), a.occ, res, gates=ICP_GATES, max_points=ICP_MAX_POINTS)
         if not _close(T, T0, 2 * SAME_T_M, 2 * SAME_TH_RAD):
             continue                                       # ICP ran away: the hypothesis was poor
         agree, conflict, overlap, n_occ, blob = _verify(a, b, T)
@@ -563,12 +580,14 @@ class MergeCache:
         self.features = LRU(maps)
         self.pairs = LRU(pairs)
         self.results = LRU(results)
+        self.scores = LRU(pairs)
         self.matched = 0                                   # pairs matched (not found in the cache)
 
     def clear(self):
         self.features.clear()
         self.pairs.clear()
         self.results.clear()
+        self.scores.clear()
         self.matched = 0
 
 
@@ -644,14 +663,7 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
             join(i, j, cache.pairs.get(k))
         else:
             todo.append((i, j))
-    # With a prior first, then the rest, each only while it would join two components.
-    todo.sort(key=lambda p: not (p[0] in previous and p[1] in previous))
-    for i, j in todo:
-        if root[i] == root[j]:
-            continue
-        prior = None
-        if i in previous and j in previous:
-            prior = compose(invert(previous[i]), previous[j])
+    def match(i, j, prior):
         res = res_of[(i, j)]
         m = _estimate(data(i, res), data(j, res), prior)
         cache.matched += 1
@@ -659,6 +671,40 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
         # placement; kept by content, so a changed map misses.
         cache.pairs.put((keys[i], keys[j], res), m)
         join(i, j, m)
+
+    # Kruskal's order over the pairs still to match, each matched only while it would join two
+    # components. First the pairs whose previous transforms make their maps overlap, most overlap first:
+    # a prior that verifies costs one ICP, while a prior of maps far apart fails and costs the full
+    # search. Then the others by their share of mutual ORB matches (below), so that pairs of maps that
+    # cannot overlap, which fail at full cost, come last and are mostly never needed.
+    with_prior = []
+    rest = []
+    for i, j in todo:
+        if i in previous and j in previous:
+            prior = compose(invert(previous[i]), previous[j])
+            a, b = data(i, res_of[(i, j)]), data(j, res_of[(i, j)])
+            area = _box_overlap(a, b, prior)
+            if area > 0.0:
+                with_prior.append((-area, i, j, prior))
+                continue
+        rest.append((i, j))
+    for _, i, j, prior in sorted(with_prior):
+        if root[i] != root[j]:
+            match(i, j, prior)
+    rest = [(i, j) for i, j in rest if root[i] != root[j]]
+    if rest and ORDER_BY_SCORE:
+        score = {}
+        for i, j in rest:
+            k = (keys[i], keys[j])
+            if k not in cache.scores:
+                cache.scores.put(k, _overlap_score(data(i, res_of[(i, j)]), data(j, res_of[(i, j)])))
+            score[(i, j)] = cache.scores.get(k)
+        rest.sort(key=lambda p: -score[p])                # stable: ties keep the id order
+    if rest:
+        for i, j in rest:
+            if root[i] != root[j]:
+                prior = compose(invert(previous[i]), previous[j]) if i in previous and j in previous else None
+                match(i, j, prior)
 
     # The anchor's component, in the anchor's frame: a spanning tree of accepted, consistent pairs.
     A = comp[root[anchor]]
@@ -678,21 +724,45 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
     return out
 
 
+def _box(d: _MapData, P):
+    """Axis-aligned box (lo, hi) of map d's grid placed by P."""
+    m = d.meta
+    h, w = d.grid.shape
+    c = np.array([[m.origin_x, m.origin_y], [m.origin_x + w * m.resolution, m.origin_y],
+                  [m.origin_x, m.origin_y + h * m.resolution],
+                  [m.origin_x + w * m.resolution, m.origin_y + h * m.resolution]])
+    p = transform_points(P, c)
+    return p.min(0), p.max(0)
+
+
+def _box_overlap(a: _MapData, b: _MapData, T_a_b):
+    """Area (m^2) shared by a's grid box and b's placed in a by T_a_b (b's box made axis-aligned)."""
+    lo_a, hi_a = _box(a, (0.0, 0.0, 0.0))
+    lo_b, hi_b = _box(b, T_a_b)
+    d = np.minimum(hi_a, hi_b) - np.maximum(lo_a, lo_b)
+    return float(d[0] * d[1]) if np.all(d > 0) else 0.0
+
+
+def _overlap_score(a: _MapData, b: _MapData):
+    """How likely two maps overlap, to order the pairs (never to accept one): mutual ratio-test ORB
+    matches among each map's SCORE_FEATURES strongest keypoints, as a share of the fewer of them. A
+    place both maps saw gives the same corners in both; maps of different places share few (on 30
+    office crops, the 30 pairs ranked first by it all overlap by the gate's measure)."""
+    da, db = a.top_desc, b.top_desc
+    if da is None or db is None or len(da) < 2 or len(db) < 2:
+        return 0.0
+    ab = _ratio_matches(da, db)
+    ba = _ratio_matches(db, da)
+    mutual = sum(1 for i, j in ab.items() if ba.get(j) == i)
+    return mutual / min(len(da), len(db))
+
+
 def _consistent(A, B, data):
     """Whether two groups of placed maps (``{id: pose}`` in one frame) agree: no map of one puts a long
     wall in the other's free space (conflict over MAX_CONFLICT and a patch over CONSISTENT_BLOB_M).
     A pair check alone cannot see that a crop of one office fits an identical office down the corridor;
     the maps already joined to either side can, where they overlap the other side's."""
-    def box(k, P):
-        g, m = data(k).grid, data(k).meta
-        h, w = g.shape
-        c = np.array([[m.origin_x, m.origin_y], [m.origin_x + w * m.resolution, m.origin_y],
-                      [m.origin_x, m.origin_y + h * m.resolution],
-                      [m.origin_x + w * m.resolution, m.origin_y + h * m.resolution]])
-        p = transform_points(P, c)
-        return p.min(0), p.max(0)
-
-    boxes = {k: box(k, P) for k, P in {**A, **B}.items()}
+    boxes = {k: _box(data(k), P) for k, P in {**A, **B}.items()}
     for k, Pk in A.items():
         for l, Pl in B.items():
             (lo_k, hi_k), (lo_l, hi_l) = boxes[k], boxes[l]
@@ -733,6 +803,9 @@ def _joint_icp(placed, anchor, data):
         dst = np.concatenate(others)
         res = data[i].meta.resolution
         src = data[i].occ
+        # A k-d tree, not a GridNN: the others' walls are off i's lattice (rotated, other resolutions),
+        # where the look-up's neighbour can be a cell diagonal off, and this last nudge is what sets the
+        # final accuracy (with a GridNN here, 4 office maps ended 0.10 to 0.14 m off instead of 0.02 m).
         tree = cKDTree(dst)
         near = src[np.hypot(src[:, 0], src[:, 1]) <= START_AREA_M]
         if len(near):
@@ -740,7 +813,7 @@ def _joint_icp(placed, anchor, data):
             d, _ = tree.query(transform_points(out[i], near), distance_upper_bound=2.0 * res)
             if int(np.isfinite(d).sum()) >= START_AREA_MIN_CELLS:
                 src = near
-        T = icp(out[i], src, tree, dst, res, gates=(2.0, 1.5), max_points=ICP_FINAL_POINTS)
+        T = icp(out[i], src, tree, dst, res, gates=JOINT_GATES, max_points=ICP_FINAL_POINTS)
         if _close(T, out[i], MAX_REFINE_T_M, MAX_REFINE_TH_RAD):
             out[i] = T
     return out
