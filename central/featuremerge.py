@@ -116,10 +116,6 @@ FA_SIZES = 4                  # FFTs of a map's field kept, one per FFT size (me
 ORB_FEATURES = 3000
 ORB_PATCH = 31
 ORB_LEVELS = 6
-# Keypoints per map for the cheap overlap score that orders the pairs (estimate_transforms): the mutual
-# matches of 300 give the same top of the ranking as all of them, at a tenth of the cost.
-SCORE_FEATURES = 300
-ORDER_BY_SCORE = True
 
 
 @dataclass(frozen=True)
@@ -236,23 +232,14 @@ class _MapData:
             self._kp = np.column_stack((wm.origin_x + (uv[:, 0] + 0.5) * wm.resolution,
                                         wm.origin_y + (uv[:, 1] + 0.5) * wm.resolution))
             self._desc = desc
-            strongest = np.argsort([-k.response for k in kps], kind="stable")[:SCORE_FEATURES]
-            self._top = desc[strongest]
         else:
-            self._kp, self._desc, self._top = np.zeros((0, 2)), False, None
+            self._kp, self._desc = np.zeros((0, 2)), False
 
     @property
     def kp(self):
         if self._kp is None:
             self._features()
         return self._kp
-
-    @property
-    def top_desc(self):
-        """Descriptors of the SCORE_FEATURES strongest keypoints (by FAST response), or None."""
-        if self._kp is None:
-            self._features()
-        return self._top
 
     @property
     def desc(self):
@@ -580,14 +567,12 @@ class MergeCache:
         self.features = LRU(maps)
         self.pairs = LRU(pairs)
         self.results = LRU(results)
-        self.scores = LRU(pairs)
         self.matched = 0                                   # pairs matched (not found in the cache)
 
     def clear(self):
         self.features.clear()
         self.pairs.clear()
         self.results.clear()
-        self.scores.clear()
         self.matched = 0
 
 
@@ -672,11 +657,12 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
         cache.pairs.put((keys[i], keys[j], res), m)
         join(i, j, m)
 
-    # Kruskal's order over the pairs still to match, each matched only while it would join two
-    # components. First the pairs whose previous transforms make their maps overlap, most overlap first:
-    # a prior that verifies costs one ICP, while a prior of maps far apart fails and costs the full
-    # search. Then the others by their share of mutual ORB matches (below), so that pairs of maps that
-    # cannot overlap, which fail at full cost, come last and are mostly never needed.
+    # Each pair still to match is matched only while it would join two components. First the pairs
+    # whose previous transforms make their maps overlap, most overlap first: a prior that verifies costs
+    # an ICP and a check, while a prior of maps far apart fails and costs the full search. Then the rest
+    # in id order. (Ordering those by mutual ORB matches among 300 keypoints a map put overlapping pairs
+    # first, 30 of the first 30, but scoring 435 pairs cost 0.8 s and the last maps to join still went
+    # through many failed pairs: 138 matched instead of 95 on the bench's seed 1.)
     with_prior = []
     rest = []
     for i, j in todo:
@@ -691,20 +677,10 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
     for _, i, j, prior in sorted(with_prior):
         if root[i] != root[j]:
             match(i, j, prior)
-    rest = [(i, j) for i, j in rest if root[i] != root[j]]
-    if rest and ORDER_BY_SCORE:
-        score = {}
-        for i, j in rest:
-            k = (keys[i], keys[j])
-            if k not in cache.scores:
-                cache.scores.put(k, _overlap_score(data(i, res_of[(i, j)]), data(j, res_of[(i, j)])))
-            score[(i, j)] = cache.scores.get(k)
-        rest.sort(key=lambda p: -score[p])                # stable: ties keep the id order
-    if rest:
-        for i, j in rest:
-            if root[i] != root[j]:
-                prior = compose(invert(previous[i]), previous[j]) if i in previous and j in previous else None
-                match(i, j, prior)
+    for i, j in rest:
+        if root[i] != root[j]:
+            prior = compose(invert(previous[i]), previous[j]) if i in previous and j in previous else None
+            match(i, j, prior)
 
     # The anchor's component, in the anchor's frame: a spanning tree of accepted, consistent pairs.
     A = comp[root[anchor]]
@@ -741,20 +717,6 @@ def _box_overlap(a: _MapData, b: _MapData, T_a_b):
     lo_b, hi_b = _box(b, T_a_b)
     d = np.minimum(hi_a, hi_b) - np.maximum(lo_a, lo_b)
     return float(d[0] * d[1]) if np.all(d > 0) else 0.0
-
-
-def _overlap_score(a: _MapData, b: _MapData):
-    """How likely two maps overlap, to order the pairs (never to accept one): mutual ratio-test ORB
-    matches among each map's SCORE_FEATURES strongest keypoints, as a share of the fewer of them. A
-    place both maps saw gives the same corners in both; maps of different places share few (on 30
-    office crops, the 30 pairs ranked first by it all overlap by the gate's measure)."""
-    da, db = a.top_desc, b.top_desc
-    if da is None or db is None or len(da) < 2 or len(db) < 2:
-        return 0.0
-    ab = _ratio_matches(da, db)
-    ba = _ratio_matches(db, da)
-    mutual = sum(1 for i, j in ab.items() if ba.get(j) == i)
-    return mutual / min(len(da), len(db))
 
 
 def _consistent(A, B, data):
