@@ -567,12 +567,16 @@ class MergeCache:
         self.features = LRU(maps)
         self.pairs = LRU(pairs)
         self.results = LRU(results)
+        self.joint = LRU(maps * 4)
+        self.checks = LRU(pairs)
         self.matched = 0                                   # pairs matched (not found in the cache)
 
     def clear(self):
         self.features.clear()
         self.pairs.clear()
         self.results.clear()
+        self.joint.clear()
+        self.checks.clear()
         self.matched = 0
 
 
@@ -631,7 +635,7 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
         # pose of B's members in A's root frame: P_i T_i_j inv(P_j) P_k
         link = compose(compose(A[i], m.T), invert(B[j]))
         moved = {k: compose(link, P) for k, P in B.items()}
-        if not _consistent(A, moved, lambda k: data(k, maps[k][1].resolution)):
+        if not _consistent(A, moved, lambda k: data(k, maps[k][1].resolution), keys, cache.checks):
             return                                         # a chain elsewhere says this pair is wrong
         ra, rb = root[i], root[j]
         A.update(moved)
@@ -694,7 +698,7 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
         # and a diagonal-weighted least squares spread them instead of removing them.
         own = {i: data(i, maps[i][1].resolution) for i in placed}
         for _ in range(JOINT_ROUNDS):
-            placed = _joint_icp(placed, anchor, own)
+            placed = _joint_icp(placed, anchor, own, keys, cache.joint)
     out = {i: (float(t[0]), float(t[1]), float(wrap_angle(t[2]))) for i, t in placed.items()}
     cache.results.put(whole, dict(out))
     return out
@@ -719,50 +723,84 @@ def _box_overlap(a: _MapData, b: _MapData, T_a_b):
     return float(d[0] * d[1]) if np.all(d > 0) else 0.0
 
 
-def _consistent(A, B, data):
+def _consistent(A, B, data, keys=None, memo=None):
     """Whether two groups of placed maps (``{id: pose}`` in one frame) agree: no map of one puts a long
     wall in the other's free space (conflict over MAX_CONFLICT and a patch over CONSISTENT_BLOB_M).
     A pair check alone cannot see that a crop of one office fits an identical office down the corridor;
-    the maps already joined to either side can, where they overlap the other side's."""
+    the maps already joined to either side can, where they overlap the other side's.
+
+    ``memo`` keeps each map pair's verdict by both maps' content (``keys``) and their relative pose to
+    a micrometre: a re-merge re-joins the cached pairs, and most relative poses come out the same."""
     boxes = {k: _box(data(k), P) for k, P in {**A, **B}.items()}
     for k, Pk in A.items():
         for l, Pl in B.items():
             (lo_k, hi_k), (lo_l, hi_l) = boxes[k], boxes[l]
             if not (np.all(lo_k <= hi_l) and np.all(lo_l <= hi_k)):
                 continue
-            a, b = data(k), data(l)
-            _, conflict, overlap, n_occ, blob = _verify(a, b, compose(invert(Pk), Pl))
-            if (_enough_overlap(a, overlap, n_occ, 0.5) and conflict > MAX_CONFLICT
-                    and blob > CONSISTENT_BLOB_M):
+            T = compose(invert(Pk), Pl)
+            key = None
+            if memo is not None and keys is not None:
+                key = (keys[k], keys[l], round(T[0], 6), round(T[1], 6), round(T[2], 8))
+                bad = memo.get(key)
+            if key is None or bad is None:
+                a, b = data(k), data(l)
+                _, conflict, overlap, n_occ, blob = _verify(a, b, T)
+                bad = bool(_enough_overlap(a, overlap, n_occ, 0.5) and conflict > MAX_CONFLICT
+                           and blob > CONSISTENT_BLOB_M)
+                if key is not None:
+                    memo.put(key, bad)
+            if bad:
                 return False
     return True
 
 
-def _joint_icp(placed, anchor, data):
+def _joint_icp(placed, anchor, data, keys=None, memo=None):
     """Align each placed map's walls near its start (START_AREA_M) against the others' occupied cells
-    in the common frame, a bounded nudge."""
+    in the common frame, a bounded nudge (Gauss-Seidel: maps in id order, each against the others'
+    latest poses).
+
+    ``memo`` (an LRU) keeps each map's refined pose by the anchor and the map's content (``keys``). In a
+    re-merge, an unchanged map keeps its earlier refined pose without an ICP if its new chained pose is
+    within the nudge (MAX_REFINE_T_M, MAX_REFINE_TH_RAD) of the chained pose it was refined from: the
+    same walls, and a spanning tree that changed elsewhere moves a chained pose by millimetres. Only new
+    and changed maps are refined again (against all the others). Keyed by the map alone, not by its
+    neighbours as well: 6 to 10 m maps of a 15 x 23 m office all come near each other, so any change
+    would refine all of them (1.6 s of a 2.2 s re-merge of 30 maps, 4 of them grown).
+    """
     out = dict(placed)
+    walls = {}                                             # j: (pose, walls in the common frame, lo, hi)
 
     def box(j):                                            # walls' bounding box in the common frame
-        p = transform_points(out[j], data[j].occ)
-        return p, p.min(0) - JOINT_BOX_MARGIN_M, p.max(0) + JOINT_BOX_MARGIN_M
+        w = walls.get(j)
+        if w is None or w[0] != out[j]:
+            p = transform_points(out[j], data[j].occ)
+            w = walls[j] = (out[j], p, p.min(0) - JOINT_BOX_MARGIN_M, p.max(0) + JOINT_BOX_MARGIN_M)
+        return w[1:]
 
-    for i in placed:
+    for i in sorted(placed):
         if i == anchor:
             continue
         if not len(data[i].occ):
             continue
         _, lo, hi = box(i)
         # Only maps whose walls come near i's: no others can be within the ICP gates.
-        others = []
-        for j in placed:
+        near_ids = []
+        for j in sorted(placed):
             if j != i and len(data[j].occ):
-                p, lo_j, hi_j = box(j)
+                _, lo_j, hi_j = box(j)
                 if np.all(lo_j <= hi) and np.all(lo <= hi_j):
-                    others.append(p)
-        if not others:
+                    near_ids.append(j)
+        if not near_ids:
             continue
-        dst = np.concatenate(others)
+        key = None
+        if memo is not None and keys is not None:
+            key = (anchor, keys[i])
+            hit = memo.get(key)
+            if hit is not None and _close(out[i], hit[0], MAX_REFINE_T_M, MAX_REFINE_TH_RAD):
+                out[i] = hit[1]
+                continue
+        chained = out[i]
+        dst = np.concatenate([box(j)[0] for j in near_ids])
         res = data[i].meta.resolution
         src = data[i].occ
         # A k-d tree, not a GridNN: the others' walls are off i's lattice (rotated, other resolutions),
@@ -778,4 +816,6 @@ def _joint_icp(placed, anchor, data):
         T = icp(out[i], src, tree, dst, res, gates=JOINT_GATES, max_points=ICP_FINAL_POINTS)
         if _close(T, out[i], MAX_REFINE_T_M, MAX_REFINE_TH_RAD):
             out[i] = T
+        if key is not None:
+            memo.put(key, (chained, out[i]))
     return out
