@@ -36,7 +36,7 @@ from scipy.spatial import cKDTree
 
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 from mapcore.poses import compose, invert, wrap_angle
-from mapcore.registration import GridNN, icp, kabsch, transform_points
+from mapcore.registration import icp, kabsch, transform_points
 
 from central.mergecache import LRU, map_key
 
@@ -202,7 +202,7 @@ class _MapData:
         rr, cc = np.nonzero(occ)
         self.occ = np.column_stack((meta.origin_x + (cc + 0.5) * meta.resolution,
                                     meta.origin_y + (rr + 0.5) * meta.resolution))
-        self._nn = {}
+        self._tree = False
         # Cell classes: 0 unknown, 1 free, 2 occupied; distance (cells) to the nearest occupied cell.
         self.cls = np.zeros(grid.shape, np.uint8)
         self.cls[grid == FREE] = 1
@@ -210,13 +210,11 @@ class _MapData:
         self.dist = cv2.distanceTransform((~occ).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
         self._coarse = None
 
-    def nn(self, reach):
-        """Nearest-wall look-up (GridNN) of the occupied cells, for ICP queries within ``reach`` metres
-        of them; None without walls."""
-        if reach not in self._nn:
-            # On the map's own lattice: a wall cell's centre is then the nearest wall to any query in it.
-            self._nn[reach] = GridNN(self.occ, self.meta.resolution, reach) if len(self.occ) else None
-        return self._nn[reach]
+    @property
+    def tree(self):
+        if self._tree is False:
+            self._tree = cKDTree(self.occ) if len(self.occ) else None
+        return self._tree
 
     def _features(self):
         """ORB keypoints (metres, own frame) and descriptors, computed on first use: a pair whose prior
@@ -501,7 +499,7 @@ def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool, features:
         # A cheap look before ICP: a hypothesis whose walls barely meet is not worth refining.
         if _verify(a, b, T0)[0] < PRECHECK_AGREEMENT:
             continue
-        T = icp(T0, b.occ, a.nn(ICP_GATES[0] * res), a.occ, res, gates=ICP_GATES, max_points=ICP_MAX_POINTS)
+        T = icp(T0, b.occ, a.tree, a.occ, res, gates=ICP_GATES, max_points=ICP_MAX_POINTS)
         if not _close(T, T0, 2 * SAME_T_M, 2 * SAME_TH_RAD):
             continue                                       # ICP ran away: the hypothesis was poor
         agree, conflict, overlap, n_occ, blob = _verify(a, b, T)
@@ -756,8 +754,8 @@ def _consistent(A, B, data, keys=None, memo=None):
 
 def _joint_icp(placed, anchor, data, keys=None, memo=None):
     """Align each placed map's walls near its start (START_AREA_M) against the others' occupied cells
-    in the common frame, a bounded nudge (Gauss-Seidel: maps in id order, each against the others'
-    latest poses).
+    in the common frame, a bounded nudge (Gauss-Seidel: maps in the order they joined, each against
+    the others' latest poses).
 
     ``memo`` (an LRU) keeps each map's refined pose by the anchor and the map's content (``keys``). In a
     re-merge, an unchanged map keeps its earlier refined pose without an ICP if its new chained pose is
@@ -777,7 +775,7 @@ def _joint_icp(placed, anchor, data, keys=None, memo=None):
             w = walls[j] = (out[j], p, p.min(0) - JOINT_BOX_MARGIN_M, p.max(0) + JOINT_BOX_MARGIN_M)
         return w[1:]
 
-    for i in sorted(placed):
+    for i in placed:
         if i == anchor:
             continue
         if not len(data[i].occ):
@@ -785,7 +783,7 @@ def _joint_icp(placed, anchor, data, keys=None, memo=None):
         _, lo, hi = box(i)
         # Only maps whose walls come near i's: no others can be within the ICP gates.
         near_ids = []
-        for j in sorted(placed):
+        for j in placed:
             if j != i and len(data[j].occ):
                 _, lo_j, hi_j = box(j)
                 if np.all(lo_j <= hi) and np.all(lo <= hi_j):
@@ -803,9 +801,6 @@ def _joint_icp(placed, anchor, data, keys=None, memo=None):
         dst = np.concatenate([box(j)[0] for j in near_ids])
         res = data[i].meta.resolution
         src = data[i].occ
-        # A k-d tree, not a GridNN: the others' walls are off i's lattice (rotated, other resolutions),
-        # where the look-up's neighbour can be a cell diagonal off, and this last nudge is what sets the
-        # final accuracy (with a GridNN here, 4 office maps ended 0.10 to 0.14 m off instead of 0.02 m).
         tree = cKDTree(dst)
         near = src[np.hypot(src[:, 0], src[:, 1]) <= START_AREA_M]
         if len(near):
