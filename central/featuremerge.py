@@ -337,8 +337,13 @@ def _warp_into(a: _MapData, b: _MapData, T_a_b):
     return cls, dist * (rb / ra)
 
 
-def _verify(a: _MapData, b: _MapData, T_a_b):
-    """(agreement, conflict, overlap cells, occupied cells in the overlap) of b placed in a by T_a_b.
+def _verify(a: _MapData, b: _MapData, T_a_b, blob_if=None):
+    """(agreement, conflict, overlap cells, occupied cells in the overlap, longest conflict patch in m)
+    of b placed in a by T_a_b.
+
+    ``blob_if(agreement, conflict, overlap, n_occ)``: whether the caller will look at the patch; when
+    it says no, the patch is reported as 0.0 without labelling the conflict cells (a connected
+    components pass, the dearest step here, and needless for a placement that fails on the rest).
 
     Counted on a's lattice. Agreement: occupied cells of either map in the overlap with an occupied
     cell of the other within AGREE_TOL_CELLS. Conflict: those lying in the other map's free space
@@ -356,11 +361,14 @@ def _verify(a: _MapData, b: _MapData, T_a_b):
     matched = int((a_occ & (bdist <= tol)).sum() + (b_occ & (a.dist <= tol)).sum())
     bad = (a_occ & (bcls == 1) & (bdist > tol)) | (b_occ & (a.cls == 1) & (a.dist > tol))
     conflict = int((a_occ & (bcls == 1) & (bdist > tol)).sum() + (b_occ & (a.cls == 1) & (a.dist > tol)).sum())
+    agreement, conflict = matched / n_occ, conflict / n_occ
+    if conflict == 0 or (blob_if is not None and not blob_if(agreement, conflict, overlap, n_occ)):
+        return agreement, conflict, overlap, n_occ, 0.0
     n, _, stats, _ = cv2.connectedComponentsWithStats(bad.view(np.uint8), connectivity=8)
     # Longest side (m) of the largest conflict patch.
     blob = (float(np.maximum(stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT]).max()) * a.meta.resolution
             if n > 1 else 0.0)
-    return matched / n_occ, conflict / n_occ, overlap, n_occ, blob
+    return agreement, conflict, overlap, n_occ, blob
 
 
 def _enough_overlap(a, overlap, n_occ, share=1.0):
@@ -497,12 +505,14 @@ def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool, features:
     rivals = []                                            # near misses, for the ambiguity test only
     for T0, k in hyps:
         # A cheap look before ICP: a hypothesis whose walls barely meet is not worth refining.
-        if _verify(a, b, T0)[0] < PRECHECK_AGREEMENT:
+        if _verify(a, b, T0, lambda *_: False)[0] < PRECHECK_AGREEMENT:
             continue
         T = icp(T0, b.occ, a.tree, a.occ, res, gates=ICP_GATES, max_points=ICP_MAX_POINTS)
         if not _close(T, T0, 2 * SAME_T_M, 2 * SAME_TH_RAD):
             continue                                       # ICP ran away: the hypothesis was poor
-        agree, conflict, overlap, n_occ, blob = _verify(a, b, T)
+        # The patch only decides a placement that passes the rest of the gate; rivals do not use it.
+        agree, conflict, overlap, n_occ, blob = _verify(
+            a, b, T, lambda ag, co, ov, no: ag >= MIN_AGREEMENT and co <= MAX_CONFLICT and _enough_overlap(a, ov, no))
         if not _passes(a, agree, conflict, overlap, n_occ, blob):
             # Half the overlap the gate asks for is enough to be a rival: a good fit of a smaller
             # overlap still says the bigger one is not the only explanation.
@@ -742,7 +752,8 @@ def _consistent(A, B, data, keys=None, memo=None):
                 bad = memo.get(key)
             if key is None or bad is None:
                 a, b = data(k), data(l)
-                _, conflict, overlap, n_occ, blob = _verify(a, b, T)
+                _, conflict, overlap, n_occ, blob = _verify(
+                    a, b, T, lambda ag, co, ov, no: co > MAX_CONFLICT and _enough_overlap(a, ov, no, 0.5))
                 bad = bool(_enough_overlap(a, overlap, n_occ, 0.5) and conflict > MAX_CONFLICT
                            and blob > CONSISTENT_BLOB_M)
                 if key is not None:
@@ -799,6 +810,11 @@ def _joint_icp(placed, anchor, data, keys=None, memo=None):
                 continue
         chained = out[i]
         dst = np.concatenate([box(j)[0] for j in near_ids])
+        # Only the others' walls within JOINT_BOX_MARGIN_M of i's box can be within the gates of a
+        # nudge; the rest of the building only makes the tree bigger.
+        dst = dst[np.all((dst >= lo) & (dst <= hi), axis=1)]
+        if len(dst) < 10:
+            continue
         res = data[i].meta.resolution
         src = data[i].occ
         tree = cKDTree(dst)
