@@ -80,6 +80,7 @@ SAME_TH_RAD = math.radians(5.0)
 MAX_REFINE_T_M = 0.25
 MAX_REFINE_TH_RAD = math.radians(3.0)
 ICP_GATES = (4.0, 2.0, 1.5)   # shrinking distance gates, in cells of the coarser map
+ICP_COARSE_POINTS = 400       # in the wide gates (registration.icp: coarse to fine)
 ICP_MAX_POINTS = 1500         # per hypothesis; the final joint refinement uses more
 ICP_FINAL_POINTS = 6000
 # The final refinement aligns the walls near each robot's start: the transform is the start pose, and a
@@ -507,7 +508,8 @@ def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool, features:
         # A cheap look before ICP: a hypothesis whose walls barely meet is not worth refining.
         if _verify(a, b, T0, lambda *_: False)[0] < PRECHECK_AGREEMENT:
             continue
-        T = icp(T0, b.occ, a.tree, a.occ, res, gates=ICP_GATES, max_points=ICP_MAX_POINTS)
+        T = icp(T0, b.occ, a.tree, a.occ, res, gates=ICP_GATES, max_points=ICP_MAX_POINTS,
+                coarse_points=ICP_COARSE_POINTS)
         if not _close(T, T0, 2 * SAME_T_M, 2 * SAME_TH_RAD):
             continue                                       # ICP ran away: the hypothesis was poor
         # The patch only decides a placement that passes the rest of the gate; rivals do not use it.
@@ -824,7 +826,8 @@ def _joint_icp(placed, anchor, data, keys=None, memo=None):
             d, _ = tree.query(transform_points(out[i], near), distance_upper_bound=2.0 * res)
             if int(np.isfinite(d).sum()) >= START_AREA_MIN_CELLS:
                 src = near
-        T = icp(out[i], src, tree, dst, res, gates=JOINT_GATES, max_points=ICP_FINAL_POINTS)
+        T = icp(out[i], src, tree, dst, res, gates=JOINT_GATES, max_points=ICP_FINAL_POINTS,
+                coarse_points=ICP_MAX_POINTS)
         if _close(T, out[i], MAX_REFINE_T_M, MAX_REFINE_TH_RAD):
             out[i] = T
         if key is not None:
