@@ -19,6 +19,8 @@ Prints:
    with the previous transforms, and one with nothing changed;
 3. the 4-map office merge of bench/bench_merge.py: fresh, and re-merged with the previous transforms
    after every map has grown (all four changed), each against the baseline on the same input.
+With ``--prev`` (the default), 1 to 3 are also timed with the code at PREV_COMMIT (the first
+incremental version) in the same run, printed as ratios previous / new.
 Every merge is checked: a placed map more than 0.10 m / 2 degrees off the truth fails it (exit status
 1), printed as a WRONG MERGE beyond 0.5 m / 5 degrees and as "over tolerance" below; unplaced maps
 are counted (never guessed) and listed.
@@ -47,6 +49,7 @@ from mapcore.poses import compose  # noqa: E402
 
 TOL_M, TOL_DEG = 0.10, 2.0
 BASE_COMMIT = "8bccea8"           # main when issue 21 part 5 began
+PREV_COMMIT = "0e1efc5"           # the first incremental version (pairs while they join components)
 
 
 def team_maps(wgrid, wmeta, n, seed, grow=0.0, only=None):
@@ -67,15 +70,26 @@ def team_maps(wgrid, wmeta, n, seed, grow=0.0, only=None):
     return maps, poses
 
 
-def baseline_module():
-    """The feature merge as it was at BASE_COMMIT, loaded from git as its own module."""
-    src = subprocess.run(["git", "show", f"{BASE_COMMIT}:central/featuremerge.py"], cwd=ROOT,
+def baseline_module(commit=BASE_COMMIT):
+    """The feature merge as it was at ``commit``, loaded from git as its own module."""
+    src = subprocess.run(["git", "show", f"{commit}:central/featuremerge.py"], cwd=ROOT,
                          capture_output=True, text=True, check=True).stdout
-    path = Path("/tmp") / f"featuremerge_base_{BASE_COMMIT}.py"
+    if "from mapcore.registration import" in src and commit != BASE_COMMIT:
+        # with the ICP of its own commit, so that the comparison is of the whole merge
+        reg = subprocess.run(["git", "show", f"{commit}:mapcore/registration.py"], cwd=ROOT,
+                             capture_output=True, text=True, check=True).stdout
+        rpath = Path("/tmp") / f"registration_{commit}.py"
+        rpath.write_text(reg)
+        rspec = importlib.util.spec_from_file_location(f"registration_{commit}", rpath)
+        rmod = importlib.util.module_from_spec(rspec)
+        rspec.loader.exec_module(rmod)
+        sys.modules[f"registration_{commit}"] = rmod
+        src = src.replace("from mapcore.registration import", f"from registration_{commit} import")
+    path = Path("/tmp") / f"featuremerge_base_{commit}.py"
     path.write_text(src)
-    spec = importlib.util.spec_from_file_location("featuremerge_base", path)
+    spec = importlib.util.spec_from_file_location(f"featuremerge_base_{commit}", path)
     mod = importlib.util.module_from_spec(spec)
-    sys.modules["featuremerge_base"] = mod
+    sys.modules[f"featuremerge_base_{commit}"] = mod
     spec.loader.exec_module(mod)
     return mod
 
@@ -107,11 +121,14 @@ def main() -> int:
     ap.add_argument("--scenario", default="office")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--baseline-pairs", type=int, default=4)
+    ap.add_argument("--prev", action=argparse.BooleanOptionalAction, default=True,
+                    help=f"also time the code at {PREV_COMMIT} on the 30 maps and their re-merge")
     ap.add_argument("--check-fresh", action="store_true",
                     help="also merge the grown maps afresh (no cache) and print the largest difference")
     args = ap.parse_args()
     wgrid, wmeta = load_map(ROOT / "scenarios" / f"{args.scenario}_map.yaml")
     base = baseline_module()
+    prev = baseline_module(PREV_COMMIT) if args.prev else None
     bad = 0
 
     # ---- 1. n maps from scratch
@@ -139,6 +156,11 @@ def main() -> int:
     print(f"  baseline (every pair, {BASE_COMMIT}): {cpu_bp / len(sample):.3f} s a pair over "
           f"{len(sample)} sampled pairs -> {cpu_base:.0f} s for {len(all_pairs)}; ratio baseline / new "
           f"{cpu_base / cpu:.0f}x; known-pose merge of the same maps {cpu_known:.3f} s ({cpu / cpu_known:.0f}x)")
+    if prev is not None:
+        pcache = prev.MergeCache()
+        Tp, cpu_p, _ = timed(lambda: prev.estimate_transforms(maps, cache=pcache))
+        print(f"  previous version ({PREV_COMMIT}) on the same maps: {cpu_p:.2f} s, {pcache.matched} pairs "
+              f"matched, placed {len(Tp)}; ratio previous / new {cpu_p / cpu:.2f}x")
     unplaced = sorted(set(ids) - set(T))
     if unplaced:
         print(f"  unplaced (kept aside, never guessed): {unplaced}")
@@ -152,6 +174,10 @@ def main() -> int:
     bad += w2
     print(f"re-merge, robots {sorted(grown)} grew by 1 m, previous transforms: {cpu2:.3f} s ({wall2:.3f}), "
           f"{cache.matched - m0} pairs matched; placed {p2}, wrong {w2}, worst {worst2[0]:.3f} m {worst2[1]:.2f} deg")
+    if prev is not None:
+        _, cpu2p, _ = timed(lambda: prev.estimate_transforms(maps2, previous=Tp, cache=pcache))
+        print(f"  previous version ({PREV_COMMIT}), same re-merge: {cpu2p:.3f} s; ratio previous / new "
+              f"{cpu2p / cpu2:.1f}x")
     T3, cpu3, wall3 = timed(lambda: featuremerge.estimate_transforms(maps2, previous=T2, cache=cache))
     print(f"re-merge, nothing changed: {cpu3 * 1000:.1f} ms ({wall3 * 1000:.1f} ms wall), same result: {T3 == T2}")
     if args.check_fresh:
@@ -183,6 +209,12 @@ def main() -> int:
           f"({cpub4 / cpu4:.1f}x); known-pose merge {cpu4k * 1000:.1f} ms")
     print(f"office 4 maps, all grown, previous transforms: {cpu4g:.3f} s ({wall4g:.3f}) vs baseline "
           f"{cpub4g:.3f} s ({cpub4g / cpu4g:.1f}x)")
+    if prev is not None:
+        pc4 = prev.MergeCache()
+        Tp4, cpup4, _ = timed(lambda: prev.estimate_transforms(q4, cache=pc4))
+        _, cpup4g, _ = timed(lambda: prev.estimate_transforms(q4g, previous=Tp4, cache=pc4))
+        print(f"  previous version ({PREV_COMMIT}): fresh {cpup4:.3f} s ({cpup4 / cpu4:.2f}x), all grown "
+              f"{cpup4g:.3f} s ({cpup4g / cpu4g:.2f}x)")
     print(f"RESULT {'ok' if bad == 0 else 'WRONG MERGES'}")
     return 0 if bad == 0 else 1
 

@@ -80,7 +80,9 @@ SAME_TH_RAD = math.radians(5.0)
 MAX_REFINE_T_M = 0.25
 MAX_REFINE_TH_RAD = math.radians(3.0)
 ICP_GATES = (4.0, 2.0, 1.5)   # shrinking distance gates, in cells of the coarser map
-ICP_COARSE_POINTS = 400       # in the wide gates (registration.icp: coarse to fine)
+# In the wide gates of a hypothesis' ICP (registration.icp: coarse to fine). 400 put a chained placement
+# 0.16 m off on office seed 3 of the 12-crop test; so did coarse gates in the joint refinement.
+ICP_COARSE_POINTS = 800
 ICP_MAX_POINTS = 1500         # per hypothesis; the final joint refinement uses more
 ICP_FINAL_POINTS = 6000
 # The final refinement aligns the walls near each robot's start: the transform is the start pose, and a
@@ -826,8 +828,7 @@ def _joint_icp(placed, anchor, data, keys=None, memo=None):
             d, _ = tree.query(transform_points(out[i], near), distance_upper_bound=2.0 * res)
             if int(np.isfinite(d).sum()) >= START_AREA_MIN_CELLS:
                 src = near
-        T = icp(out[i], src, tree, dst, res, gates=JOINT_GATES, max_points=ICP_FINAL_POINTS,
-                coarse_points=ICP_MAX_POINTS)
+        T = icp(out[i], src, tree, dst, res, gates=JOINT_GATES, max_points=ICP_FINAL_POINTS)
         if _close(T, out[i], MAX_REFINE_T_M, MAX_REFINE_TH_RAD):
             out[i] = T
         if key is not None:
