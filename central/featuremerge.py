@@ -80,9 +80,6 @@ SAME_TH_RAD = math.radians(5.0)
 MAX_REFINE_T_M = 0.25
 MAX_REFINE_TH_RAD = math.radians(3.0)
 ICP_GATES = (4.0, 2.0, 1.5)   # shrinking distance gates, in cells of the coarser map
-# In the wide gates of a hypothesis' ICP (registration.icp: coarse to fine). 400 put a chained placement
-# 0.16 m off on office seed 3 of the 12-crop test; so did coarse gates in the joint refinement.
-ICP_COARSE_POINTS = 800
 ICP_MAX_POINTS = 1500         # per hypothesis; the final joint refinement uses more
 ICP_FINAL_POINTS = 6000
 # The final refinement aligns the walls near each robot's start: the transform is the start pose, and a
@@ -510,8 +507,7 @@ def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool, features:
         # A cheap look before ICP: a hypothesis whose walls barely meet is not worth refining.
         if _verify(a, b, T0, lambda *_: False)[0] < PRECHECK_AGREEMENT:
             continue
-        T = icp(T0, b.occ, a.tree, a.occ, res, gates=ICP_GATES, max_points=ICP_MAX_POINTS,
-                coarse_points=ICP_COARSE_POINTS)
+        T = icp(T0, b.occ, a.tree, a.occ, res, gates=ICP_GATES, max_points=ICP_MAX_POINTS)
         if not _close(T, T0, 2 * SAME_T_M, 2 * SAME_TH_RAD):
             continue                                       # ICP ran away: the hypothesis was poor
         # The patch only decides a placement that passes the rest of the gate; rivals do not use it.

@@ -33,22 +33,16 @@ def kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[float, float, float]:
 
 
 def icp(T, src: np.ndarray, tree, dst: np.ndarray, res: float, gates=(4.0, 2.0, 1.5), iters: int = 8,
-        max_points: int = 1500, coarse_points: int | None = None):
+        max_points: int = 1500):
     """Point-to-point ICP of ``src`` onto ``dst`` (indexed by the cKDTree ``tree``) from T, trimmed by a
     shrinking distance gate (in units of ``res``) so that only the overlap pulls. Returns the refined T;
     T unchanged when fewer than 3 source points, or fewer than 10 within the gate. An iteration that
-    finds the same correspondences as the last ends its gate: Kabsch would return the same T.
-
-    ``coarse_points``: the gates before the last use only this many source points (coarse to fine):
-    the wide gates only bring T near, and the last one, on all ``max_points``, sets where it ends."""
+    finds the same correspondences as the last ends its gate: Kabsch would return the same T."""
     if tree is None or len(src) < 3:
         return T
     if len(src) > max_points:
         src = src[:: int(math.ceil(len(src) / max_points))]
-    full = src
-    few = full[:: int(math.ceil(len(full) / coarse_points))] if coarse_points and len(full) > coarse_points else full
-    for g, gate in enumerate(gates):
-        src = full if g == len(gates) - 1 else few
+    for gate in gates:
         last = None
         for _ in range(iters):
             d, idx = tree.query(transform_points(T, src), distance_upper_bound=gate * res)
