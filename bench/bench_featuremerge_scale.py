@@ -49,7 +49,7 @@ from mapcore.poses import compose  # noqa: E402
 
 TOL_M, TOL_DEG = 0.10, 2.0
 BASE_COMMIT = "8bccea8"           # main when issue 21 part 5 began
-PREV_COMMIT = "0e1efc5"           # the first incremental version (pairs while they join components)
+PREV_COMMIT = "8d0767a"           # the first incremental version (pairs while they join components)
 
 
 def team_maps(wgrid, wmeta, n, seed, grow=0.0, only=None):
