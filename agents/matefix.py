@@ -58,20 +58,28 @@ def fit_disc(points: np.ndarray, radius: float, iters: int = 10):
     if n < 1e-6:
         return None
     c = m + radius * m / n  # the centre lies behind the arc as seen from the sensor
+    px, py = p[:, 0], p[:, 1]
+    cx, cy = float(c[0]), float(c[1])
     for _ in range(iters):
-        d = p - c
-        r = np.hypot(d[:, 0], d[:, 1])
+        dx, dy = px - cx, py - cy
+        r = np.hypot(dx, dy)
         if np.any(r < 1e-9):
             return None
-        J = -d / r[:, None]
+        jx, jy = -dx / r, -dy / r
         e = r - radius
-        H = J.T @ J
-        if np.linalg.cond(H) > 1e8:
+        # the 2 x 2 normal equations in closed form (numpy's SVD and solve per step cost more than the fit)
+        a, b, d = float(jx @ jx), float(jx @ jy), float(jy @ jy)
+        g0, g1 = float(jx @ e), float(jy @ e)
+        half_tr, det = 0.5 * (a + d), a * d - b * b
+        spread = math.sqrt(max(half_tr * half_tr - det, 0.0))
+        lo, hi = half_tr - spread, half_tr + spread  # H's eigenvalues: its condition number is hi / lo
+        if lo <= 0.0 or hi > 1e8 * lo or det == 0.0:
             return None
-        step = -np.linalg.solve(H, J.T @ e)
-        c = c + step
-        if np.hypot(*step) < 1e-6:
+        sx, sy = -(d * g0 - b * g1) / det, -(a * g1 - b * g0) / det
+        cx, cy = cx + sx, cy + sy
+        if math.hypot(sx, sy) < 1e-6:
             break
+    c = np.array([cx, cy])
     rms = float(np.sqrt(np.mean((np.hypot(*(p - c).T) - radius) ** 2)))
     return c, rms
 

@@ -67,7 +67,7 @@ class Robot:
         self.phantom_discs = 0  # robot-sized discs left out of the map by shape (agents/phantom_filter.py)
         self._phantom_log_t = 0.0
         self._mate_tracks: dict = {}  # teammate id -> agents.matefix.MateTrack (teammate fixes)
-        self._beacons: dict = {}  # teammate id -> (beacon payload, its decoded BeaconInfo): decoded once
+        self._beacons: dict = {}  # teammate id -> (beacon payload, frame, its Mate): each decoded once
         # fixes from teammates in view (agents/matefix.py), as the scenario's slam.teammate_fixes says
         self.teammate_fixes = self.tracker.config.mate_fix
         self.last_cmd = (0.0, 0.0)
@@ -201,20 +201,21 @@ class Robot:
         for origin, (payload, heard) in sorted(self.router.heard.items()):
             if origin in (self.id, CENTRAL) or t - heard > self.TEAMMATE_FRESH_S or not payload:
                 continue
-            cached = self._beacons.get(origin)
-            if cached is not None and cached[0] == payload:
-                info = cached[1]
-            else:
-                try:
-                    info = decode(payload, BeaconInfo)
-                except FrameError as e:
-                    self.rejects.reject(f"beacon from {origin}", e.reason)
-                    continue
-                self._beacons[origin] = (payload, info)
             T = self.transform
+            cached = self._beacons.get(origin)
+            if cached is not None and cached[0] == payload and cached[1] == T:
+                out.append(cached[2])  # the same beacon in the same frame: the same teammate
+                continue
+            try:
+                info = decode(payload, BeaconInfo)
+            except FrameError as e:
+                self.rejects.reject(f"beacon from {origin}", e.reason)
+                continue
             path = [to_frame(T, info.path[i], info.path[i + 1]) for i in range(0, len(info.path) - 1, 2)]
-            out.append(Mate(origin, *to_frame(T, info.x, info.y), info.moving, path, info.speed, info.drift_m,
-                            info.t, info.heading - T[2]))
+            mate = Mate(origin, *to_frame(T, info.x, info.y), info.moving, path, info.speed, info.drift_m,
+                        info.t, info.heading - T[2])
+            self._beacons[origin] = (payload, T, mate)
+            out.append(mate)
         return out
 
     # a teammate's beaconed position may lag by a second or so of driving (its beacon's age, hop by hop)

@@ -46,6 +46,26 @@ def in_the_way(xy, mates: list[Mate], conflict_m: float = CONFLICT_M) -> bool:
     return False
 
 
+def within(wx: np.ndarray, wy: np.ndarray, points, radius: float, res: float, inclusive: bool = False) -> np.ndarray:
+    """Which cells of a window (cell centres ``wx``, ``wy``, a regular grid of spacing ``res``) lie
+    closer than ``radius`` to any of ``points`` (``inclusive``: or at exactly ``radius``). Each point
+    only looks at the block of cells around it, not at the whole window."""
+    out = np.zeros(wx.shape, bool)
+    if not points or wx.size == 0:
+        return out
+    x0, y0 = float(wx[0, 0]), float(wy[0, 0])
+    n = int(math.ceil(radius / res)) + 1
+    h, w = wx.shape
+    for px, py in points:
+        c, r = int(round((px - x0) / res)), int(round((py - y0) / res))
+        ra, rb, ca, cb = max(r - n, 0), min(r + n + 1, h), max(c - n, 0), min(c + n + 1, w)
+        if ra >= rb or ca >= cb:
+            continue
+        d = np.hypot(wx[ra:rb, ca:cb] - px, wy[ra:rb, ca:cb] - py)
+        out[ra:rb, ca:cb] |= (d <= radius) if inclusive else (d < radius)
+    return out
+
+
 def near(mates: list[Mate], xy, reach_m: float) -> list[Mate]:
     """The teammates that stand, or will drive, within ``reach_m`` of ``xy``: the only ones a refuge
     search around ``xy`` must keep clear of (checking every teammate grew with the team)."""
@@ -74,21 +94,17 @@ def refuge(grid: np.ndarray, meta: GridMeta, xy, mates: list[Mate], robot_radius
     # teammates' bodies block the way: a refuge behind the one we yield to is out of reach
     wr, wc = np.mgrid[r0:r1, c0:c1]
     wx_all, wy_all = cell_to_world(meta, wr, wc)
-    for m in mates:
-        ok &= np.hypot(wx_all - m.x, wy_all - m.y) > 2 * robot_radius + 0.05
+    body = 2 * robot_radius + 0.05
+    ok &= ~within(wx_all, wy_all, [(m.x, m.y) for m in mates], body, res, inclusive=True)
     ok[r - r0, c - c0] = True  # the robot stands here, even if the map says it is tight
     labels, _ = ndimage.label(ok, structure=np.ones((3, 3), bool))
     reach = labels == labels[r - r0, c - c0]
     rows, cols = np.nonzero(reach)
     if rows.size == 0:
         return None
-    wx, wy = cell_to_world(meta, rows + r0, cols + c0)
-    keep = np.ones(rows.size, bool)
-    for m in mates:
-        keep &= np.hypot(wx - m.x, wy - m.y) >= clear_m
-        if m.moving:
-            for px, py in m.path:
-                keep &= np.hypot(wx - px, wy - py) >= clear_m
+    wx, wy = wx_all[rows, cols], wy_all[rows, cols]
+    points = [(m.x, m.y) for m in mates] + [pt for m in mates if m.moving for pt in m.path]
+    keep = ~within(wx_all, wy_all, points, clear_m, res)[rows, cols]
     if not keep.any():
         return None
     d = np.hypot(wx - xy[0], wy - xy[1])

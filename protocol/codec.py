@@ -72,10 +72,17 @@ def _bool(v, name):
 
 
 def list_of(item: Validator, max_len: int = 100_000) -> Validator:
+    # ints and bytes need no normalising: a list of nothing else passes whole, without a call per element
+    # (a distance vector's lists are most of what a node decodes in a large team)
+    exact = {_int: int, _bytes: bytes}.get(item)
+
     def check(v, name):
         if not isinstance(v, (list, tuple)) or len(v) > max_len:
             raise FrameError(f"field {name}: expected list")
-        return [item(x, f"{name}[]") for x in v]
+        if exact is not None and all(type(x) is exact for x in v):
+            return list(v)
+        inner = f"{name}[]"
+        return [item(x, inner) for x in v]
 
     return check
 
