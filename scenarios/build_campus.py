@@ -1,0 +1,137 @@
+"""Build relaymap's campus: scenarios/campus_map.{pgm,yaml}, a site of four buildings.
+
+A 56 x 44 m walled site (0.2 m perimeter wall) holds four office blocks, 22 x 14 m each, two to the south
+and two to the north of a courtyard, with 2 m paths between them and the perimeter. Each block has
+0.15 m outer walls, a 1.8 m corridor along x whose two ends are open entrances, and rooms to its north
+and south behind 0.1 m walls, each with a 0.9 m door onto the corridor; the blocks differ in how many
+rooms they have. The courtyard holds a few planters. Outside the perimeter is unknown (solid). The
+source stands in the middle of the courtyard, so a relay chain can reach every building.
+
+It exists so that a run can be tried at campus size (about 1140 x 900 cells at 0.05 m): the slow parts
+of a world's start-up scale with the map, and the house and the office are too small to show them.
+
+Run: python -m scenarios.build_campus [--out DIR]
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, world_to_cell
+from mapcore.mapio import save_map
+
+RES = 0.05
+MARGIN_M = 0.5
+WIDTH, HEIGHT = 56.0, 44.0
+PERIMETER = 0.2
+OUTER = 0.15
+INNER = 0.1
+DOOR = 0.9
+B_W, B_H = 22.0, 14.0          # a building's outline
+CORRIDOR = (6.1, 7.9)          # clear y range of a building's corridor, relative to its outline
+SOURCE = (28.0, 22.0)          # courtyard centre
+# Buildings: (x0, y0 of the outline, rooms north, rooms south); the outlines leave 2 m paths all round.
+BUILDINGS = [(2.0, 2.0, 6, 5), (32.0, 2.0, 5, 4), (2.0, 28.0, 4, 6), (32.0, 28.0, 6, 6)]
+# Courtyard planters (x0, y0, x1, y1), each leaving >= 2 m passages.
+PLANTERS = [(25.5, 18.5, 26.5, 19.5), (29.5, 18.5, 30.5, 19.5), (25.5, 24.5, 26.5, 25.5),
+            (29.5, 24.5, 30.5, 25.5), (12.0, 21.0, 14.0, 23.0), (42.0, 21.0, 44.0, 23.0)]
+
+
+def _fill(grid, meta, x0, y0, x1, y1, value) -> None:
+    """Set the cells whose centres lie in the rectangle."""
+    h, w = grid.shape
+    c0 = max(0, int(np.ceil((x0 - meta.origin_x) / meta.resolution - 0.5 - 1e-9)))
+    c1 = min(w, int(np.floor((x1 - meta.origin_x) / meta.resolution - 0.5 + 1e-9)) + 1)
+    r0 = max(0, int(np.ceil((y0 - meta.origin_y) / meta.resolution - 0.5 - 1e-9)))
+    r1 = min(h, int(np.floor((y1 - meta.origin_y) / meta.resolution - 0.5 + 1e-9)) + 1)
+    grid[r0:r1, c0:c1] = value
+
+
+def _partitions(n: int) -> list[float]:
+    """Partition-wall centres (x, relative to the outline) that split a side into ``n`` equal rooms."""
+    inner = B_W - 2 * OUTER
+    return [OUTER + inner * k / n for k in range(1, n)]
+
+
+def rooms() -> list[tuple[float, float, float, float]]:
+    """Clear rectangles (site coordinates) of every room, building by building, north then south."""
+    out = []
+    for bx, by, n_north, n_south in BUILDINGS:
+        for n, y0, y1 in ((n_north, CORRIDOR[1] + INNER, B_H - OUTER), (n_south, OUTER, CORRIDOR[0] - INNER)):
+            edges = [OUTER] + [p for x in _partitions(n) for p in (x - INNER / 2, x + INNER / 2)] + [B_W - OUTER]
+            out += [(bx + edges[i], by + y0, bx + edges[i + 1], by + y1) for i in range(0, len(edges), 2)]
+    return out
+
+
+def _building(grid, meta, bx: float, by: float, n_north: int, n_south: int) -> None:
+    _fill(grid, meta, bx, by, bx + B_W, by + B_H, OCCUPIED)
+    _fill(grid, meta, bx + OUTER, by + OUTER, bx + B_W - OUTER, by + B_H - OUTER, FREE)
+    # Corridor walls, one door per room, centred in the room.
+    for n, y0 in ((n_north, CORRIDOR[1]), (n_south, CORRIDOR[0] - INNER)):
+        _fill(grid, meta, bx, by + y0, bx + B_W, by + y0 + INNER, OCCUPIED)
+        edges = [OUTER, *_partitions(n), B_W - OUTER]
+        for a, b in zip(edges, edges[1:]):
+            mid = (a + b) / 2
+            _fill(grid, meta, bx + mid - DOOR / 2, by + y0, bx + mid + DOOR / 2, by + y0 + INNER, FREE)
+    for n, y0, y1 in ((n_north, CORRIDOR[1], B_H), (n_south, 0.0, CORRIDOR[0])):
+        for x in _partitions(n):
+            _fill(grid, meta, bx + x - INNER / 2, by + y0, bx + x + INNER / 2, by + y1, OCCUPIED)
+    # Both corridor ends are open entrances.
+    for x0 in (bx, bx + B_W - OUTER):
+        _fill(grid, meta, x0, by + CORRIDOR[0], x0 + OUTER, by + CORRIDOR[1], FREE)
+
+
+def build():
+    """Return (grid, meta) for the campus."""
+    meta = GridMeta(RES, -MARGIN_M, -MARGIN_M)
+    shape = (int(round((HEIGHT + 2 * MARGIN_M) / RES)), int(round((WIDTH + 2 * MARGIN_M) / RES)))
+    grid = np.full(shape, UNKNOWN, dtype=np.int8)
+    _fill(grid, meta, 0.0, 0.0, WIDTH, HEIGHT, OCCUPIED)
+    _fill(grid, meta, PERIMETER, PERIMETER, WIDTH - PERIMETER, HEIGHT - PERIMETER, FREE)
+    for b in BUILDINGS:
+        _building(grid, meta, *b)
+    for rect in PLANTERS:
+        _fill(grid, meta, *rect, OCCUPIED)
+    check(grid, meta)
+    return grid, meta
+
+
+def check(grid, meta, robot_radius: float = 0.2) -> None:
+    """Raise if the perimeter leaks or a room cannot be reached by a robot of ``robot_radius``."""
+    free = grid == FREE
+    src = world_to_cell(meta, *SOURCE)
+    lab, _ = ndimage.label(free)
+    region = lab == lab[src]
+    if region[0].any() or region[-1].any() or region[:, 0].any() or region[:, -1].any():
+        raise RuntimeError("campus perimeter is open")
+    if (free & ~region).any():
+        raise RuntimeError("campus has free cells that the source cannot reach")
+    # A robot needs its radius (plus the half cell the distance transform measures to) of clearance.
+    clear = ndimage.distance_transform_edt(free) * meta.resolution > robot_radius + meta.resolution / 2
+    lab, _ = ndimage.label(clear, structure=np.ones((3, 3), dtype=bool))
+    reach = lab == lab[src]
+    for i, (x0, y0, x1, y1) in enumerate(rooms()):
+        r0, c0 = world_to_cell(meta, x0, y0)
+        r1, c1 = world_to_cell(meta, x1, y1)
+        if not reach[r0:r1, c0:c1].any():
+            raise RuntimeError(f"room {i} at ({x0}, {y0}) is not reachable by the robot")
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=str(Path(__file__).resolve().parent))
+    args = ap.parse_args(argv)
+    grid, meta = build()
+    comment = "\n".join([
+        "relaymap campus: 56 x 44 m walled site, four 22 x 14 m office blocks around a courtyard,",
+        f"{len(rooms())} rooms with 0.9 m doors. Built by scenarios/build_campus.py; outside is unknown (solid).",
+    ])
+    out = save_map(Path(args.out) / "campus_map.yaml", grid, meta, comment=comment)
+    print(f"wrote {out} ({grid.shape[1]} x {grid.shape[0]} cells, {len(rooms())} rooms)")
+
+
+if __name__ == "__main__":
+    main()
