@@ -14,42 +14,8 @@ import numpy as np
 from scipy import ndimage
 
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, cell_to_world, world_to_cell
-from mapcore.relay_graph import sample_positions
-from mapcore.traversability import reachable_free, solid_mask
-
-def visible_cells(grid: np.ndarray, meta: GridMeta, reachable: np.ndarray, range_max: float = 3.5,
-                  stride_m: float = 0.25, n_beams: int = 360) -> np.ndarray:
-    """m_complete: cells a lidar sees from sample positions on ``reachable`` (every ``stride_m``).
-
-    Each ray marks the free cells it crosses up to and including the first solid cell; it stops there
-    or at the grid edge. Rays march at half-cell steps.
-    """
-    solid = solid_mask(grid)
-    h, w = solid.shape
-    seen = np.zeros((h, w), dtype=bool)
-    pos = sample_positions(reachable, meta, stride_m)
-    if pos.shape[0] == 0:
-        return seen
-    step = 0.5  # cells
-    n_steps = int(math.ceil(range_max / meta.resolution / step)) + 1
-    t = np.arange(n_steps) * step
-    ang = np.arange(n_beams) * (2 * math.pi / n_beams)
-    dr = np.sin(ang)[:, None] * t[None, :]  # (beams, steps), in cells
-    dc = np.cos(ang)[:, None] * t[None, :]
-    chunk = max(1, 3_000_000 // (n_beams * n_steps))
-    for i in range(0, pos.shape[0], chunk):
-        p = pos[i:i + chunk]
-        fr = np.floor(p[:, 0, None, None] + 0.5 + dr[None]).astype(np.int32)
-        fc = np.floor(p[:, 1, None, None] + 0.5 + dc[None]).astype(np.int32)
-        inside = (fr >= 0) & (fr < h) & (fc >= 0) & (fc < w)
-        frc, fcc = np.clip(fr, 0, h - 1), np.clip(fc, 0, w - 1)
-        blocked = solid[frc, fcc] | ~inside
-        # Samples before the first blocked one, plus that one if it is a real (in-grid) cell.
-        before = np.cumsum(blocked, axis=2) - blocked == 0
-        keep = before & inside
-        seen[frc[keep], fcc[keep]] = True
-    return seen
-
+from mapcore.traversability import reachable_free
+from world.visibility import visible_cells  # noqa: F401  (m_complete's ray casting, re-exported)
 
 def _cache_dir(cache_dir) -> Path:
     if cache_dir is not None:
@@ -59,10 +25,11 @@ def _cache_dir(cache_dir) -> Path:
 
 def complete_mask_cached(scenario_key: str, grid: np.ndarray, meta: GridMeta, source_xy, robot_radius: float,
                          range_max: float = 3.5, stride_m: float = 0.25, n_beams: int = 360,
-                         cache_dir=None) -> np.ndarray:
+                         cache_dir=None, progress=None) -> np.ndarray:
     """``visible_cells`` of ``reachable_free``, cached on disk by a hash of the grid and every parameter.
 
-    The cache lives in ``cache_dir``, else $RELAYMAP_CACHE, else ~/.cache/relaymap.
+    The cache lives in ``cache_dir``, else $RELAYMAP_CACHE, else ~/.cache/relaymap. ``progress(done,
+    total)`` hears how the casting goes when the mask has to be computed (seconds on a campus-size map).
     """
     g = np.ascontiguousarray(grid, dtype=np.int8)
     hsh = hashlib.sha256()
@@ -80,7 +47,7 @@ def complete_mask_cached(scenario_key: str, grid: np.ndarray, meta: GridMeta, so
         except (OSError, ValueError):
             pass  # a corrupt cache entry is recomputed and overwritten
     reach = reachable_free(g, meta, source_xy, robot_radius)
-    mask = visible_cells(g, meta, reach, range_max=range_max, stride_m=stride_m, n_beams=n_beams)
+    mask = visible_cells(g, meta, reach, range_max=range_max, stride_m=stride_m, n_beams=n_beams, progress=progress)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
