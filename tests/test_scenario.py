@@ -49,7 +49,7 @@ def _check_poses(s: Scenario):
             assert math.hypot(x - x2, y - y2) >= sp - 1e-6
 
 
-@pytest.mark.parametrize("name, n", [("house", 3), ("office", 4)])
+@pytest.mark.parametrize("name, n", [("house", 3), ("office", 4), ("campus", 30)])
 def test_builtin(name, n):
     s = load_scenario(name)
     assert s.name == name and s.n_robots == n and len(s.start_poses) == n
@@ -244,3 +244,22 @@ def test_office_map():
     while grid[r - down - 1, col] == FREE:
         down += 1
     assert (run + down) * meta.resolution == pytest.approx(1.8, abs=0.06)
+
+
+def test_campus_map():
+    from scenarios import build_campus
+
+    grid, meta = load_map(SCEN / "campus_map.yaml")
+    g2, m2 = build_campus.build()
+    assert np.array_equal(grid, g2) and meta == m2
+    rows, cols = np.nonzero(grid == OCCUPIED)
+    assert (cols.max() - cols.min() + 1) * meta.resolution == pytest.approx(56.0, abs=0.06)
+    assert (rows.max() - rows.min() + 1) * meta.resolution == pytest.approx(44.0, abs=0.06)
+    reg, closed = _closed(grid, meta, build_campus.SOURCE)
+    assert closed
+    rooms = build_campus.rooms()
+    assert len(rooms) >= 40
+    reach = reachable_free(grid, meta, build_campus.SOURCE, 0.2)
+    for x0, y0, x1, y1 in rooms:
+        (r0, c0), (r1, c1) = world_to_cell(meta, x0, y0), world_to_cell(meta, x1, y1)
+        assert reach[r0:r1, c0:c1].sum() > 0.3 * (r1 - r0) * (c1 - c0)
