@@ -16,7 +16,9 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m agents", description=__doc__)
     p.add_argument("--id", type=positive_int, required=True, help="robot id, 1..N (node 0 is central)")
     p.add_argument("--config-timeout", type=positive_float, default=120.0,
-                   help="wall seconds to wait for this robot's configuration from the world (default 120)")
+                   help="wall seconds the world may stay silent (its start-up status counts as a sign of life) "
+                        "before this node gives up with exit code 75, waiting for its configuration or a tick "
+                        "(default 120)")
     add_common(p)
     add_state(p)
     return p

@@ -18,7 +18,9 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m central", description=__doc__)
     p.add_argument("--out", type=Path, default=None, help="save the merged map here (map.yaml + map.pgm)")
     p.add_argument("--config-timeout", type=positive_float, default=120.0,
-                   help="wall seconds to wait for the mission configuration from the world (default 120)")
+                   help="wall seconds the world may stay silent (its start-up status counts as a sign of life) "
+                        "before this node gives up with exit code 75, waiting for its configuration or a tick "
+                        "(default 120)")
     p.add_argument("--merge", choices=["known", "features"], default=None,
                    help="merge with the known start poses or from map features alone (default: the mission's)")
     add_common(p)

@@ -115,7 +115,7 @@ def _node_rules(node: int) -> list[dict]:
     the router forwards to it."""
     u = user_for(node)
     puts = {keys.radio_tx(node), keys.eval_stats(node), keys.eval_team(node)}
-    receives = {keys.CLOCK, keys.radio_rx(node), keys.CONTROL_SHUTDOWN, keys.CONTROL_PAUSED}
+    receives = {keys.CLOCK, keys.radio_rx(node), keys.CONTROL_SHUTDOWN, keys.CONTROL_PAUSED, keys.CONTROL_STARTING}
     if node == CENTRAL:
         puts |= {keys.CONTROL_END, keys.EVAL_MAP, keys.EVAL_ITERATION, keys.EVAL_PLACEMENT}
         receives |= {keys.CONTROL_HOME}

@@ -19,6 +19,8 @@ CONTROL_SHUTDOWN = f"{PREFIX}/control/shutdown"
 CONTROL_OPERATOR = f"{PREFIX}/control/operator"
 CONTROL_HOME = f"{PREFIX}/control/home"
 CONTROL_PAUSED = f"{PREFIX}/control/paused"
+# the world's start-up status (protocol/messages.py Starting), every few seconds until the first tick
+CONTROL_STARTING = f"{PREFIX}/control/starting"
 EVAL_TRUTH = f"{PREFIX}/eval/truth"
 EVAL_MAP = f"{PREFIX}/eval/map"
 EVAL_ITERATION = f"{PREFIX}/eval/iteration"

@@ -356,6 +356,17 @@ class Paused:
     t: float
 
 
+@message("starting", phase=STR, detail=STR)
+class Starting:
+    """The world is up but not ticking yet: ``phase`` is ``preparing`` (slow work on the map, such as the
+    evaluation mask) or ``waiting`` (for the other nodes to come up), ``detail`` says how far it got.
+    Sent every few wall seconds until the first tick, so that a node measures the world's silence, not
+    a fixed start-up time (issue 21: a campus-size map takes longer to prepare than any fixed wait)."""
+
+    phase: str
+    detail: str
+
+
 @message("shutdown", reason=STR)
 class Shutdown:
     """The world tells every process to exit."""

@@ -22,9 +22,10 @@ import numpy as np
 import zenoh
 
 from protocol import keys, snapshot
-from protocol.codec import RejectLog, encode
+from protocol.codec import FrameError, RejectLog, decode, encode
 from protocol.messages import (MAX_FRAME_BYTES, Cmd, EvalStats, Frame, Home, Paused, RxBatch, Sensors, Shutdown,
-                               Tick, TxBatch)
+                               Starting, Tick, TxBatch)
+from protocol.patience import DEFAULT_SILENCE_S, EXIT_GAVE_UP, Patience
 
 log = logging.getLogger("protocol.node")
 
@@ -57,14 +58,15 @@ class _Pending:
 
 
 class LockstepNode:
-    def __init__(self, session: zenoh.Session, node_id: int, handler, robot: bool, idle_timeout_s: float = 120.0,
-                 state_path=None):
+    def __init__(self, session: zenoh.Session, node_id: int, handler, robot: bool,
+                 idle_timeout_s: float = DEFAULT_SILENCE_S, state_path=None, patience: Patience | None = None):
         self.session = session
         self.state_path = state_path  # where the handler is saved when it asks (protocol/snapshot.py)
         self.id = node_id
         self.handler = handler
         self.robot = robot
-        self.idle_timeout_s = idle_timeout_s
+        # renewed by every input and by the world's start-up status (protocol/patience.py)
+        self.patience = patience if patience is not None else Patience(idle_timeout_s)
         self.rejects: RejectLog = handler.rejects
         self._q: queue.SimpleQueue = queue.SimpleQueue()
         self._pending: dict[int, _Pending] = {}
@@ -87,6 +89,7 @@ class LockstepNode:
             s.declare_subscriber(keys.radio_rx(self.id), self._on("rx", RxBatch)),
             s.declare_subscriber(keys.CONTROL_SHUTDOWN, self._on("shutdown", Shutdown)),
             s.declare_subscriber(keys.CONTROL_PAUSED, self._on("paused", Paused)),
+            s.declare_subscriber(keys.CONTROL_STARTING, self._on("starting", Starting)),
         ]
         if hasattr(self.handler, "on_home"):  # central: the operator's "go home", from the world
             subs.append(s.declare_subscriber(keys.CONTROL_HOME, self._on("home", Home)))
@@ -117,16 +120,21 @@ class LockstepNode:
             time.sleep(0.02)
 
     def _loop(self) -> None:
-        last_input = time.monotonic()
+        patience = self.patience
+        patience.heard()
         while self.shutdown_reason is None:
             try:
                 kind, msg = self._q.get(timeout=1.0)
             except queue.Empty:
                 # wall-clock only guards against a vanished world; it never shapes a decision
-                if time.monotonic() - last_input > self.idle_timeout_s:
+                if patience.exhausted():
+                    log.error("node %d gives up: %s", self.id, patience.reason())
                     self.shutdown_reason = "world silent"
                 continue
-            last_input = time.monotonic()
+            if kind == "starting":  # the world is preparing, or waiting for the others: no tick yet
+                patience.heard(f"{msg.phase}: {msg.detail}")
+                continue
+            patience.heard()
             if kind == "shutdown":
                 self.shutdown_reason = msg.reason
                 break
@@ -250,6 +258,29 @@ def stats_message(node_id: int, handler) -> tuple[str, bytes]:
         {k: float(v) for k, v in st.items() if k not in ("max_hops", "delivered")}))
 
 
+def fetch_patiently(session: zenoh.Session, key: str, patience: Patience, ask_s: float = 2.0) -> bytes:
+    """Query ``key`` until a reply arrives, for as long as the world keeps up its start-up status
+    (``patience`` is renewed by each); TimeoutError once it has been silent for ``patience.silence_s``."""
+    def on_status(sample):
+        try:
+            msg = decode(sample.payload.to_bytes(), Starting)
+        except FrameError:
+            return
+        patience.heard(f"{msg.phase}: {msg.detail}")
+
+    sub = session.declare_subscriber(keys.CONTROL_STARTING, on_status)
+    try:
+        while True:
+            for reply in session.get(key, timeout=ask_s):
+                if reply.ok is not None:
+                    return reply.ok.payload.to_bytes()
+            if patience.exhausted():
+                raise TimeoutError(patience.reason())
+            time.sleep(0.2)
+    finally:
+        sub.undeclare()
+
+
 def serve(prog: str, connect: str, node_id: int, config_type, make_handler, robot: bool,
           config_timeout_s: float, credentials=None, tls=None, state_path=None, resume: bool = False,
           handler_type=None, zenoh_file: dict | None = None) -> int:
@@ -261,8 +292,7 @@ def serve(prog: str, connect: str, node_id: int, config_type, make_handler, robo
     import signal
     import sys
 
-    from protocol.codec import FrameError, decode
-    from protocol.session import fetch, open_client
+    from protocol.session import open_client
 
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     handler = None
@@ -279,16 +309,24 @@ def serve(prog: str, connect: str, node_id: int, config_type, make_handler, robo
     except ConnectionError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 1
+    patience = Patience(config_timeout_s)
     try:
         try:
-            cfg = decode(fetch(session, keys.config(node_id), config_timeout_s), config_type)
-        except (TimeoutError, FrameError) as e:
+            cfg = decode(fetch_patiently(session, keys.config(node_id), patience), config_type)
+        except TimeoutError as e:
+            print(f"{prog}: error: gave up waiting for the configuration of node {node_id}: {e}", file=sys.stderr)
+            return EXIT_GAVE_UP
+        except FrameError as e:
             print(f"{prog}: error: no valid configuration for node {node_id}: {e}", file=sys.stderr)
             return 1
         if handler is None:
             handler = make_handler(cfg)
-        reason = LockstepNode(session, node_id, handler, robot=robot, state_path=state_path).run()
+        node = LockstepNode(session, node_id, handler, robot=robot, state_path=state_path, patience=patience)
+        reason = node.run()
         log.info("node %d exits: %s", node_id, reason)
+        if reason == "world silent":
+            print(f"{prog}: error: node {node_id} gave up: {patience.reason()}", file=sys.stderr)
+            return EXIT_GAVE_UP
         return 0
     except KeyboardInterrupt:
         return 130
