@@ -6,6 +6,8 @@ import signal
 import sys
 from pathlib import Path
 
+import zenoh
+
 from protocol import access, keys
 from protocol.cli import (add_common, endpoint, endpoints_in_use, non_negative_int, own_credentials, own_tls,
                           own_zenoh_config, point, positive_float, positive_int, setup_logging)
@@ -20,6 +22,7 @@ from world.recorder import Recorder
 from world.scenario import ScenarioError, load_scenario
 from world.server import WorldServer
 from world.sim import World
+from world.startup import Reporter, StartupStatus
 
 
 def parser() -> argparse.ArgumentParser:
@@ -168,6 +171,9 @@ def main(argv=None) -> int:
                   file=sys.stderr, flush=True)
         session = open_router(args.listen, security, tls, zenoh_file)
     feed = None
+    # from here to the first tick the nodes hear that the world is there (world/startup.py)
+    status_pub = session.declare_publisher(keys.CONTROL_STARTING, allowed_destination=zenoh.Locality.REMOTE)
+    status = StartupStatus(status_pub.put).start()
     try:
         mission = encode(mission_config(scenario, world))
         robot_cfg = {i: encode(robot_config(scenario, world, i)) for i in world.robots}
@@ -182,11 +188,11 @@ def main(argv=None) -> int:
         queryable = session.declare_queryable(keys.CONFIG_ALL, serve)
         print(f"world: scenario {scenario.name}, {len(world.robots)} robots, range {scenario.radio.range_m} m, "
               f"seed {args.seed}; router on {', '.join(where)}", flush=True)
-        recorder = Recorder(scenario, world, args.seed)
+        recorder = Recorder(scenario, world, args.seed, progress=Reporter("the evaluation mask", status))
         feed = run_feed(args, scenario, world)
         server = WorldServer(session, world, recorder, out_dir=args.out, liveness_s=args.liveness,
                              startup_s=args.startup_timeout, rtf=args.rtf, faults=schedule,
-                             supervisor=sys.stdin if args.supervised else None, feed=feed)
+                             supervisor=sys.stdin if args.supervised else None, feed=feed, status=status)
         result = server.run()
         queryable.undeclare()
         if result is None:
@@ -200,6 +206,7 @@ def main(argv=None) -> int:
         print("world: interrupted", file=sys.stderr)
         return 130
     finally:
+        status.stop()
         if feed is not None:
             feed.close()
         session.close()

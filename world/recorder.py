@@ -23,14 +23,15 @@ log = logging.getLogger("world.recorder")
 
 
 class Recorder:
-    def __init__(self, scenario, world, seed: int):
+    def __init__(self, scenario, world, seed: int, progress=None):
+        """``progress(done, total)`` hears how the evaluation mask goes when it is not cached."""
         self.scenario = scenario
         self.max_map_side_m = max_map_side_m(scenario)
         self.world = world
         self.seed = seed
         self.complete = evaluate.complete_mask_cached(
             scenario.name, scenario.grid, scenario.meta, scenario.source, scenario.robot.radius,
-            range_max=scenario.lidar.range_max)
+            range_max=scenario.lidar.range_max, progress=progress)
         self.paths: dict[int, list[tuple[float, float]]] = {i: [r.pose[:2]] for i, r in world.robots.items()}
         self.completion_per_iteration: list[float] = []
         self.timeline: list[tuple[float, float]] = []  # (sim time, completion %) at every merged map

@@ -27,6 +27,7 @@ from world.lockstep import Lockstep
 from world.operator import OperatorConsole, RunView
 from world.recorder import Recorder
 from world.sim import World
+from world.startup import NodeWait, StartupStatus
 
 log = logging.getLogger("world")
 
@@ -35,7 +36,7 @@ class WorldServer:
     def __init__(self, session: zenoh.Session, world: World, recorder: Recorder, *, out_dir: Path | None,
                  liveness_s: float = 20.0, startup_s: float = 120.0, rtf: float | None = None,
                  progress_every_s: float = 10.0, print_fn=print, faults: FaultSchedule | None = None,
-                 supervisor=None, feed=None):
+                 supervisor=None, feed=None, status: StartupStatus | None = None):
         self.s = session
         self.world = world
         self.rec = recorder
@@ -56,6 +57,7 @@ class WorldServer:
         self.acks: set[int] = set()
         self._fault_ids = 0
         self.console = OperatorConsole()  # relaymap ctl: status, pause, resume, home (world/operator.py)
+        self.status = status  # the start-up status the nodes hear until the first tick (world/startup.py)
 
     # ---------------------------------------------------------------- callbacks (enqueue only)
 
@@ -195,16 +197,28 @@ class WorldServer:
                 self.engine.handle("alive", key, True)
 
     def _wait_for_nodes(self) -> bool:
-        deadline = time.monotonic() + self.startup_s
+        """Wait until every node is up, ``startup_s`` wall seconds from the last one that came (so thirty
+        processes starting slowly on a busy machine are not cut short), telling the nodes how it goes."""
+        wait = NodeWait(len(self.engine.expected), self.startup_s)
         self.print(f"world: waiting for central and {len(self.world.robots)} robots "
                    f"(nodes {sorted(self.engine.expected)})", flush=True)
-        while not self.engine.all_up():
-            self._admit_joining()
-            if time.monotonic() > deadline:
-                missing = sorted(self.engine.expected - self.engine.alive)
-                self.print(f"world: nodes {missing} did not come up within {self.startup_s:.0f} s", flush=True)
-                return False
-            self._drain(0.2)
+        try:
+            while not self.engine.all_up():
+                self._admit_joining()
+                if wait.update(len(self.engine.alive & self.engine.expected)):
+                    if self.status is not None:
+                        self.status.set("waiting", wait.detail())
+                    if wait.up < wait.expected:
+                        self.print(f"world: {wait.detail()}", flush=True)
+                if wait.expired():
+                    missing = sorted(self.engine.expected - self.engine.alive)
+                    self.print(f"world: nodes {missing} did not come up within {self.startup_s:.0f} s of the "
+                               f"last one that did", flush=True)
+                    return False
+                self._drain(0.2)
+        finally:
+            if self.status is not None:
+                self.status.stop()
         self.engine.start()
         return True
 
