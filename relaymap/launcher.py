@@ -59,7 +59,7 @@ class Launcher:
         self.log_level = log_level
         self.print = print_fn
         self.procs: dict[str, list[subprocess.Popen]] = {}  # every instance started, restarts included
-        self.supervisor = Supervisor(self._spawn, print_fn)
+        self.supervisor = Supervisor(self._spawn, print_fn, on_give_up=self._stop_world)
         self._logs = []
 
     def _spawn(self, name: str, module: str, args: list[str], capture: bool = False) -> subprocess.Popen:
@@ -75,6 +75,16 @@ class Launcher:
                              text=True)
         self.procs.setdefault(name, []).append(p)
         return p
+
+    def _stop_world(self, name: str) -> None:
+        """A node gave up on the world: end the world too (SIGTERM), which ends the run; run() reports it."""
+        for p in self.procs.get("world", []):
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGCONT)
+                    os.killpg(p.pid, signal.SIGTERM)
+                except ProcessLookupError:
+                    pass
 
     def _all(self) -> list[subprocess.Popen]:
         return [p for ps in self.procs.values() for p in ps]
@@ -135,6 +145,10 @@ class Launcher:
             self._echo_world(world)
             rc = world.wait()
             sup.stop_watching()
+            if sup.gave_up:
+                self.print(f"relaymap: the run was stopped because {', '.join(sup.gave_up)} gave up waiting for "
+                           f"the world; see {self.out / 'logs'}")
+                return EXIT_NO_RESULT
             if rc != 0:
                 self.print(f"relaymap: the world exited with code {rc}; see {self.out / 'logs'}")
                 return rc

@@ -2,7 +2,9 @@
 
 A node process that exits with an error while the run goes on is started again from its saved state
 (``--resume``, protocol/snapshot.py), at most ``max_restarts`` times per node; the crash stays on the
-run's record (relaymap/outcome.py judges it). The faults of the experiment (world/faults.py) are asked
+run's record (relaymap/outcome.py judges it). A node that gave up on a silent world (exit code
+EXIT_GAVE_UP, protocol/patience.py) is not restarted: a restart would wait for the same world, so the
+run is over, and ``on_give_up(name)`` tells the launcher to stop everything. The faults of the experiment (world/faults.py) are asked
 for by the world, which owns the clock, as lines on its stdout; the supervisor sends the signal,
 restarts the node if the fault brings it back, and answers on the world's stdin.
 """
@@ -16,6 +18,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 
+from protocol.patience import EXIT_GAVE_UP
 from world import faults as faultlib
 
 log = logging.getLogger("relaymap")
@@ -36,9 +39,12 @@ class NodeProcess:
 
 
 class Supervisor:
-    def __init__(self, spawn, print_fn=print, max_restarts: int = 3, poll_s: float = 0.5):
-        """``spawn(name, module, args) -> Popen`` starts a process (the launcher's, with its log file)."""
+    def __init__(self, spawn, print_fn=print, max_restarts: int = 3, poll_s: float = 0.5, on_give_up=None):
+        """``spawn(name, module, args) -> Popen`` starts a process (the launcher's, with its log file);
+        ``on_give_up(name)`` is called (from the watching thread) when a node gives up on the world."""
         self.spawn = spawn
+        self.on_give_up = on_give_up
+        self.gave_up: list[str] = []  # nodes that gave up on a silent world, in order
         self.print = print_fn
         self.max_restarts = max_restarts
         self.poll_s = poll_s
@@ -73,7 +79,14 @@ class Supervisor:
             with self._lock:
                 for n in self.nodes.values():
                     rc = n.proc.poll()
-                    if rc is None or rc == 0 or n.lost:
+                    if rc is None or rc == 0 or n.lost or n.name in self.gave_up:
+                        continue
+                    if rc == EXIT_GAVE_UP:
+                        self.gave_up.append(n.name)
+                        self.print(f"relaymap: {n.name} gave up waiting for the world (exit code {rc}); "
+                                   f"stopping every process")
+                        if self.on_give_up is not None:
+                            self.on_give_up(n.name)
                         continue
                     n.crashes.append(rc)
                     if len(n.crashes) > self.max_restarts:

@@ -1,0 +1,104 @@
+"""Start-up waits tied to the world's signs of life: protocol/patience.py, world/startup.py, and the
+launcher's supervisor stopping the run when a node gives up (relaymap/supervisor.py)."""
+import threading
+import time
+
+from protocol.codec import decode
+from protocol.messages import Starting
+from protocol.patience import EXIT_GAVE_UP, Patience
+from relaymap.supervisor import Supervisor
+from world.startup import NodeWait, Reporter, StartupStatus
+
+
+class Clock:
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+
+def test_patience_runs_out_only_after_silence():
+    clock = Clock()
+    p = Patience(10.0, clock=clock)
+    clock.t += 9.0
+    assert not p.exhausted()
+    p.heard("preparing: the evaluation mask 40 %")      # a status renews it, however long start-up takes
+    for _ in range(100):
+        clock.t += 9.0
+        assert not p.exhausted()
+        p.heard()
+    clock.t += 10.5
+    assert p.exhausted()
+    assert "silent for 10 s" in p.reason() and "evaluation mask 40 %" in p.reason()
+
+
+def test_node_wait_counts_from_the_last_node_up():
+    clock = Clock()
+    w = NodeWait(31, 60.0, clock=clock)
+    assert w.update(0) is False
+    for up in range(1, 31):
+        clock.t += 50.0                                   # 25 min in all: never cut short while nodes come
+        assert not w.expired()
+        assert w.update(up) is True
+        assert w.update(up) is False
+    assert w.detail() == "30 of 31 nodes up"
+    clock.t += 61.0
+    assert w.expired()
+
+
+def test_reporter_sets_the_status_and_prints_now_and_then():
+    clock = Clock()
+    lines = []
+    status = StartupStatus(lambda data: None)
+    r = Reporter("the evaluation mask", status, print_fn=lambda s, **k: lines.append(s), every_s=5.0, clock=clock)
+    for done in range(1, 11):
+        clock.t += 1.0
+        r(done, 10)
+        assert status.current() == Starting("preparing", f"the evaluation mask {done * 10} %")
+    assert lines == ["world: preparing the evaluation mask: 50 % (5 s)", "world: preparing the evaluation mask: 100 % (10 s)"]
+
+
+def test_status_is_sent_periodically_until_stopped():
+    sent = []
+    status = StartupStatus(sent.append, period_s=0.02).start()
+    status.set("waiting", "3 of 5 nodes up")
+    time.sleep(0.2)
+    status.stop()
+    n = len(sent)
+    assert n >= 3
+    assert decode(sent[0], Starting).phase == "preparing"
+    assert decode(sent[-1], Starting) == Starting("waiting", "3 of 5 nodes up")
+    time.sleep(0.1)
+    assert len(sent) == n
+
+
+class FakeProc:
+    def __init__(self, rc=None):
+        self.rc = rc
+        self.pid = 0
+
+    def poll(self):
+        return self.rc
+
+
+def test_supervisor_does_not_restart_a_node_that_gave_up_and_stops_the_run():
+    spawned, gave_up, lines = [], [], []
+    procs = {"robot1": FakeProc(), "robot2": FakeProc()}
+
+    def spawn(name, module, args):
+        spawned.append(name)
+        return procs[name]
+
+    done = threading.Event()
+    sup = Supervisor(spawn, print_fn=lines.append, poll_s=0.01, on_give_up=lambda n: (gave_up.append(n), done.set()))
+    sup.start_node(1, "robot1", "agents", [], None)
+    sup.start_node(2, "robot2", "agents", [], None)
+    sup.watch()
+    procs["robot2"].rc = EXIT_GAVE_UP
+    assert done.wait(2.0)
+    time.sleep(0.05)
+    sup.stop_watching()
+    assert gave_up == ["robot2"] and sup.gave_up == ["robot2"]
+    assert spawned == ["robot1", "robot2"]                 # not restarted
+    assert any("robot2 gave up waiting for the world" in s for s in lines)
