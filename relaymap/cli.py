@@ -12,7 +12,7 @@ from protocol.cli import add_zenoh_config, endpoint, non_negative_int, positive_
 def _scenario_flags(p: argparse.ArgumentParser) -> None:
     """What ``run`` and ``sweep`` share: the scenario and what may override it."""
     p.add_argument("--scenario", default="house",
-                   help="built-in scenario (house, office), a scenario YAML, or a map_server YAML with --source")
+                   help="built-in scenario (house, office, campus), a scenario YAML, or a map_server YAML with --source")
     p.add_argument("--source", default=None, help="x,y of the radio source, for a bare map_server YAML")
     p.add_argument("--merge", choices=["known", "features"], default=None,
                    help="map merging: known start poses, or features from the maps alone (default: scenario's)")
@@ -270,7 +270,7 @@ def main(argv=None) -> int:
     add_zenoh_config(ctl)
     bd = sub.add_parser("bound", help="the reach bound: the most of m_complete a team could see at all through "
                                       "relay chains of its radio (docs/algorithms.md, \"The reach bound\")")
-    bd.add_argument("--scenario", default="house", help="built-in scenario (house, office) or a scenario YAML")
+    bd.add_argument("--scenario", default="house", help="built-in scenario (house, office, campus) or a scenario YAML")
     bd.add_argument("--source", default=None, help="x,y of the radio source, for a bare map_server YAML")
     bd.add_argument("--robots", type=positive_int, nargs="+", required=True, help="team sizes")
     bd.add_argument("--range", dest="range_m", type=positive_float, nargs="+", required=True,

@@ -28,7 +28,7 @@ from world.startup import Reporter, StartupStatus
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m world", description=__doc__)
     p.add_argument("--scenario", default="house",
-                   help="built-in scenario name (house, office), a scenario YAML, or a map_server YAML (needs --source)")
+                   help="built-in scenario name (house, office, campus), a scenario YAML, or a map_server YAML (needs --source)")
     p.add_argument("--robots", type=positive_int, default=None, help="number of robots (default: the scenario's)")
     p.add_argument("--range", dest="range_m", type=positive_float, default=None,
                    help="radio range r in metres (default: the scenario's)")

@@ -1,6 +1,6 @@
 """Scenario files: the true map, the source, robot start poses and every simulation parameter.
 
-``load_scenario(name_or_path, ...)`` accepts a built-in name (``house``, ``office``), a scenario YAML, or a
+``load_scenario(name_or_path, ...)`` accepts a built-in name (``house``, ``office``, ``campus``), a scenario YAML, or a
 bare map_server YAML plus ``source`` (defaults for everything else). Validation errors raise
 ``ScenarioError`` naming the file and the field path.
 """
