@@ -102,3 +102,49 @@ def test_supervisor_does_not_restart_a_node_that_gave_up_and_stops_the_run():
     assert gave_up == ["robot2"] and sup.gave_up == ["robot2"]
     assert spawned == ["robot1", "robot2"]                 # not restarted
     assert any("robot2 gave up waiting for the world" in s for s in lines)
+
+
+def test_a_node_waits_while_the_world_says_it_is_starting_and_gives_up_on_silence(tmp_path):
+    """Live, one world and one robot (< 60 s): the robot outlasts its 4 s patience while the world waits for
+    central (its start-up status keeps it), then exits 75 once the world is frozen and says nothing."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from relaymap.launcher import free_port
+
+    root = Path(__file__).resolve().parents[1]
+    port = free_port()
+    env = dict(os.environ, RELAYMAP_CACHE=str(tmp_path / "cache"), PYTHONUNBUFFERED="1")
+    world = subprocess.Popen([sys.executable, "-m", "world", "--scenario", "house", "--robots", "1", "--no-auth",
+                              "--startup-timeout", "60", "--listen", f"tcp/127.0.0.1:{port}"],
+                             cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    robot = subprocess.Popen([sys.executable, "-m", "agents", "--id", "1", "--connect", f"tcp/127.0.0.1:{port}",
+                              "--config-timeout", "4"], cwd=root, env=env, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE, text=True)
+    try:
+        lines = []
+        deadline = time.monotonic() + 45
+        while time.monotonic() < deadline:
+            line = world.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if "1 of 2 nodes up" in line:
+                break
+        assert "1 of 2 nodes up" in "".join(lines), "".join(lines)
+        time.sleep(7.0)                          # longer than the robot's patience: the status renews it
+        assert robot.poll() is None
+        os.kill(world.pid, signal.SIGSTOP)       # the world goes silent
+        assert robot.wait(timeout=30) == EXIT_GAVE_UP
+        assert "gave up" in robot.stderr.read()
+    finally:
+        if world.poll() is None:
+            os.kill(world.pid, signal.SIGCONT)
+            world.terminate()
+            world.wait(15)
+        if robot.poll() is None:
+            robot.kill()
+            robot.wait(5)
