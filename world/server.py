@@ -200,6 +200,8 @@ class WorldServer:
         """Wait until every node is up, ``startup_s`` wall seconds from the last one that came (so thirty
         processes starting slowly on a busy machine are not cut short), telling the nodes how it goes."""
         wait = NodeWait(len(self.engine.expected), self.startup_s)
+        if self.status is not None:
+            self.status.set("waiting", wait.detail())
         self.print(f"world: waiting for central and {len(self.world.robots)} robots "
                    f"(nodes {sorted(self.engine.expected)})", flush=True)
         try:
