@@ -208,6 +208,9 @@ def main(argv=None) -> int:
     run.add_argument("--rtf", type=positive_float, default=None,
                      help="tick at this real-time factor instead of lockstep (demos; not reproducible)")
     run.add_argument("--port", type=positive_int, default=None, help="Zenoh router port (default: a free one)")
+    run.add_argument("--liveness", type=positive_float, default=None,
+                     help="wall seconds a node may take over one tick before the world drops it (the world's "
+                          "default 20; central's planning of 30 robots on the campus takes longer)")
     run.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     run.add_argument("--no-auth", action="store_true",
                      help="an open router without credentials or access control (to measure what they cost; "
@@ -364,6 +367,8 @@ def main(argv=None) -> int:
         world_args += ["--record"]
     if args.live is not None:
         world_args += ["--live", str(args.live)]
+    if args.liveness is not None:
+        world_args += ["--liveness", str(args.liveness)]
     world_args += _override_args(args)
     from relaymap.launcher import Launcher
 
