@@ -148,3 +148,22 @@ def test_a_node_waits_while_the_world_says_it_is_starting_and_gives_up_on_silenc
         if robot.poll() is None:
             robot.kill()
             robot.wait(5)
+
+
+def test_relaymap_run_hands_liveness_to_the_world(tmp_path, monkeypatch):
+    import relaymap.launcher
+    from relaymap.cli import main
+
+    seen = {}
+
+    class FakeLauncher:
+        def __init__(self, world_args, robots, out, **kw):
+            seen["args"] = world_args
+
+        def run(self):
+            return 0
+
+    monkeypatch.setattr(relaymap.launcher, "Launcher", FakeLauncher)
+    assert main(["run", "--scenario", "house", "--liveness", "90", "--out", str(tmp_path)]) == 0
+    a = seen["args"]
+    assert a[a.index("--liveness") + 1] == "90.0"
