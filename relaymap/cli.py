@@ -12,7 +12,7 @@ from protocol.cli import add_zenoh_config, endpoint, non_negative_int, positive_
 def _scenario_flags(p: argparse.ArgumentParser) -> None:
     """What ``run`` and ``sweep`` share: the scenario and what may override it."""
     p.add_argument("--scenario", default="house",
-                   help="built-in scenario (house, office), a scenario YAML, or a map_server YAML with --source")
+                   help="built-in scenario (house, office, campus), a scenario YAML, or a map_server YAML with --source")
     p.add_argument("--source", default=None, help="x,y of the radio source, for a bare map_server YAML")
     p.add_argument("--merge", choices=["known", "features"], default=None,
                    help="map merging: known start poses, or features from the maps alone (default: scenario's)")
@@ -208,6 +208,9 @@ def main(argv=None) -> int:
     run.add_argument("--rtf", type=positive_float, default=None,
                      help="tick at this real-time factor instead of lockstep (demos; not reproducible)")
     run.add_argument("--port", type=positive_int, default=None, help="Zenoh router port (default: a free one)")
+    run.add_argument("--liveness", type=positive_float, default=None,
+                     help="wall seconds a node may take over one tick before the world drops it (the world's "
+                          "default 20; central's planning of 30 robots on the campus takes longer)")
     run.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     run.add_argument("--no-auth", action="store_true",
                      help="an open router without credentials or access control (to measure what they cost; "
@@ -270,7 +273,7 @@ def main(argv=None) -> int:
     add_zenoh_config(ctl)
     bd = sub.add_parser("bound", help="the reach bound: the most of m_complete a team could see at all through "
                                       "relay chains of its radio (docs/algorithms.md, \"The reach bound\")")
-    bd.add_argument("--scenario", default="house", help="built-in scenario (house, office) or a scenario YAML")
+    bd.add_argument("--scenario", default="house", help="built-in scenario (house, office, campus) or a scenario YAML")
     bd.add_argument("--source", default=None, help="x,y of the radio source, for a bare map_server YAML")
     bd.add_argument("--robots", type=positive_int, nargs="+", required=True, help="team sizes")
     bd.add_argument("--range", dest="range_m", type=positive_float, nargs="+", required=True,
@@ -364,6 +367,8 @@ def main(argv=None) -> int:
         world_args += ["--record"]
     if args.live is not None:
         world_args += ["--live", str(args.live)]
+    if args.liveness is not None:
+        world_args += ["--liveness", str(args.liveness)]
     world_args += _override_args(args)
     from relaymap.launcher import Launcher
 
