@@ -15,7 +15,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from protocol.access import OPERATOR_USER, WORLD_USER, user_for
+from protocol.access import OPERATOR_USER, WORLD_USER, router_user, user_for
 
 CA_NAME = "relaymap-ca"
 VALID_DAYS = 365
@@ -56,9 +56,10 @@ def _san(hosts):
     return x509.SubjectAlternativeName(names)
 
 
-def make_deployment(folder: Path, robots: int, hosts=("localhost", "127.0.0.1")) -> dict[str, NodeTls]:
-    """A CA and a certificate for the world, central, robots 1..``robots`` and the operator in ``folder``, each valid
-    for ``hosts``; returns {name: NodeTls}."""
+def make_deployment(folder: Path, robots: int, hosts=("localhost", "127.0.0.1"), routers=()) -> dict[str, NodeTls]:
+    """A CA and a certificate for the world, central, robots 1..``robots``, the operator and each host's
+    router named in ``routers`` (``router-NAME``) in ``folder``, each valid for ``hosts``; returns
+    {name: NodeTls}."""
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes, serialization
     from cryptography.hazmat.primitives.asymmetric import ec
@@ -84,7 +85,8 @@ def make_deployment(folder: Path, robots: int, hosts=("localhost", "127.0.0.1"))
     _write(folder / "ca.pem", ca.public_bytes(serialization.Encoding.PEM), private=False)
     _write(folder / "ca.key", key_pem(ca_key), private=True)
     out = {}
-    for name in (WORLD_USER, user_for(0), *(user_for(r) for r in range(1, robots + 1)), OPERATOR_USER):
+    for name in (WORLD_USER, user_for(0), *(user_for(r) for r in range(1, robots + 1)), OPERATOR_USER,
+                 *(router_user(n) for n in routers)):
         key = ec.generate_private_key(ec.SECP256R1())
         cert = (x509.CertificateBuilder()
                 .subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, name)]))

@@ -54,6 +54,57 @@ def point(text: str) -> tuple[float, float]:
     return (x, y)
 
 
+def robot_list(text: str) -> tuple[int, ...]:
+    """Robot ids as ``2,3`` or ``2-4`` (or both, ``1,3-5``): positive, each once, in order."""
+    ids: list[int] = []
+    for part in text.split(","):
+        lo, dash, hi = part.strip().partition("-")
+        try:
+            span = range(int(lo), int(hi) + 1) if dash else [int(lo)]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be robot ids like 2,3 or 2-4, got {text!r}") from None
+        if not span or min(span) < 1:
+            raise argparse.ArgumentTypeError(f"robot ids are positive and a range goes up, like 2-4, got {text!r}")
+        ids.extend(span)
+    if len(set(ids)) != len(ids):
+        raise argparse.ArgumentTypeError(f"names a robot twice: {text!r}")
+    return tuple(sorted(ids))
+
+
+def router_name(text: str) -> str:
+    from protocol.access import router_user
+
+    try:
+        router_user(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return text
+
+
+def router_spec(text: str) -> tuple[str, tuple[int, ...]]:
+    """A host's router and the robots it carries, ``NAME=ROBOTS`` (e.g. ``hostb=2,3``)."""
+    name, sep, robots = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"must be NAME=ROBOTS, e.g. hostb=2,3, got {text!r}")
+    return router_name(name), robot_list(robots)
+
+
+def routers_of(parser: argparse.ArgumentParser, specs, robots: int, flag: str = "--router") -> dict:
+    """{name: robots} of repeated ``flag`` values, checked against a team of ``robots``: each name and each
+    robot once, every robot one of the team. Stops with a message naming the flag otherwise."""
+    out: dict[str, tuple[int, ...]] = {}
+    for name, ids in specs or ():
+        if name in out:
+            parser.error(f"argument {flag}: router {name} is given twice")
+        for other, theirs in out.items():
+            if set(ids) & set(theirs):
+                parser.error(f"argument {flag}: robot {min(set(ids) & set(theirs))} is on both {other} and {name}")
+        if max(ids) > robots:
+            parser.error(f"argument {flag}: {name} carries robot {max(ids)}, but the team is {robots} robots")
+        out[name] = ids
+    return out
+
+
 def endpoint(text: str) -> str:
     try:
         return validate_endpoint(text)

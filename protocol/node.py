@@ -279,6 +279,7 @@ def serve(prog: str, connect: str, node_id: int, config_type, make_handler, robo
     except ConnectionError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 1
+    log.info("node %d joined the router at %s", node_id, connect or "the --zenoh-config file's endpoints")
     try:
         try:
             cfg = decode(fetch(session, keys.config(node_id), config_timeout_s), config_type)

@@ -19,6 +19,10 @@ from protocol.access import Credentials
 from protocol.certificates import NodeTls
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+# the world's router's Zenoh id ("relaymap" in hex): a host's router (protocol/router.py) knows the link
+# to the world's router by it, since that link carries no user name (the router dials, so it is the one
+# that authenticates)
+WORLD_ZID = "72656c61796d6170"
 log = logging.getLogger("protocol.session")
 
 
@@ -29,6 +33,11 @@ def _defaults(mode: str) -> dict:
 
 def _layered(mode: str, direction: str, endpoint: str | None, zenoh_file: dict | None,
              explicit: dict) -> zenoh.Config:
+    return zenoh_config.build(_layered_settings(mode, direction, endpoint, zenoh_file, explicit))
+
+
+def _layered_settings(mode: str, direction: str, endpoint: str | None, zenoh_file: dict | None,
+                      explicit: dict) -> dict:
     """relaymap's defaults, then the file, then the explicit settings (protocol/zenoh_config.py). The
     process's own endpoints are always a plain list: ``endpoint`` if given, else the file's for this
     mode, else the default."""
@@ -37,8 +46,7 @@ def _layered(mode: str, direction: str, endpoint: str | None, zenoh_file: dict |
     chosen = [endpoint] if endpoint is not None else (zenoh_config.endpoints(zenoh_file, direction, mode)
                                                       or [DEFAULT_ENDPOINT])
     explicit = zenoh_config.merged(explicit, {direction: {"endpoints": chosen}})
-    return zenoh_config.build(zenoh_config.merged(zenoh_config.merged(_defaults(mode), zenoh_file),
-                                                  explicit))
+    return zenoh_config.merged(zenoh_config.merged(_defaults(mode), zenoh_file), explicit)
 
 
 @dataclass(frozen=True)
@@ -51,26 +59,47 @@ class RouterSecurity:
     access_control: dict
 
 
-def _tls(tls: NodeTls | None, side: str) -> dict:
-    """Mutual TLS on ``tls/`` endpoints: the deployment's CA, this process's certificate and key."""
+def _tls(tls: NodeTls | None, *sides: str) -> dict:
+    """Mutual TLS on ``tls/`` endpoints: the deployment's CA, this process's certificate and key (for
+    each of ``sides``, "listen" and "connect")."""
     if tls is None:
         return {}
-    return {"transport": {"link": {"tls": {
-        "root_ca_certificate": str(tls.ca_certificate), f"{side}_certificate": str(tls.certificate),
-        f"{side}_private_key": str(tls.private_key), "enable_mtls": True}}}}
+    settings = {"root_ca_certificate": str(tls.ca_certificate), "enable_mtls": True}
+    for side in sides:
+        settings |= {f"{side}_certificate": str(tls.certificate), f"{side}_private_key": str(tls.private_key)}
+    return {"transport": {"link": {"tls": settings}}}
+
+
+def upstream(connect: str, timeout_s: float) -> dict:
+    """A router's link to another router: dial ``connect``, and give up (zenoh.open fails) when it is not
+    reached within ``timeout_s``; once up, zenoh redials it should it drop."""
+    return {"connect": {"endpoints": [connect], "timeout_ms": int(timeout_s * 1000), "exit_on_failure": True}}
 
 
 def router_config(listen: str | None = DEFAULT_ENDPOINT, security: RouterSecurity | None = None,
-                  tls: NodeTls | None = None, zenoh_file: dict | None = None) -> zenoh.Config:
-    """The router's configuration. ``listen`` None leaves the endpoints to ``zenoh_file`` (a
-    --zenoh-config file's settings), else the default."""
-    explicit = _tls(tls, "listen")
+                  tls: NodeTls | None = None, zenoh_file: dict | None = None, zid: str | None = None,
+                  extra: dict | None = None) -> zenoh.Config:
+    """The router's configuration (router_settings), checked by zenoh."""
+    return zenoh_config.build(router_settings(listen, security, tls, zenoh_file, zid, extra))
+
+
+def router_settings(listen: str | None = DEFAULT_ENDPOINT, security: RouterSecurity | None = None,
+                    tls: NodeTls | None = None, zenoh_file: dict | None = None, zid: str | None = None,
+                    extra: dict | None = None) -> dict:
+    """The router's configuration as a dict. ``listen`` None leaves the endpoints to ``zenoh_file`` (a
+    --zenoh-config file's settings), else the default. ``zid`` fixes its Zenoh id; ``extra`` is merged
+    over the rest (a host's router: its upstream link, protocol/router.py)."""
+    explicit = _tls(tls, "listen", *(["connect"] if extra and "connect" in extra else []))
+    if zid is not None:
+        explicit = zenoh_config.merged(explicit, {"id": zid})
+    if extra:
+        explicit = zenoh_config.merged(explicit, extra)
     if security is not None:
         explicit = zenoh_config.merged(explicit, {
             "transport": {"auth": {"usrpwd": {"user": security.own.user, "password": security.own.password,
                                               "dictionary_file": str(security.dictionary_file)}}},
             "access_control": security.access_control})
-    return _layered("router", "listen", listen, zenoh_file, explicit)
+    return _layered_settings("router", "listen", listen, zenoh_file, explicit)
 
 
 def client_config(connect: str | None = DEFAULT_ENDPOINT, lease_ms: int | None = None,
@@ -99,8 +128,9 @@ def validate_endpoint(endpoint: str) -> str:
 
 
 def open_router(listen: str | None = DEFAULT_ENDPOINT, security: RouterSecurity | None = None,
-                tls: NodeTls | None = None, zenoh_file: dict | None = None) -> zenoh.Session:
-    return zenoh.open(router_config(listen, security, tls, zenoh_file))
+                tls: NodeTls | None = None, zenoh_file: dict | None = None, zid: str | None = None,
+                extra: dict | None = None) -> zenoh.Session:
+    return zenoh.open(router_config(listen, security, tls, zenoh_file, zid, extra))
 
 
 def open_client(connect: str | None = DEFAULT_ENDPOINT, timeout_s: float = 30.0,

@@ -6,7 +6,8 @@ import sys
 import time
 from pathlib import Path
 
-from protocol.cli import add_zenoh_config, endpoint, non_negative_int, positive_float, positive_int
+from protocol.cli import (add_zenoh_config, endpoint, non_negative_int, positive_float, positive_int, router_name,
+                          router_spec, routers_of)
 
 
 def _scenario_flags(p: argparse.ArgumentParser) -> None:
@@ -109,13 +110,19 @@ def _in_process(scenario, args) -> int:
     return 0
 
 
-def _credentials(robots: int, out: Path) -> int:
-    """``relaymap credentials``: fresh credentials for the world, central and ``robots`` robots."""
+def _credentials(robots: int, out: Path, routers: dict | None = None) -> int:
+    """``relaymap credentials``: fresh credentials for the world, central, ``robots`` robots and the host
+    routers of ``routers`` ({name: robots}), and each host router's dictionary of its robots."""
     from protocol import access
 
-    paths = access.write_run_credentials(out, access.new_credentials(range(1, robots + 1)))
+    paths = access.write_run_credentials(out, access.new_credentials(range(1, robots + 1), routers or {}), routers)
+    hosts = {k: paths.pop(k) for k in list(paths) if k.startswith("dictionary-")}
     print(f"relaymap credentials: the router's dictionary {paths.pop('dictionary')}, and for each process its own "
           f"file: {', '.join(str(p) for p in paths.values())}")
+    for key, path in hosts.items():
+        name = key[len("dictionary-"):]
+        print(f"  host router {name}: python -m protocol.router --name {name} --robots "
+              f"{','.join(map(str, routers[name]))} --users {path} --credentials {out / f'router-{name}.cred'} ...")
     print(f"  python -m world --users {out / 'users.txt'} --credentials {out / 'world.cred'} ...; "
           f"python -m central --credentials {out / 'central.cred'} ...; "
           f"python -m agents --id K --credentials {out}/robotK.cred ...; "
@@ -212,6 +219,10 @@ def main(argv=None) -> int:
     run.add_argument("--no-auth", action="store_true",
                      help="an open router without credentials or access control (to measure what they cost; "
                           "any local process may then join the run)")
+    run.add_argument("--routers", type=positive_int, default=1, metavar="N",
+                     help="Zenoh routers, as on N hosts (docs/deployment.md, \"Across hosts\"): the world's and "
+                          "N-1 host routers (python -m protocol.router) linked to it, the team split between them "
+                          "in contiguous groups, the first on the world's (default 1; the figures do not depend on it)")
     from recording.live_sink import DEFAULT_PORT as LIVE_PORT
     from recording.live_sink import live_port
 
@@ -245,10 +256,15 @@ def main(argv=None) -> int:
                                             " containers: the router's dictionary and one file per process")
     cr.add_argument("--robots", type=positive_int, required=True, help="number of robots")
     cr.add_argument("--out", type=Path, required=True, help="folder for users.txt and <user>.cred (made 0700)")
+    cr.add_argument("--router", dest="routers", type=router_spec, action="append", default=[], metavar="NAME=ROBOTS",
+                    help="a host router (python -m protocol.router) carrying ROBOTS, e.g. hostb=2,3: also makes "
+                         "router-NAME.cred and users-NAME.txt, the dictionary of its robots alone (repeatable)")
     ce = sub.add_parser("certificates", help="make a deployment's TLS certificate authority and a key and"
                                              " certificate per process, for mutual TLS across hosts")
     ce.add_argument("--robots", type=positive_int, required=True, help="number of robots")
     ce.add_argument("--out", type=Path, required=True, help="folder for ca.pem and NAME.pem / NAME.key (made 0700)")
+    ce.add_argument("--router", dest="routers", type=router_name, action="append", default=[], metavar="NAME",
+                    help="also a certificate for host router NAME (router-NAME.pem/.key; repeatable)")
     ce.add_argument("--host", action="append", default=None,
                     help="a host name or IP address the processes are reached at (repeatable; default "
                          "localhost and 127.0.0.1)")
@@ -288,11 +304,12 @@ def main(argv=None) -> int:
     if args.command == "render":
         return _render(rd, args.run_dir, args.out)
     if args.command == "credentials":
-        return _credentials(args.robots, args.out)
+        return _credentials(args.robots, args.out, routers_of(cr, args.routers, args.robots))
     if args.command == "certificates":
         from protocol.certificates import make_deployment
 
-        made = make_deployment(args.out, args.robots, hosts=args.host or ("localhost", "127.0.0.1"))
+        made = make_deployment(args.out, args.robots, hosts=args.host or ("localhost", "127.0.0.1"),
+                               routers=args.routers)
         print(f"relaymap certificates: CA {args.out / 'ca.pem'}; for {', '.join(made)}: NAME.pem and NAME.key in "
               f"{args.out}; give each process --tls {args.out} and tls/HOST:PORT endpoints (docs/security.md)")
         return 0
@@ -353,6 +370,9 @@ def main(argv=None) -> int:
             p.error("argument --fault: faults signal processes; use relaymap run")
         return _in_process(scenario, args)
     _check_faults(p, args, len(scenario.start_poses))
+    if args.routers > len(scenario.start_poses):
+        p.error(f"argument --routers: {args.routers} routers for {len(scenario.start_poses)} robots (each router "
+                f"carries at least one robot)")
     zenoh_args = _zenoh_config_args(p, args)
     out = args.out or Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     world_args = ["--scenario", args.scenario, "--seed", str(args.seed), "--robots", str(len(scenario.start_poses))]
@@ -371,7 +391,7 @@ def main(argv=None) -> int:
           f"seed {args.seed}; results go to {out}", flush=True)
     return Launcher(world_args, len(scenario.start_poses), out, port=args.port, log_level=args.log_level,
                     print_fn=lambda *a, **k: print(*a, flush=True), auth=not args.no_auth,
-                    zenoh_config=args.zenoh_config).run()
+                    zenoh_config=args.zenoh_config, routers=args.routers).run()
 
 
 if __name__ == "__main__":

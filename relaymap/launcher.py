@@ -47,9 +47,27 @@ def wait_port(port: int, proc: subprocess.Popen, timeout_s: float) -> bool:
     return False
 
 
+def router_groups(robots: int, routers: int) -> list[tuple[int, ...]]:
+    """Robots 1..``robots`` split into ``routers`` contiguous groups as even as can be, the larger first:
+    the first group connects to the world's router, each other one to a host router of its own."""
+    if not 1 <= routers <= max(robots, 1):
+        raise ValueError(f"{routers} routers for {robots} robots: each router needs at least one robot")
+    size, extra = divmod(robots, routers)
+    groups, start = [], 1
+    for g in range(routers):
+        n = size + (1 if g < extra else 0)
+        groups.append(tuple(range(start, start + n)))
+        start += n
+    return groups
+
+
 class Launcher:
     def __init__(self, world_args: list[str], robots: int, out_dir: Path, port: int | None = None,
-                 log_level: str = "INFO", print_fn=print, auth: bool = True, zenoh_config: Path | None = None):
+                 log_level: str = "INFO", print_fn=print, auth: bool = True, zenoh_config: Path | None = None,
+                 routers: int = 1):
+        # host routers (protocol/router.py) beside the world's, each carrying a share of the team, as on
+        # several hosts (docs/deployment.md): {name: robots}
+        self.host_routers = {f"host{g + 1}": ids for g, ids in enumerate(router_groups(robots, routers)) if g}
         self.world_args = world_args
         self.zenoh_args = ["--zenoh-config", str(zenoh_config)] if zenoh_config is not None else []
         self.auth = auth
@@ -113,22 +131,26 @@ class Launcher:
 
         old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         own = self._credentials()
+        hosts = [a for name, ids in self.host_routers.items() for a in ("--router", f"{name}={','.join(map(str, ids))}")]
         try:
             world = self._spawn("world", "world", [*self.world_args, "--listen", endpoint, "--out", str(self.out),
-                                                   "--supervised", *own["world"]], capture=True)
+                                                   "--supervised", *hosts, *own["world"]], capture=True)
             if not wait_port(self.port, world, 60.0):
                 self.print(f"relaymap: the world did not start; see {self.out / 'logs' / 'world.log'}")
                 self._echo_world(world)
                 return EXIT_NO_RESULT
             creds = f" --credentials {self.out / 'credentials' / 'operator.cred'}" if self.auth else ""
             self.print(f"relaymap: control it with relaymap ctl --port {self.port}{creds} status|pause|resume|home")
+            via = self._start_host_routers(endpoint, own)
+            if via is None:
+                return EXIT_NO_RESULT
             state = self.out / "state"
             sup = self.supervisor
             sup.start_node(0, "central", "central", ["--connect", endpoint, "--out", str(self.out),
                                                      "--state", str(state / "central.pkl"), *own[0]],
                            state / "central.pkl")
             for i in range(1, self.robots + 1):
-                sup.start_node(i, f"robot{i}", "agents", ["--id", str(i), "--connect", endpoint,
+                sup.start_node(i, f"robot{i}", "agents", ["--id", str(i), "--connect", via.get(i, endpoint),
                                                           "--state", str(state / f"robot{i}.pkl"), *own[i]],
                                state / f"robot{i}.pkl")
             sup.watch()
@@ -153,16 +175,34 @@ class Launcher:
             for s, h in old.items():
                 signal.signal(s, h)
 
+    def _start_host_routers(self, world_endpoint: str, own: dict) -> dict[int, str] | None:
+        """Start each host router on a free port, linked to the world's router; {robot: the endpoint it
+        connects to} for the robots they carry, or None when one did not come up."""
+        via = {}
+        for name, ids in self.host_routers.items():
+            port = free_port()
+            proc = self._spawn(f"router-{name}", "protocol.router", [
+                "--name", name, "--robots", ",".join(map(str, ids)), "--connect", world_endpoint,
+                "--listen", f"tcp/127.0.0.1:{port}", *own[name]])
+            if not wait_port(port, proc, 60.0):
+                self.print(f"relaymap: the router {name} did not start; see {self.out / 'logs' / f'router-{name}.log'}")
+                return None
+            via |= {i: f"tcp/127.0.0.1:{port}" for i in ids}
+        return via
+
     def _credentials(self) -> dict:
         """Each process's authentication flags: fresh credentials for this run in OUT/credentials, one
         user per process, each process handed only its own; with ``auth`` off, an open router."""
         nodes = range(0, self.robots + 1)
         if not self.auth:
-            return {"world": ["--no-auth"], **{n: [] for n in nodes}}
-        creds = access.write_run_credentials(self.out / "credentials",
-                                             access.new_credentials(range(1, self.robots + 1)))
+            return {"world": ["--no-auth"], **{n: [] for n in nodes}, **{h: ["--no-auth"] for h in self.host_routers}}
+        creds = access.write_run_credentials(
+            self.out / "credentials", access.new_credentials(range(1, self.robots + 1), self.host_routers),
+            self.host_routers)
         return {"world": ["--users", str(creds["dictionary"]), "--credentials", str(creds[access.WORLD_USER])],
-                **{n: ["--credentials", str(creds[access.user_for(n)])] for n in nodes}}
+                **{n: ["--credentials", str(creds[access.user_for(n)])] for n in nodes},
+                **{h: ["--users", str(creds[f"dictionary-{h}"]), "--credentials", str(creds[access.router_user(h)])]
+                   for h in self.host_routers}}
 
     def _echo_world(self, world: subprocess.Popen) -> None:
         """Show the world's progress reports (a bar on a terminal, else plain lines: relaymap/progress.py)

@@ -8,9 +8,10 @@ from pathlib import Path
 
 from protocol import access, keys
 from protocol.cli import (add_common, endpoint, endpoints_in_use, non_negative_int, own_credentials, own_tls,
-                          own_zenoh_config, point, positive_float, positive_int, setup_logging)
+                          own_zenoh_config, point, positive_float, positive_int, router_spec, routers_of,
+                          setup_logging)
 from protocol.codec import encode
-from protocol.session import DEFAULT_ENDPOINT, RouterSecurity, open_client, open_router
+from protocol.session import DEFAULT_ENDPOINT, WORLD_ZID, RouterSecurity, open_client, open_router
 from recording.live_sink import DEFAULT_PORT as LIVE_PORT
 from recording.live_sink import live_port
 from world.configs import mission_config, robot_config, with_overrides
@@ -63,6 +64,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--users", type=Path, default=None, metavar="FILE",
                    help="the router's user:password dictionary, one line per process (relaymap credentials makes "
                         "it); the router admits these users only, each with its role's rights")
+    p.add_argument("--router", dest="routers", type=router_spec, action="append", default=[],
+                   metavar="NAME=ROBOTS",
+                   help="another host's router (python -m protocol.router --name NAME) that joins this one as user "
+                        "router-NAME and carries robots ROBOTS (e.g. hostb=2,3): it may do what those robots may, "
+                        "nothing else (repeatable; docs/deployment.md, \"Across hosts\")")
     p.add_argument("--no-auth", action="store_true",
                    help="an open router: any process that reaches the port may join, read the ground truth and "
                         "forge messages (protocol experiments only)")
@@ -110,7 +116,8 @@ def parse_args(argv=None):
     return parser().parse_args(argv)
 
 
-def router_security(p: argparse.ArgumentParser, args, robots, certificates: bool) -> RouterSecurity | None:
+def router_security(p: argparse.ArgumentParser, args, robots, certificates: bool,
+                    routers: dict | None = None) -> RouterSecurity | None:
     """What the world's router enforces: the users of --users, the world's own --credentials, and each
     node's rights (protocol/access.py). Stops with a message when authentication is neither set up nor
     explicitly turned off."""
@@ -126,7 +133,7 @@ def router_security(p: argparse.ArgumentParser, args, robots, certificates: bool
     own = own_credentials(p, args.credentials, access.WORLD_USER)
     if own is None:
         p.error("argument --credentials: the router needs the world's own credentials with --users")
-    return RouterSecurity(args.users, own, access.access_control(robots, certificates))
+    return RouterSecurity(args.users, own, access.access_control(robots, certificates, routers))
 
 
 def main(argv=None) -> int:
@@ -148,6 +155,9 @@ def main(argv=None) -> int:
     if schedule.pending and not args.supervised:
         p.error("faults need a supervisor to send the signals: run them with relaymap run --fault (or give "
                 "--supervised and answer the world's requests)")
+    routers = routers_of(p, args.routers, scenario.n_robots)
+    if routers and args.connect:
+        p.error("argument --router: only with the world hosting the router (not with --connect)")
     if args.record and args.out is None:
         p.error("argument --record: needs --out (the recording goes to OUT/run.mcap)")
     mode, direction = ("client", "connect") if args.connect else ("router", "listen")
@@ -157,7 +167,7 @@ def main(argv=None) -> int:
     if args.connect:
         own = own_credentials(p, args.credentials, access.WORLD_USER)
     else:
-        security = router_security(p, args, robots, certificates=tls is not None)
+        security = router_security(p, args, robots, certificates=tls is not None, routers=routers)
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     world = World(scenario, seed=args.seed)
     if args.connect:
@@ -166,7 +176,7 @@ def main(argv=None) -> int:
         if security is None:
             print("world: WARNING: the router is open (--no-auth): any local process can join and forge messages",
                   file=sys.stderr, flush=True)
-        session = open_router(args.listen, security, tls, zenoh_file)
+        session = open_router(args.listen, security, tls, zenoh_file, zid=WORLD_ZID)
     feed = None
     try:
         mission = encode(mission_config(scenario, world))
