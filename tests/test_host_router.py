@@ -271,3 +271,36 @@ def test_the_world_refuses_a_host_router_with_a_wrong_password(two_routers, tmp_
 
 def test_upstream_is_a_router_link_that_gives_up_in_time():
     assert upstream(WORLD, 2.5) == {"connect": {"endpoints": [WORLD], "timeout_ms": 2500, "exit_on_failure": True}}
+
+
+def test_over_mutual_tls_a_robot_behind_the_host_router_reaches_the_world(tmp_path):
+    """TLS on both links: the host router presents router-hostb's certificate to the world's router, and
+    knows the world's by its certificate (common name world) as well as its Zenoh id."""
+    from protocol.certificates import make_deployment
+
+    certs = make_deployment(tmp_path / "tls", 2, routers=["hostb"])
+    creds = access.new_credentials([1, 2], routers=["hostb"])
+    paths = access.write_run_credentials(tmp_path / "c", creds, {"hostb": (2,)})
+    world_ep, host_ep = f"tls/localhost:{free_port()}", f"tls/localhost:{free_port()}"
+    world = open_router(world_ep, RouterSecurity(paths["dictionary"], creds["world"], access.access_control(
+        [1, 2], certificates=True, routers={"hostb": (2,)})), tls=certs["world"], zid=WORLD_ZID)
+    heard: list[str] = []
+    sub = world.declare_subscriber(keys.PREFIX + "/**", lambda s: heard.append(str(s.key_expr)))
+    host = zenoh.open(build(settings("hostb", (2,), world_ep, host_ep, paths["dictionary-hostb"],
+                                     creds["router-hostb"], tls=certs["router-hostb"], timeout_s=10)))
+    try:
+        s = open_client(host_ep, timeout_s=10.0, credentials=creds["robot2"], tls=certs["robot2"])
+        got: list[str] = []
+        rx = s.declare_subscriber(keys.radio_rx(2), lambda x: got.append(x.payload.to_bytes().decode()))
+        time.sleep(1.0)
+        s.put(keys.radio_tx(2), b"x", congestion_control=zenoh.CongestionControl.BLOCK)
+        s.put(keys.radio_tx(1), b"x", congestion_control=zenoh.CongestionControl.BLOCK)
+        world.put(keys.radio_rx(2), b"y", allowed_destination=zenoh.Locality.REMOTE)
+        _settle(heard, 1)
+        assert sorted(set(heard)) == [keys.radio_tx(2)] and got == ["y"]
+        rx.undeclare()
+        s.close()
+    finally:
+        sub.undeclare()
+        host.close()
+        world.close()
