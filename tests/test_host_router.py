@@ -4,6 +4,7 @@ configured as a run configures them: a robot behind the host router may do exact
 world's, and a subverted host router cannot act for another host's robots."""
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import time
@@ -15,7 +16,7 @@ import zenoh
 from protocol import access, keys
 from protocol.certificates import NodeTls
 from protocol.router import DEFAULT_LISTEN, settings
-from protocol.session import WORLD_ZID, RouterSecurity, open_client, open_router, upstream
+from protocol.session import WORLD_ZID, RouterSecurity, client_config, open_client, open_router, upstream
 from protocol.zenoh_config import build
 from relaymap.launcher import free_port, router_groups
 
@@ -298,9 +299,21 @@ def test_over_mutual_tls_a_robot_behind_the_host_router_reaches_the_world(tmp_pa
         world.put(keys.radio_rx(2), b"y", allowed_destination=zenoh.Locality.REMOTE)
         _settle(heard, 1)
         assert sorted(set(heard)) == [keys.radio_tx(2)] and got == ["y"]
+        # with the world's router gone, a process with robot 2's password and certificate that claims the
+        # world's Zenoh id gets no world's rights: over TLS the link must also carry the world's certificate
+        sub.undeclare()
+        world.close()
+        time.sleep(1.0)
+        conf = client_config(host_ep, credentials=creds["robot2"], tls=certs["robot2"])
+        conf.insert_json5("id", json.dumps(WORLD_ZID))
+        spoof = zenoh.open(conf)
+        time.sleep(1.0)
+        spoof.put(keys.radio_rx(2), b"forged", congestion_control=zenoh.CongestionControl.BLOCK)
+        time.sleep(1.0)
+        spoof.close()
+        assert got == ["y"]
         rx.undeclare()
         s.close()
     finally:
-        sub.undeclare()
         host.close()
         world.close()
