@@ -317,3 +317,27 @@ def test_over_mutual_tls_a_robot_behind_the_host_router_reaches_the_world(tmp_pa
     finally:
         host.close()
         world.close()
+
+
+def test_an_open_host_router_carries_an_open_world_s_traffic():
+    """relaymap run --no-auth --routers 2: both routers open, the robots without credentials."""
+    world_ep, host_ep = f"tcp/127.0.0.1:{free_port()}", f"tcp/127.0.0.1:{free_port()}"
+    world = open_router(world_ep, zid=WORLD_ZID)
+    heard: list[str] = []
+    sub = world.declare_subscriber(keys.PREFIX + "/**", lambda s: heard.append(str(s.key_expr)))
+    host = zenoh.open(build(settings("hostb", (2,), world_ep, host_ep, None, None, timeout_s=10)))
+    try:
+        s = open_client(host_ep, timeout_s=10.0)
+        got: list[bytes] = []
+        rx = s.declare_subscriber(keys.radio_rx(2), lambda x: got.append(x.payload.to_bytes()))
+        time.sleep(1.0)
+        s.put(keys.radio_tx(2), b"x", congestion_control=zenoh.CongestionControl.BLOCK)
+        world.put(keys.radio_rx(2), b"y", allowed_destination=zenoh.Locality.REMOTE)
+        _settle(heard, 1)
+        assert keys.radio_tx(2) in heard and got == [b"y"]
+        rx.undeclare()
+        s.close()
+    finally:
+        sub.undeclare()
+        host.close()
+        world.close()
