@@ -63,3 +63,57 @@ def test_nothing_but_the_wall_clock_differs(runs):
     (_, one, _, _), (_, two, _, _) = runs[1], runs[2]
     differ = sorted(k for k in set(one) | set(two) if one.get(k) != two.get(k) and k not in WALL_CLOCK)
     assert differ == [], {k: (one.get(k), two.get(k)) for k in differ}
+
+
+def test_the_three_host_layout_over_mutual_tls_gives_the_same_result(runs, tmp_path):
+    """docs/deployment.md's three-host layout, by hand, on loopback: the world (and its router) and central,
+    host router hostb carrying robot 1 and host router hostc carrying robot 2, every link mutual TLS."""
+    from relaymap.launcher import free_port
+
+    scenario = corridor_scenario(tmp_path)
+    cli = [sys.executable, "-m", "relaymap.cli"]
+    subprocess.run([*cli, "certificates", "--robots", "2", "--out", str(tmp_path / "tls"), "--router", "hostb",
+                    "--router", "hostc"], check=True, cwd=ROOT, capture_output=True)
+    subprocess.run([*cli, "credentials", "--robots", "2", "--out", str(tmp_path / "creds"), "--router", "hostb=1",
+                    "--router", "hostc=2"], check=True, cwd=ROOT, capture_output=True)
+    tls, creds, out = str(tmp_path / "tls"), tmp_path / "creds", tmp_path / "out"
+    world_ep, b_ep, c_ep = (f"tls/localhost:{free_port()}" for _ in range(3))
+    logs = open(tmp_path / "nodes.log", "w")
+
+    def start(*args):
+        return subprocess.Popen([sys.executable, "-m", *args], cwd=ROOT, stdout=logs, stderr=logs)
+
+    world = subprocess.Popen([sys.executable, "-m", "world", "--scenario", str(scenario), "--robots", "2", "--range",
+                              "3", "--seed", "3", "--listen", world_ep, "--out", str(out), "--tls", tls,
+                              "--users", str(creds / "users.txt"), "--credentials", str(creds / "world.cred"),
+                              "--router", "hostb=1", "--router", "hostc=2"],
+                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    routers = [start("protocol.router", "--name", name, "--robots", ids, "--connect", world_ep, "--listen", ep,
+                     "--tls", tls, "--users", str(creds / f"users-{name}.txt"), "--credentials",
+                     str(creds / f"router-{name}.cred")) for name, ids, ep in (("hostb", "1", b_ep), ("hostc", "2", c_ep))]
+    nodes = [start("central", "--connect", world_ep, "--out", str(out), "--tls", tls, "--credentials",
+                   str(creds / "central.cred"))]
+    nodes += [start("agents", "--id", str(i), "--connect", ep, "--tls", tls, "--credentials",
+                    str(creds / f"robot{i}.cred")) for i, ep in ((1, b_ep), (2, c_ep))]
+    try:
+        text, _ = world.communicate(timeout=900)
+        assert world.returncode == 0, text
+        for n in nodes:
+            assert n.wait(timeout=30) == 0
+        for r in routers:
+            assert r.poll() is None  # a host router runs until it is stopped
+    finally:
+        for p in (world, *nodes, *routers):
+            if p.poll() is None:
+                p.terminate()
+                try:
+                    p.wait(10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+        logs.close()
+    three = json.loads((out / "result.json").read_text())
+    one = runs[1][1]
+    for key in SAME:
+        assert three[key] == one[key], (key, one[key], three[key])
+    joined = (tmp_path / "nodes.log").read_text()
+    assert f"node 1 joined the router at {b_ep}" in joined and f"node 2 joined the router at {c_ep}" in joined
