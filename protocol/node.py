@@ -309,6 +309,7 @@ def serve(prog: str, connect: str, node_id: int, config_type, make_handler, robo
     except ConnectionError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 1
+    log.info("node %d joined the router at %s", node_id, connect or "the --zenoh-config file's endpoints")
     patience = Patience(config_timeout_s)
     try:
         try:
