@@ -18,10 +18,11 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 
-from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, world_to_cell
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 from mapcore.mapio import save_map
+from scenarios import floorplan
+from scenarios.floorplan import fill
 
 RES = 0.05
 MARGIN_M = 0.5
@@ -38,16 +39,6 @@ BUILDINGS = [(2.0, 2.0, 6, 5), (32.0, 2.0, 5, 4), (2.0, 28.0, 4, 6), (32.0, 28.0
 # Courtyard planters (x0, y0, x1, y1), each leaving >= 2 m passages.
 PLANTERS = [(25.5, 18.5, 26.5, 19.5), (29.5, 18.5, 30.5, 19.5), (25.5, 24.5, 26.5, 25.5),
             (29.5, 24.5, 30.5, 25.5), (12.0, 21.0, 14.0, 23.0), (42.0, 21.0, 44.0, 23.0)]
-
-
-def _fill(grid, meta, x0, y0, x1, y1, value) -> None:
-    """Set the cells whose centres lie in the rectangle."""
-    h, w = grid.shape
-    c0 = max(0, int(np.ceil((x0 - meta.origin_x) / meta.resolution - 0.5 - 1e-9)))
-    c1 = min(w, int(np.floor((x1 - meta.origin_x) / meta.resolution - 0.5 + 1e-9)) + 1)
-    r0 = max(0, int(np.ceil((y0 - meta.origin_y) / meta.resolution - 0.5 - 1e-9)))
-    r1 = min(h, int(np.floor((y1 - meta.origin_y) / meta.resolution - 0.5 + 1e-9)) + 1)
-    grid[r0:r1, c0:c1] = value
 
 
 def _partitions(n: int) -> list[float]:
@@ -67,21 +58,21 @@ def rooms() -> list[tuple[float, float, float, float]]:
 
 
 def _building(grid, meta, bx: float, by: float, n_north: int, n_south: int) -> None:
-    _fill(grid, meta, bx, by, bx + B_W, by + B_H, OCCUPIED)
-    _fill(grid, meta, bx + OUTER, by + OUTER, bx + B_W - OUTER, by + B_H - OUTER, FREE)
+    fill(grid, meta, bx, by, bx + B_W, by + B_H, OCCUPIED)
+    fill(grid, meta, bx + OUTER, by + OUTER, bx + B_W - OUTER, by + B_H - OUTER, FREE)
     # Corridor walls, one door per room, centred in the room.
     for n, y0 in ((n_north, CORRIDOR[1]), (n_south, CORRIDOR[0] - INNER)):
-        _fill(grid, meta, bx, by + y0, bx + B_W, by + y0 + INNER, OCCUPIED)
+        fill(grid, meta, bx, by + y0, bx + B_W, by + y0 + INNER, OCCUPIED)
         edges = [OUTER, *_partitions(n), B_W - OUTER]
         for a, b in zip(edges, edges[1:]):
             mid = (a + b) / 2
-            _fill(grid, meta, bx + mid - DOOR / 2, by + y0, bx + mid + DOOR / 2, by + y0 + INNER, FREE)
+            fill(grid, meta, bx + mid - DOOR / 2, by + y0, bx + mid + DOOR / 2, by + y0 + INNER, FREE)
     for n, y0, y1 in ((n_north, CORRIDOR[1], B_H), (n_south, 0.0, CORRIDOR[0])):
         for x in _partitions(n):
-            _fill(grid, meta, bx + x - INNER / 2, by + y0, bx + x + INNER / 2, by + y1, OCCUPIED)
+            fill(grid, meta, bx + x - INNER / 2, by + y0, bx + x + INNER / 2, by + y1, OCCUPIED)
     # Both corridor ends are open entrances.
     for x0 in (bx, bx + B_W - OUTER):
-        _fill(grid, meta, x0, by + CORRIDOR[0], x0 + OUTER, by + CORRIDOR[1], FREE)
+        fill(grid, meta, x0, by + CORRIDOR[0], x0 + OUTER, by + CORRIDOR[1], FREE)
 
 
 def build():
@@ -89,35 +80,19 @@ def build():
     meta = GridMeta(RES, -MARGIN_M, -MARGIN_M)
     shape = (int(round((HEIGHT + 2 * MARGIN_M) / RES)), int(round((WIDTH + 2 * MARGIN_M) / RES)))
     grid = np.full(shape, UNKNOWN, dtype=np.int8)
-    _fill(grid, meta, 0.0, 0.0, WIDTH, HEIGHT, OCCUPIED)
-    _fill(grid, meta, PERIMETER, PERIMETER, WIDTH - PERIMETER, HEIGHT - PERIMETER, FREE)
+    fill(grid, meta, 0.0, 0.0, WIDTH, HEIGHT, OCCUPIED)
+    fill(grid, meta, PERIMETER, PERIMETER, WIDTH - PERIMETER, HEIGHT - PERIMETER, FREE)
     for b in BUILDINGS:
         _building(grid, meta, *b)
     for rect in PLANTERS:
-        _fill(grid, meta, *rect, OCCUPIED)
+        fill(grid, meta, *rect, OCCUPIED)
     check(grid, meta)
     return grid, meta
 
 
 def check(grid, meta, robot_radius: float = 0.2) -> None:
     """Raise if the perimeter leaks or a room cannot be reached by a robot of ``robot_radius``."""
-    free = grid == FREE
-    src = world_to_cell(meta, *SOURCE)
-    lab, _ = ndimage.label(free)
-    region = lab == lab[src]
-    if region[0].any() or region[-1].any() or region[:, 0].any() or region[:, -1].any():
-        raise RuntimeError("campus perimeter is open")
-    if (free & ~region).any():
-        raise RuntimeError("campus has free cells that the source cannot reach")
-    # A robot needs its radius (plus the half cell the distance transform measures to) of clearance.
-    clear = ndimage.distance_transform_edt(free) * meta.resolution > robot_radius + meta.resolution / 2
-    lab, _ = ndimage.label(clear, structure=np.ones((3, 3), dtype=bool))
-    reach = lab == lab[src]
-    for i, (x0, y0, x1, y1) in enumerate(rooms()):
-        r0, c0 = world_to_cell(meta, x0, y0)
-        r1, c1 = world_to_cell(meta, x1, y1)
-        if not reach[r0:r1, c0:c1].any():
-            raise RuntimeError(f"room {i} at ({x0}, {y0}) is not reachable by the robot")
+    floorplan.check(grid, meta, SOURCE, rooms(), "campus", robot_radius)
 
 
 def main(argv=None) -> None:

@@ -13,10 +13,11 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 
-from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta, world_to_cell
+from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 from mapcore.mapio import save_map
+from scenarios import floorplan
+from scenarios.floorplan import fill
 
 RES = 0.05
 MARGIN_M = 0.5
@@ -50,16 +51,6 @@ FURNITURE = [
 ]
 
 
-def _fill(grid, meta, x0, y0, x1, y1, value) -> None:
-    """Set the cells whose centres lie in the rectangle."""
-    h, w = grid.shape
-    c0 = max(0, int(np.ceil((x0 - meta.origin_x) / meta.resolution - 0.5 - 1e-9)))
-    c1 = min(w, int(np.floor((x1 - meta.origin_x) / meta.resolution - 0.5 + 1e-9)) + 1)
-    r0 = max(0, int(np.ceil((y0 - meta.origin_y) / meta.resolution - 0.5 - 1e-9)))
-    r1 = min(h, int(np.floor((y1 - meta.origin_y) / meta.resolution - 0.5 + 1e-9)) + 1)
-    grid[r0:r1, c0:c1] = value
-
-
 def rooms() -> list[tuple[float, float, float, float]]:
     """Clear rectangles of the eleven rooms, north then south, west to east."""
     out = []
@@ -75,43 +66,27 @@ def build():
     meta = GridMeta(RES, -MARGIN_M, -MARGIN_M)
     shape = (int(round((HEIGHT + 2 * MARGIN_M) / RES)), int(round((WIDTH + 2 * MARGIN_M) / RES)))
     grid = np.full(shape, UNKNOWN, dtype=np.int8)
-    _fill(grid, meta, 0.0, 0.0, WIDTH, HEIGHT, OCCUPIED)
-    _fill(grid, meta, OUTER, OUTER, WIDTH - OUTER, HEIGHT - OUTER, FREE)
+    fill(grid, meta, 0.0, 0.0, WIDTH, HEIGHT, OCCUPIED)
+    fill(grid, meta, OUTER, OUTER, WIDTH - OUTER, HEIGHT - OUTER, FREE)
     # Corridor walls, with a door per room.
     for y0, doors in ((CORRIDOR[1], NORTH_DOORS), (CORRIDOR[0] - INNER, SOUTH_DOORS)):
-        _fill(grid, meta, OUTER, y0, WIDTH - OUTER, y0 + INNER, OCCUPIED)
+        fill(grid, meta, OUTER, y0, WIDTH - OUTER, y0 + INNER, OCCUPIED)
         for dx in doors:
-            _fill(grid, meta, dx, y0, dx + DOOR, y0 + INNER, FREE)
+            fill(grid, meta, dx, y0, dx + DOOR, y0 + INNER, FREE)
     for parts, y0, y1 in ((NORTH_PARTS, CORRIDOR[1], HEIGHT), (SOUTH_PARTS, 0.0, CORRIDOR[0])):
         for x in parts:
-            _fill(grid, meta, x - INNER / 2, y0, x + INNER / 2, y1, OCCUPIED)
+            fill(grid, meta, x - INNER / 2, y0, x + INNER / 2, y1, OCCUPIED)
     for x, dy in SIDE_DOORS:
-        _fill(grid, meta, x - INNER / 2, dy, x + INNER / 2, dy + DOOR, FREE)
+        fill(grid, meta, x - INNER / 2, dy, x + INNER / 2, dy + DOOR, FREE)
     for rect in FURNITURE:
-        _fill(grid, meta, *rect, OCCUPIED)
+        fill(grid, meta, *rect, OCCUPIED)
     check(grid, meta)
     return grid, meta
 
 
 def check(grid, meta, robot_radius: float = 0.2) -> None:
     """Raise if the outline leaks or a room cannot be reached by a robot of ``robot_radius``."""
-    free = grid == FREE
-    src = world_to_cell(meta, *SOURCE)
-    lab, _ = ndimage.label(free)
-    region = lab == lab[src]
-    if region[0].any() or region[-1].any() or region[:, 0].any() or region[:, -1].any():
-        raise RuntimeError("office outline is open")
-    if (free & ~region).any():
-        raise RuntimeError("office has free cells that the source cannot reach")
-    # A robot needs its radius (plus the half cell the distance transform measures to) of clearance.
-    clear = ndimage.distance_transform_edt(free) * meta.resolution > robot_radius + meta.resolution / 2
-    lab, _ = ndimage.label(clear, structure=np.ones((3, 3), dtype=bool))
-    reach = lab == lab[src]
-    for i, (x0, y0, x1, y1) in enumerate(rooms()):
-        r0, c0 = world_to_cell(meta, x0, y0)
-        r1, c1 = world_to_cell(meta, x1, y1)
-        if not reach[r0:r1, c0:c1].any():
-            raise RuntimeError(f"room {i} at ({x0}, {y0}) is not reachable by the robot")
+    floorplan.check(grid, meta, SOURCE, rooms(), "office", robot_radius)
 
 
 def main(argv=None) -> None:
