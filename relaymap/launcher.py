@@ -61,6 +61,16 @@ def router_groups(robots: int, routers: int) -> list[tuple[int, ...]]:
     return groups
 
 
+def _terminate(p: subprocess.Popen) -> None:
+    """SIGTERM ``p``'s process group if it still runs (SIGCONT first, should a fault have stopped it)."""
+    if p.poll() is None:
+        try:
+            os.killpg(p.pid, signal.SIGCONT)
+            os.killpg(p.pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+
+
 class Launcher:
     def __init__(self, world_args: list[str], robots: int, out_dir: Path, port: int | None = None,
                  log_level: str = "INFO", print_fn=print, auth: bool = True, zenoh_config: Path | None = None,
@@ -97,12 +107,7 @@ class Launcher:
     def _stop_world(self, name: str) -> None:
         """A node gave up on the world: end the world too (SIGTERM), which ends the run; run() reports it."""
         for p in self.procs.get("world", []):
-            if p.poll() is None:
-                try:
-                    os.killpg(p.pid, signal.SIGCONT)
-                    os.killpg(p.pid, signal.SIGTERM)
-                except ProcessLookupError:
-                    pass
+            _terminate(p)
 
     def _all(self) -> list[subprocess.Popen]:
         return [p for ps in self.procs.values() for p in ps]
@@ -112,12 +117,7 @@ class Launcher:
         what is left: no orphans."""
         self.supervisor.stop_watching()
         for p in self._all():
-            if p.poll() is None:
-                try:
-                    os.killpg(p.pid, signal.SIGCONT)
-                    os.killpg(p.pid, signal.SIGTERM)
-                except ProcessLookupError:
-                    pass
+            _terminate(p)
         deadline = time.monotonic() + grace_s
         for p in self._all():
             try:
