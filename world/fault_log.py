@@ -29,19 +29,22 @@ class FaultLog:
 
     def to_dict(self) -> dict:
         """Per outage: who noticed it (each node's first "lost" report about it at or after it went down,
-        and before it came back) and how long that took; central's re-plans; every report."""
+        and before it came back) and how long that took; central's re-plans; every report, by sim time
+        and node (reports reach the world over Zenoh, in an order the transport picks: with the team on
+        two routers it differs from one; each node's own reports keep their order)."""
+        events = sorted(self.events, key=lambda e: (e["t"], e["node"]))
         outages = []
         for o in self.outages:
             end = float("inf") if o["back_at_s"] is None else o["back_at_s"]
             noticed = {}
-            for e in self.events:
+            for e in events:
                 if (e["event"] == "lost" and e["about"] == o["node"] and o["down_at_s"] <= e["t"] <= end
                         and _name(e["node"]) not in noticed):
                     noticed[_name(e["node"])] = {"at_s": e["t"], "after_s": round(e["t"] - o["down_at_s"], 2)}
-            replans = [e["detail"] for e in self.events
+            replans = [e["detail"] for e in events
                        if e["event"] == "replan" and e["about"] == o["node"] and o["down_at_s"] <= e["t"] <= end]
             outages.append({"node": _name(o["node"]), "down_at_s": o["down_at_s"], "how": o["how"],
                             "back_at_s": o["back_at_s"], "noticed": dict(sorted(noticed.items())),
                             "replans": replans})
         return {"outages": outages,
-                "reports": [{**e, "node": _name(e["node"]), "about": _name(e["about"])} for e in self.events]}
+                "reports": [{**e, "node": _name(e["node"]), "about": _name(e["about"])} for e in events]}
