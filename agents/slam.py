@@ -35,7 +35,6 @@ __all__ = ["PoseTracker", "SlamConfig", "compose", "relative"]
 # The field window is rebuilt after a map insertion or when the prediction has moved this far from its
 # centre; it reaches this much beyond the lidar's range and the search window.
 RECENTRE_M = 0.4
-STILL = 1e-9  # an odometry increment this small (m, rad) is no motion at all: the wheels did not turn
 
 
 class PoseTracker:
@@ -69,7 +68,6 @@ class PoseTracker:
         # weigh the estimate's drift by.
         self._unconstrained_m = 0.0
         self._weak_now = None  # weak direction of this scan's match, when it was degenerate with one
-        self._settled = False  # the last scan matched (fully or along the constrained directions)
 
     def __getstate__(self):  # saved with the robot (protocol/snapshot.py): the hits' observed window, no cache
         state = dict(self.__dict__)
@@ -131,13 +129,6 @@ class PoseTracker:
             return self._pose
         step = relative(self._last_odom, odom)
         self._last_odom = odom
-        if self._settled and max(abs(step[0]), abs(step[1]), abs(step[2])) <= STILL:
-            # Standing still on a pose the last scan matched: the map has not changed since (nothing is
-            # inserted without motion), so a new match would only re-estimate the same pose from fresh
-            # noise. Relays and waiting robots stand still most of a run; a team of 30 mostly does.
-            self._count("still")
-            self._times["update_ms"].append((time.perf_counter() - t_start) * 1e3)
-            return self._pose
         if self._implausible(step):
             # A wheel slip: the wheels report motion the body did not make. The matcher corrects it where
             # the scene constrains the pose, but in a corridor nothing would, so predict the body's
@@ -188,8 +179,6 @@ class PoseTracker:
                 low_score = res.reason == "low_score"
         if refused:
             self._count("jump_refused")
-        self._settled = (occ >= cfg.min_map_cells and not refused
-                         and (res.accepted or res.reason == "degenerate"))
         self._pose = (pose[0], pose[1], wrap_angle(pose[2]))
         self._weak_now = weak
         if self._moved_enough():
@@ -209,7 +198,6 @@ class PoseTracker:
         """Take a position fix from outside (``agents.matefix.fix_tracked``): the estimate
         moves to ``pose`` and the unconstrained travel shrinks as the fix's variance did."""
         self._pose = (float(pose[0]), float(pose[1]), wrap_angle(float(pose[2])))
-        self._settled = False  # a pose the map has not confirmed: the next scan is matched, still or not
         self._unconstrained_m *= max(0.0, 1.0 - float(gain))
         self._count("mate_fixes")
 
