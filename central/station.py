@@ -34,6 +34,11 @@ IDLE_KINDS = ("start", HOLD)  # a robot with nothing to do this iteration (Algor
 GOAL_KINDS = ("direct", "relay", "backup", VIEW)  # goals at a frontier: their failures and visits count
 
 
+def _goal_key(xy) -> tuple[float, float]:
+    """A goal as the key of what its view should reveal (a completion echoes its goal)."""
+    return (round(float(xy[0]), 3), round(float(xy[1]), 3))
+
+
 class Station:
     node_id = 0  # central is node 0 (protocol/snapshot.py checks a saved state against it)
     INITIAL_WAIT_S = 10.0
@@ -86,6 +91,10 @@ class Station:
         self.tree = TreePolicy(mission.source, mission.range_m, mission.lidar_range_m, mission.robot_radius,
                                mission.min_frontier_cells, mission.occlusion)
         self.expected: dict[tuple[float, float], list] = {}  # a view's goal -> the cells it should reveal
+        # views whose completion had not come when their iteration ended (the robot was beyond reach):
+        # goal -> (that end's sim time, the cells), and their completions as they come in late
+        self.pending_views: dict[tuple[float, float], tuple[float, list]] = {}
+        self.late: list[Completion] = []
         self.reach = None  # tree_policy.Reach at the last plan
         if not self.features:
             self._set_transforms({r: tuple(p) for r, p in mission.start_poses.items()})
@@ -168,8 +177,14 @@ class Station:
                 if self.state == "home":
                     self.homed.add(msg.robot)
                     self._changed = True
-            elif msg is not None and msg.robot == d.origin and msg.iteration == self.iteration:
+            elif (msg is not None and msg.robot == d.origin and msg.iteration == self.iteration
+                  and self.state in ("running", "settle")):
                 self.completions[msg.robot] = msg
+                self._changed = True
+            elif (msg is not None and msg.robot == d.origin and msg.iteration <= self.iteration
+                  and msg.kind == VIEW and _goal_key(msg.goal) in self.pending_views):
+                # after its iteration ended
+                self.late.append(msg)
                 self._changed = True
         else:
             self.rejects.reject(key, f"unexpected payload type {d.ptype!r}")
@@ -316,14 +331,16 @@ class Station:
         else:
             points = []
             if order:
+                back = [r for r in order if self.map_sent_t.get(r, -1.0) < self.back_at.get(r, -1.0)]
+                if back and t - max(self.back_at[r] for r in back) < self.SETTLE_TIMEOUT_S:
+                    # a robot back from beyond reach has not sent a map since: what it saw out there is
+                    # not in the merged map yet, and a plan now would send a robot to see it again
+                    self._to("initial", t)
+                    self._next_try_t = t + 1.0
+                    return
+                self._settle_views(t, grid, meta)
                 poses, kinds, n_views = self._posts(grid, meta, order, t)
                 if n_views == 0 and len(order) == len(self.m.robots):
-                    back = [r for r in order if self.map_sent_t.get(r, -1.0) < self.back_at.get(r, -1.0)]
-                    if back and t - max(self.back_at[r] for r in back) < self.SETTLE_TIMEOUT_S:
-                        # a robot back from beyond reach has not sent a map since: it may bring more
-                        self._to("initial", t)
-                        self._next_try_t = t + 1.0
-                        return
                     return self._end(t, out, REACH_END if self.m.policy == "tree" else "no frontiers left")
         if not order:
             # every robot is out of reach (beyond the chain, or lost): try again next tick, say so once
@@ -356,8 +373,7 @@ class Station:
             tp = self.tree.plan(grid, meta, robot_xy, self._blacklisted)
             self.reach = tp.reach
             posts = tp.posts
-            self.expected = {(round(posts[k].xy[0], 3), round(posts[k].xy[1], 3)): cells
-                             for k, cells in tp.expected.items()}
+            self.expected = {_goal_key(posts[k].xy): cells for k, cells in tp.expected.items()}
         else:
             posts = greedy_policy.plan(grid, meta, self.m.source, robot_xy, self.m.robot_radius,
                                        self.m.min_frontier_cells, self._blacklisted)
@@ -434,20 +450,45 @@ class Station:
             return sum(1 for gx, gy in goals if (gx - x) ** 2 + (gy - y) ** 2 < self.BLACKLIST_M ** 2)
         return near(self.tried) >= self.BLACKLIST_TRIES or near(self.visited) >= self.BLACKLIST_VISITS
 
+    def _count_goal(self, c: Completion, cells, merged) -> None:
+        """A completed goal counts as a visit (and a failure, if it failed) toward dropping its spot, and
+        a view's cells still unknown on ``merged`` count one view in vain (central/tree_policy.py).
+        Reached or not: a view that failed leads where its robot cannot drive (its own map blocks the
+        way), and planning it again would only fail again."""
+        if c.kind in GOAL_KINDS:
+            self.visited.append(tuple(c.goal))
+            if c.status == "failed":
+                self.tried.append(tuple(c.goal))
+        if merged is not None and c.kind == VIEW and cells:
+            self.tree.viewed(merged[0], merged[1], cells)
+
+    def _settle_views(self, t: float, grid, meta) -> None:
+        """Count the views that completed beyond reach, now that their completion and the map sent with
+        it are in; a view whose completion has not come ``iteration_timeout_s`` after its iteration
+        ended (its robot lost, or its frames) counts on the map as it is. Without this, an excursion
+        that ended without its completion was planned again and again (office, 1 robot at 2 m: the
+        same view twice in a row, to the sim-time cap)."""
+        merged = (grid, meta)
+        late, self.late = self.late, []
+        for c in late:
+            key = _goal_key(c.goal)
+            if key not in self.pending_views:
+                continue
+            if self.maps.get(c.robot, (None, None, -1))[2] < c.map_version:
+                self.late.append(c)  # its map is still on its way
+                continue
+            self._count_goal(c, self.pending_views.pop(key)[1], merged)
+        for key, (ended_t, cells) in list(self.pending_views.items()):
+            if t - ended_t > self.m.iteration_timeout_s:
+                del self.pending_views[key]
+                self.tree.viewed(grid, meta, cells)
+
     def _end_iteration(self, t: float, out: TickOutput) -> None:
-        for c in self.completions.values():
-            if c.kind in GOAL_KINDS:
-                self.visited.append(tuple(c.goal))
-                if c.status == "failed":
-                    self.tried.append(tuple(c.goal))
         merged = self._merged()
-        if merged is not None:
-            for c in self.completions.values():
-                cells = self.expected.get((round(c.goal[0], 3), round(c.goal[1], 3)))
-                # reached or not: a view that failed leads where its robot cannot drive (its own map
-                # blocks the way), and planning it again would only fail again
-                if c.kind == VIEW and cells:
-                    self.tree.viewed(merged[0], merged[1], cells)
+        for c in self.completions.values():
+            self._count_goal(c, self.expected.pop(_goal_key(c.goal), None), merged)
+        for key, cells in self.expected.items():
+            self.pending_views[key] = (t, cells)  # its robot is away: counted once its completion is in
         self.expected = {}
         out.publish.append((keys.EVAL_MAP, self._eval_map(t, final=False)))
         kinds = {r: c.kind for r, c in self.completions.items()}

@@ -60,3 +60,51 @@ def test_the_thesis_policy_reports_what_its_end_left_within_reach():
     st._end(10.0, out, "every robot defaulted to its start")
     end = next(decode(v, End) for k, v in out.publish if k == keys.CONTROL_END)
     assert end.within_reach > 0  # an early end: there was more to see within reach
+
+
+def _completion(st, robot, goal, version, iteration):
+    from types import SimpleNamespace
+
+    from protocol.codec import encode
+    from protocol.messages import Completion
+    payload = encode(Completion(iteration, robot, "arrived", "view", version, tuple(goal)))
+    st._on_payload(SimpleNamespace(ptype="completion", origin=robot, payload=payload, hops=1))
+
+
+def _view(st):
+    kinds, poses = st.plan.passdown.kinds, st.plan.passdown.poses
+    k = kinds.index("view")
+    return st.plan.order[k], tuple(poses[k])
+
+
+def test_a_view_whose_completion_comes_late_is_not_planned_again():
+    """An excursion's robot was beyond reach when its iteration ended: its completion and map come in
+    later, and the view then counts as done (its cells, still unknown, are not planned for again)."""
+    grid = _room(unknown_east=True)
+    st = _station(grid)
+    out = TickOutput()
+    st._start_iteration(10.0, out)
+    robot, goal = _view(st)
+    st._end_iteration(50.0, out)  # no completion came: its robot is away
+    assert list(st.pending_views) == [(round(goal[0], 3), round(goal[1], 3))]
+    _completion(st, robot, goal, version=2, iteration=1)
+    st._start_iteration(60.0, out)  # its map (version 2) is not in yet: still pending, planned again
+    assert st.pending_views and _view(st)[1] == goal
+    st._end_iteration(70.0, out)
+    st.maps[robot] = (grid, META, 2)  # the map it sent with the late completion, nothing more revealed
+    st._start_iteration(80.0, out)
+    assert (round(goal[0], 3), round(goal[1], 3)) not in st.pending_views and not st.late
+    assert st.ended is not None or goal not in [tuple(p) for p in st.plan.passdown.poses]
+
+
+def test_a_robot_back_from_beyond_reach_is_waited_for_before_a_plan():
+    """A robot heard again whose newest map is older than its return brings what it saw out there: the
+    next plan waits for that map (up to SETTLE_TIMEOUT_S)."""
+    st = _station(_room(unknown_east=True))
+    st.map_sent_t = {1: 5.0, 2: 5.0}
+    st.back_at = {1: 9.0}
+    out = TickOutput()
+    st._start_iteration(10.0, out)
+    assert st.iteration == 0 and st.state == "initial" and st._next_try_t == 11.0
+    st._start_iteration(9.0 + st.SETTLE_TIMEOUT_S + 0.1, out)  # it never came: plan without it
+    assert st.iteration == 1 and st.state == "running"
