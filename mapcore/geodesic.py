@@ -85,19 +85,29 @@ def distances_from(passable: np.ndarray, cells, resolution: float) -> np.ndarray
     ``distance_field`` measures it (inf where it cannot drive; from the nearest passable cell when a
     start cell is not passable)."""
     passable = np.asarray(passable, dtype=bool)
-    h, w = passable.shape
-    out = np.full((len(cells), h, w), np.inf)
-    graph, node_grid, flat = _grid_graph(passable, resolution, False)
-    starts, rows = [], []
+    rr, cc = np.nonzero(np.ones(passable.shape, dtype=bool))
+    return distances_at(passable, cells, resolution, np.column_stack([rr, cc])).reshape(
+        (len(cells),) + passable.shape)
+
+
+def distances_at(passable: np.ndarray, cells, resolution: float, at: np.ndarray) -> np.ndarray:
+    """(K, M): ``distances_from`` at the M cells of ``at`` ((M, 2) rows, cols) only, so a large map does
+    not hold K full fields; starts on the same passable cell share one search."""
+    passable = np.asarray(passable, dtype=bool)
+    at = np.asarray(at, dtype=np.int64).reshape(-1, 2)
+    out = np.full((len(cells), len(at)), np.inf)
+    graph, node_grid, _ = _grid_graph(passable, resolution, False)
+    seeds: dict[int, list[int]] = {}
     for k, cell in enumerate(cells):
         seed = nearest_true(passable, tuple(int(v) for v in cell))
         if seed is not None:
-            starts.append(int(node_grid[seed]))
-            rows.append(k)
-    if starts:
-        d = dijkstra(graph, directed=True, indices=starts)
-        for k, row in zip(rows, d):
-            out[k].ravel()[flat] = row
+            seeds.setdefault(int(node_grid[seed]), []).append(k)
+    if seeds and len(at):
+        node = node_grid[at[:, 0], at[:, 1]]
+        ok = node >= 0
+        d = dijkstra(graph, directed=True, indices=list(seeds))
+        for row, ks in zip(d, seeds.values()):
+            out[np.ix_(ks, np.flatnonzero(ok))] = row[node[ok]]
     return out
 
 

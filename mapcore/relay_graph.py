@@ -151,11 +151,10 @@ class RelayGraph:
         a = b = np.zeros(0, dtype=np.int64)
         self.source_links = np.zeros(0, dtype=np.int64)
         if n:
-            a, b = _pairs(self._tree, self.xy, np.arange(n), self.range_m)
-            keep = a != b
-            a, b = a[keep], b[keep]
-            good = _linked_chunked(linked, self.xy, a, b)
-            a, b = a[good], b[good]
+            pairs = self._tree.query_pairs(self.range_m, output_type="ndarray")  # i < j, each pair once
+            good = _linked_chunked(linked, self.xy, pairs[:, 0], pairs[:, 1])
+            a = np.concatenate([pairs[good, 0], pairs[good, 1]])
+            b = np.concatenate([pairs[good, 1], pairs[good, 0]])
             near = np.asarray(self._tree.query_ball_point(self.source, self.range_m), dtype=np.int64)
             if near.size:
                 near = near[linked(np.repeat(self.source[None], len(near), axis=0), self.xy[near])]
@@ -173,7 +172,8 @@ class RelayGraph:
         ``seeds``, nodes already held (hop 0): the chain a new branch of a relay tree needs."""
         n = len(self.xy)
         start = np.asarray(sorted({n, *(int(s) for s in seeds)}), dtype=np.int64)
-        dist, pred, _ = dijkstra(self.adjacency, directed=False, indices=start, unweighted=True,
+        # the adjacency is symmetric: as directed it is searched as it is, without a transposed copy
+        dist, pred, _ = dijkstra(self.adjacency, directed=True, indices=start, unweighted=True,
                                  return_predecessors=True, min_only=True)
         hops = np.where(np.isfinite(dist[:n]), dist[:n], -1).astype(np.int64)
         parent = pred[:n].astype(np.int64)

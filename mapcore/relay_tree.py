@@ -45,22 +45,25 @@ def choose_posts(graph: RelayGraph, seen: list[np.ndarray], robots: int, travel_
     """
     posts: list[Post] = []
     held: list[int] = []
-    covered = np.zeros(0, dtype=np.int64)
     left = int(robots)
     n = len(graph)
-    while left > 0 and n:
+    sizes = np.array([len(s) for s in seen[:n]], dtype=np.int64)
+    # only nodes that could reveal min_gain cells are ever candidates; the others are skipped up front
+    cand = np.flatnonzero((sizes >= min_gain) & np.isfinite(np.asarray(travel_m[:n], dtype=np.float64)))
+    top = max((int(s.max()) for s in seen[:n] if len(s)), default=-1) + 1
+    covered = np.zeros(top, dtype=bool)  # by flat cell index: revealed by a post held so far
+    while left > 0 and cand.size:
         hops = graph.hops_from(held)
+        need = hops.hops[cand]
+        ok = cand[(need >= 1) & (need <= left)]
         best, best_value, best_gain = -1, -np.inf, 0
-        for i in range(n):
-            need = hops.hops[i]
-            if need < 1 or need > left or not np.isfinite(travel_m[i]) or len(seen[i]) < min_gain:
-                continue
-            gain = int(len(seen[i]) - np.count_nonzero(np.isin(seen[i], covered, assume_unique=True)))
+        for i in ok:  # ascending: the first of equal values wins, as before
+            gain = int(sizes[i] - np.count_nonzero(covered[seen[i]]))
             if gain < min_gain:
                 continue
             value = score(gain, travel_m[i])
             if value > best_value:
-                best, best_value, best_gain = i, value, gain
+                best, best_value, best_gain = int(i), value, gain
         if best < 0:
             break
         chain = hops.chain(best)
@@ -68,7 +71,7 @@ def choose_posts(graph: RelayGraph, seen: list[np.ndarray], robots: int, travel_
             xy = (float(graph.xy[node, 0]), float(graph.xy[node, 1]))
             posts.append(Post(node, xy, VIEW if k == 0 else RELAY, best_gain if k == 0 else 0))
             held.append(node)
-            covered = np.union1d(covered, seen[node])
+            covered[seen[node]] = True
         left -= len(chain)
     return posts
 
