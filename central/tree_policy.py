@@ -98,7 +98,7 @@ class TreePolicy:
         targets = self._targets(grid, meta)
         seen = self._seen(grid, meta, cells, xy, targets)
         rows = [world_to_cell(meta, x, y) for x, y in robot_xy]
-        travel = geodesic.distances_at(passable, rows, meta.resolution, cells)
+        travel = geodesic.coarse_distances_at(passable, rows, meta.resolution, cells)
         posts = plan(graph, seen, robot_xy, travel, self.min_gain)
         hops = graph.hops_from().hops
         within = [seen[i] for i in range(len(graph)) if 1 <= hops[i] <= len(robot_xy)]

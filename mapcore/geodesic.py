@@ -85,29 +85,50 @@ def distances_from(passable: np.ndarray, cells, resolution: float) -> np.ndarray
     ``distance_field`` measures it (inf where it cannot drive; from the nearest passable cell when a
     start cell is not passable)."""
     passable = np.asarray(passable, dtype=bool)
-    rr, cc = np.nonzero(np.ones(passable.shape, dtype=bool))
-    return distances_at(passable, cells, resolution, np.column_stack([rr, cc])).reshape(
-        (len(cells),) + passable.shape)
+    h, w = passable.shape
+    out = np.full((len(cells), h, w), np.inf)
+    graph, node_grid, flat = _grid_graph(passable, resolution, False)
+    starts, rows = [], []
+    for k, cell in enumerate(cells):
+        seed = nearest_true(passable, tuple(int(v) for v in cell))
+        if seed is not None:
+            starts.append(int(node_grid[seed]))
+            rows.append(k)
+    if starts:
+        d = dijkstra(graph, directed=True, indices=starts)
+        for k, row in zip(rows, d):
+            out[k].ravel()[flat] = row
+    return out
 
 
-def distances_at(passable: np.ndarray, cells, resolution: float, at: np.ndarray) -> np.ndarray:
-    """(K, M): ``distances_from`` at the M cells of ``at`` ((M, 2) rows, cols) only, so a large map does
-    not hold K full fields; starts on the same passable cell share one search."""
+def coarse_distances_at(passable: np.ndarray, cells, resolution: float, at: np.ndarray,
+                        block: int = 2) -> np.ndarray:
+    """(K, M): about the shortest drive from each of ``cells`` to each of the M cells of ``at`` ((M, 2)
+    rows, cols), searched on ``block`` x ``block`` blocks (a block is passable when any of its cells is),
+    for a large map's many starts: 2 x 2 blocks search a quarter of the nodes. Within a block and a
+    diagonal step of the exact drive (blocks 2 cells wide cannot bridge the robot-diameter gap between
+    two passable regions); inf where it cannot drive, from the nearest passable cell when a start cell is
+    not passable. Starts in the same block share one search."""
     passable = np.asarray(passable, dtype=bool)
     at = np.asarray(at, dtype=np.int64).reshape(-1, 2)
+    h, w = passable.shape
+    hb, wb = -(-h // block), -(-w // block)
+    padded = np.zeros((hb * block, wb * block), dtype=bool)
+    padded[:h, :w] = passable
+    coarse = padded.reshape(hb, block, wb, block).any(axis=(1, 3))
     out = np.full((len(cells), len(at)), np.inf)
-    graph, node_grid, _ = _grid_graph(passable, resolution, False)
+    graph, node_grid, _ = _grid_graph(coarse, resolution * block, False)
     seeds: dict[int, list[int]] = {}
     for k, cell in enumerate(cells):
         seed = nearest_true(passable, tuple(int(v) for v in cell))
         if seed is not None:
-            seeds.setdefault(int(node_grid[seed]), []).append(k)
+            seeds.setdefault(int(node_grid[seed[0] // block, seed[1] // block]), []).append(k)
     if seeds and len(at):
-        node = node_grid[at[:, 0], at[:, 1]]
-        ok = node >= 0
+        node = node_grid[at[:, 0] // block, at[:, 1] // block]
+        ok = np.flatnonzero(node >= 0)
         d = dijkstra(graph, directed=True, indices=list(seeds))
         for row, ks in zip(d, seeds.values()):
-            out[np.ix_(ks, np.flatnonzero(ok))] = row[node[ok]]
+            out[np.ix_(ks, ok)] = row[node[ok]]
     return out
 
 

@@ -131,7 +131,7 @@ def _node_rules(node: int, prefix: str = "") -> list[dict]:
     """What lockstep node ``node`` may do, seen from the router: ingress is what it sends, egress what
     the router forwards to it. ``prefix`` goes before every rule id."""
     u = prefix + user_for(node)
-    puts = {keys.radio_tx(node), keys.eval_stats(node), keys.eval_team(node)}
+    puts = {keys.radio_tx(node), keys.eval_stats(node), keys.eval_team(node), keys.working(node)}
     receives = {keys.CLOCK, keys.radio_rx(node), keys.CONTROL_SHUTDOWN, keys.CONTROL_PAUSED, keys.CONTROL_STARTING}
     if node == CENTRAL:
         puts |= {keys.CONTROL_END, keys.EVAL_MAP, keys.EVAL_ITERATION, keys.EVAL_PLACEMENT}

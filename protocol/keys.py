@@ -48,6 +48,11 @@ def cmd(node: int) -> str:
     return f"{PREFIX}/sim/cmd/{node}"
 
 
+def working(node: int) -> str:
+    """A node's "still computing this tick" notes (protocol/messages.py Working), to the world."""
+    return f"{PREFIX}/sim/working/{node}"
+
+
 def alive(node: int) -> str:
     """Liveliness token of a node."""
     return f"{PREFIX}/alive/{node}"

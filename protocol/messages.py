@@ -26,6 +26,15 @@ class Tick:
     t: float
 
 
+@message("working", tick=INT)
+class Working:
+    """A node is still computing its reply to ``tick`` (sent every few wall seconds while it does): the
+    world keeps waiting for it instead of dropping it as silent. Central's plan on a large map can take
+    longer than the world's liveness."""
+
+    tick: int
+
+
 @message("rx", tick=INT, frames=list_of(BYTES, MAX_FRAMES_PER_TICK))
 class RxBatch:
     """The radio frames the world delivers to one node at the start of a tick (possibly none)."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import queue
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -24,7 +25,7 @@ import zenoh
 from protocol import keys, snapshot
 from protocol.codec import FrameError, RejectLog, decode, encode
 from protocol.messages import (MAX_FRAME_BYTES, Cmd, EvalStats, Frame, Home, Paused, RxBatch, Sensors, Shutdown,
-                               Starting, Tick, TxBatch)
+                               Starting, Tick, TxBatch, Working)
 from protocol.patience import DEFAULT_SILENCE_S, EXIT_GAVE_UP, Patience
 
 log = logging.getLogger("protocol.node")
@@ -32,6 +33,7 @@ log = logging.getLogger("protocol.node")
 # incomplete ticks a node holds: the world sends one tick at a time, so more than a few are stale (the
 # clock ticks a dropped node hears without their radio batches)
 MAX_PENDING_TICKS = 64
+WORKING_EVERY_S = 2.0  # wall seconds: well inside the world's liveness (20 s by default)
 
 
 @dataclass
@@ -72,6 +74,8 @@ class LockstepNode:
         self._pending: dict[int, _Pending] = {}
         self._last_tick = -1
         self.shutdown_reason: str | None = None
+        self._busy_tick: int | None = None  # the tick whose step is running (for _say_working)
+        self._busy_since = 0.0
 
     # callbacks: decode and enqueue only
     def _on(self, kind: str, expected):
@@ -100,9 +104,12 @@ class LockstepNode:
         self._await_route([self._tx, self._cmd] if self.robot else [self._tx])
         token = s.liveliness().declare_token(keys.alive(self.id))
         log.info("node %d up, waiting for the world's clock", self.id)
+        stop = threading.Event()
+        threading.Thread(target=self._say_working, args=(stop,), daemon=True).start()
         try:
             self._loop()
         finally:
+            stop.set()
             if self.shutdown_reason not in (None, "world silent"):
                 self._publish_final()
             self._publish_stats()
@@ -110,6 +117,18 @@ class LockstepNode:
             for sub in subs:
                 sub.undeclare()
         return self.shutdown_reason or "unknown"
+
+    def _say_working(self, stop: threading.Event) -> None:
+        """While one tick's step has run for WORKING_EVERY_S wall seconds, say so every WORKING_EVERY_S:
+        the world then waits for the reply instead of dropping this node as silent. Only wall time is
+        involved: the reply, and so the run, is the same however long the step takes."""
+        while not stop.wait(WORKING_EVERY_S):
+            tick = self._busy_tick
+            if tick is not None and time.monotonic() - self._busy_since >= WORKING_EVERY_S:
+                try:
+                    self.session.put(keys.working(self.id), encode(Working(tick)))
+                except Exception as e:  # the session is closing
+                    log.debug("node %d could not say it is working: %s", self.id, e)
 
     def _await_route(self, publishers, timeout_s: float = 10.0) -> None:
         """Wait until the router has told each publisher of the world's subscriber: a publisher sends only
@@ -178,7 +197,11 @@ class LockstepNode:
         self._last_tick = k
         inp = tick_input(self.id, self.rejects, p.tick, p.rx, p.sensors if self.robot else None)
         own = {keys.cmd(self.id): self._cmd, keys.radio_tx(self.id): self._tx}
-        out = self.handler.step(inp)
+        self._busy_since, self._busy_tick = time.monotonic(), k
+        try:
+            out = self.handler.step(inp)
+        finally:
+            self._busy_tick = None
         if self.state_path is not None and self.handler.snapshot_due():
             snapshot.save(self.state_path, self.handler)  # before the replies: what they acknowledge is kept
         for key, data in tick_replies(self.id, k, out, self.robot):

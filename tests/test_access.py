@@ -65,7 +65,7 @@ def test_acl_denies_by_default_and_names_each_node():
     assert {s["id"] for s in acl["subjects"]} == {"central", "robot1", "robot2", "robot3", "operator"}
     rules = {r["id"]: r for r in acl["rules"]}
     assert set(rules["robot2-put"]["key_exprs"]) == {keys.radio_tx(2), keys.cmd(2), keys.eval_stats(2),
-                                                     keys.eval_estimate(2), keys.eval_team(2)}
+                                                     keys.eval_estimate(2), keys.eval_team(2), keys.working(2)}
     assert keys.CONTROL_END in rules["central-put"]["key_exprs"]
     assert not any(k.startswith(keys.PREFIX + "/eval") for r in acl["rules"] if r["id"].endswith("subscribe")
                    for k in r["key_exprs"])

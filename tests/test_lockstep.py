@@ -248,3 +248,54 @@ def test_a_node_s_tick_decodes_and_encodes_what_goes_over_the_wire():
     assert [k for k, _ in replies] == [keys.eval_estimate(1), keys.cmd(1), keys.radio_tx(1)]
     assert decode(replies[1][1], Cmd) == Cmd(3, 0.1, 0.2)
     assert decode(replies[2][1], TxBatch) == TxBatch(3, [encode(small)])
+
+
+def test_a_working_note_for_this_tick_resets_the_liveness_timer_but_is_no_reply(house):
+    """Central's plan on a large map may take longer than the world's liveness: its "working" notes for
+    the current tick keep it from being dropped, and its tick is still waited for."""
+    from protocol.messages import Working
+    engine = started(house)
+    engine.inputs()
+    answer(engine, (1, 2))
+    engine.receive(keys.working(0), encode(Working(0)))  # decodes as the world's subscriber would
+    assert engine.handle("working", keys.working(0), Working(0)) == 0
+    assert engine.handle("working", keys.working(0), Working(7)) is None  # another tick: nothing
+    assert engine.handle("working", keys.working(9), Working(0)) is None  # no such node
+    assert engine.waiting() == {0}
+
+
+def test_a_node_says_it_is_working_while_a_step_runs_long(monkeypatch):
+    """protocol/node.py: while one tick's step runs, a note every WORKING_EVERY_S; none between steps."""
+    import threading
+    import time
+
+    from protocol import node as node_mod
+    from protocol.messages import Working
+
+    class Session:
+        def __init__(self):
+            self.puts = []
+
+        def put(self, key, data, **kw):
+            self.puts.append((key, decode(data, Working)))
+
+    class Handler:
+        rejects = None
+
+    monkeypatch.setattr(node_mod, "WORKING_EVERY_S", 0.05)
+    s = Session()
+    n = node_mod.LockstepNode(s, 0, Handler(), robot=False)
+    stop = threading.Event()
+    t = threading.Thread(target=n._say_working, args=(stop,), daemon=True)
+    t.start()
+    time.sleep(0.2)
+    assert s.puts == []  # no step running
+    n._busy_since, n._busy_tick = time.monotonic(), 12
+    time.sleep(0.4)
+    n._busy_tick = None
+    said = len(s.puts)
+    time.sleep(0.2)
+    stop.set()
+    t.join(1.0)
+    assert said >= 3 and len(s.puts) == said
+    assert all(k == keys.working(0) and w.tick == 12 for k, w in s.puts)

@@ -19,7 +19,7 @@ from pathlib import Path
 from protocol import keys
 from protocol.codec import encode
 from protocol.messages import (Cmd, End, EvalEstimate, EvalIteration, EvalMap, EvalPlacement, EvalStats, EvalTeamEvent, EvalTruth,
-                               RxBatch, Sensors, Shutdown, Tick, TxBatch)
+                               RxBatch, Sensors, Shutdown, Tick, TxBatch, Working)
 from world.recorder import Recorder
 from world.sim import CENTRAL, World
 
@@ -31,6 +31,7 @@ TRUTH_EVERY_TICKS = 10
 ROUTES = (
     (keys.radio_tx(0).rsplit("/", 1)[0] + "/", "tx", TxBatch),
     (keys.cmd(0).rsplit("/", 1)[0] + "/", "cmd", Cmd),
+    (keys.working(0).rsplit("/", 1)[0] + "/", "working", Working),
     (keys.CONTROL_END, "end", End),
     (keys.EVAL_MAP, "map", EvalMap),
     (keys.EVAL_ITERATION, "iteration", EvalIteration),
@@ -90,8 +91,8 @@ class Lockstep:
 
     def handle(self, kind: str, key: str, msg) -> int | None:
         """Act on one decoded message; ``kind`` "alive" carries True (token put) or False (token gone).
-        Returns the node whose reply to the current tick this was (a TxBatch or a Cmd), else None: only
-        that resets the node's liveness timer."""
+        Returns the node whose reply to the current tick this was (a TxBatch or a Cmd), or that says it
+        is still computing that reply (Working), else None: only that resets the node's liveness timer."""
         node = keys.node_from_key(key)
         if kind == "alive":
             if node is None:
@@ -117,6 +118,9 @@ class Lockstep:
                 self.world.rejects.reject(key, "second transmit batch for a tick")
             else:
                 self.tx.setdefault(msg.tick, {})[node] = self.world.parse_tx(node, msg.frames)
+                return node
+        elif kind == "working":
+            if node in self.expected and msg.tick == self.world.tick:
                 return node
         elif kind == "cmd":
             if node not in self.world.robots:

@@ -33,6 +33,8 @@ log = logging.getLogger("world")
 
 
 class WorldServer:
+    STEP_CAP_S = 900.0  # wall seconds one tick may take a node that keeps saying it is working
+
     def __init__(self, session: zenoh.Session, world: World, recorder: Recorder, *, out_dir: Path | None,
                  liveness_s: float = 20.0, startup_s: float = 120.0, rtf: float | None = None,
                  progress_every_s: float = 10.0, print_fn=print, faults: FaultSchedule | None = None,
@@ -297,8 +299,9 @@ class WorldServer:
             while time.monotonic() < deadline:
                 self._drain(deadline - time.monotonic())
             return
-        # a node's timer runs from the later of this tick's start and its own last reply: nothing else
-        # it or anyone else sends resets it
+        # a node's timer runs from the later of this tick's start and its own last reply or "working"
+        # note: nothing else it or anyone else sends resets it; a node working on one tick for
+        # STEP_CAP_S is dropped all the same (it is stuck, not slow)
         asked = time.monotonic()
         while True:
             waiting = self.engine.waiting()
@@ -307,9 +310,10 @@ class WorldServer:
             self._drain(0.5)
             now = time.monotonic()
             for n in sorted(self.engine.waiting()):
-                if now - max(asked, self.last_reply.get(n, asked)) > self.liveness_s:
-                    log.warning("node %d silent for %.0f s at tick %d: dropped from lockstep", n, self.liveness_s,
-                                w.tick)
+                if (now - max(asked, self.last_reply.get(n, asked)) > self.liveness_s
+                        or now - asked > self.STEP_CAP_S):
+                    log.warning("node %d silent for %.0f s (or working on one tick for %.0f s) at tick %d: "
+                                "dropped from lockstep", n, self.liveness_s, self.STEP_CAP_S, w.tick)
                     self.print(f"world: node {n} stopped answering; continuing without it", flush=True)
                     self.engine.drop(n)
 
