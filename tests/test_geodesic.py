@@ -167,3 +167,25 @@ def test_coarse_path_follows_a_real_path():
     assert max(gaps) <= 0.5 + 0.15
     # Spacing overshoots by at most one diagonal step, so the count is bounded below too.
     assert len(wp) >= f.dist[39, 0] / (0.5 + 0.1 * SQ2)
+
+
+def test_coarse_distances_reach_the_same_cells_and_stay_within_a_block_of_the_exact_drive():
+    """The relay tree's travel costs (mapcore/geodesic.py coarse_distances_at) on the house: the same
+    cells reachable as the exact search, each drive within two blocks' diagonal of the exact one."""
+    from mapcore.geodesic import coarse_distances_at, distances_from
+    from world.scenario import load_scenario
+    sc = load_scenario("house")
+    passable = traversable(sc.grid, sc.meta.resolution, 0.2)
+    rr, cc = np.nonzero(passable)
+    rng = np.random.default_rng(3)
+    starts = [(rr[i], cc[i]) for i in rng.choice(rr.size, 4, replace=False)]
+    at = np.column_stack([rr, cc])[rng.choice(rr.size, 3000, replace=False)]
+    blocked = np.argwhere(~passable)[:50]  # not passable: never a finite drive
+    exact = distances_from(passable, starts, sc.meta.resolution)[:, at[:, 0], at[:, 1]]
+    coarse = coarse_distances_at(passable, starts, sc.meta.resolution, np.vstack([at, blocked]))
+    assert np.array_equal(np.isfinite(exact), np.isfinite(coarse[:, :len(at)]))
+    assert np.isinf(coarse[:, len(at):]).all()
+    ok = np.isfinite(exact)
+    err = np.abs(coarse[:, :len(at)][ok] - exact[ok])
+    assert err.max() <= 2 * 2 * SQ2 * sc.meta.resolution + 1e-9  # 0.28 m; measured 0.15 m
+    assert np.median(err) < 0.05
