@@ -10,7 +10,8 @@ node's fewest extra hops (= robots: the viewpoint and its new relays). Among the
 reach, the viewpoint with the best ``viewpoints.score`` (unknown cells it would reveal that the posts so
 far do not, less a cost per metre of travel) becomes a post, with its chain. It stops when the robots are
 used up or no viewpoint reveals ``min_gain`` new cells. A relay sees too: what its post reveals counts as
-covered. When no view within reach is worth a robot, one robot goes beyond reach (``excursion``). Posts
+covered. When no view within reach is worth a robot, or the best view beyond reach reveals
+``EXCURSION_WORTH`` times what they would together, one robot goes beyond reach (``excursion``). Posts
 then go to robots by least total travel (the assignment problem, scipy's
 ``linear_sum_assignment``); a robot without a post holds where it stands.
 """
@@ -25,6 +26,11 @@ from mapcore.relay_graph import RelayGraph
 from mapcore.viewpoints import score
 
 VIEW, RELAY, HOLD = "view", "relay_post", "hold"  # the kinds of post a robot is given
+# an excursion goes first when its view reveals this many times what the whole tree within reach would:
+# otherwise a team whose frontier within reach has crumbled into small views spends an iteration on each
+# (office, 1 robot at 4 m: 55 of its 100 iterations on views of tens of cells within reach, while the
+# east wing's rooms waited beyond it, and the run hit the iteration cap at 85 %)
+EXCURSION_WORTH = 4.0
 _FAR = 1e9  # the assignment's cost of a post a robot cannot drive to
 
 
@@ -118,8 +124,10 @@ def plan(graph: RelayGraph, seen: list[np.ndarray], robot_xy: list[tuple[float, 
     k = len(robot_xy)
     nearest = travel_m.min(axis=0) if k else np.zeros(len(graph))
     posts = choose_posts(graph, seen, k, nearest, min_gain)
-    if not any(p.kind == VIEW for p in posts):
-        posts = excursion(graph, seen, k, nearest, min_gain)
+    within = sum(p.gain for p in posts if p.kind == VIEW)
+    far = excursion(graph, seen, k, nearest, min_gain)
+    if far and EXCURSION_WORTH * within < far[0].gain:
+        posts = far
     who = assign(posts, travel_m)
     out = [Post(-1, (float(x), float(y)), HOLD) for x, y in robot_xy]
     for i, row in who.items():

@@ -233,3 +233,19 @@ def test_a_view_beyond_reach_is_an_excursion_with_relays_toward_it():
     # nothing worth a robot anywhere: no posts at all, every robot holds
     none = plan(g, [np.zeros(0, dtype=np.int64) for _ in xs], [(0.5, 0.0)], travel[:1], min_gain=8)
     assert [p.kind for p in none] == [HOLD]
+
+
+def test_a_view_beyond_reach_worth_much_more_than_what_is_within_reach_goes_first():
+    """EXCURSION_WORTH: 10 cells within reach against 50 beyond it: the excursion; 20 against 50: the
+    view within reach (the excursion waits until that is seen)."""
+    from mapcore.relay_tree import EXCURSION_WORTH
+    g, xs = _corridor_graph()
+    travel = np.vstack([xs, xs, xs])
+    for near_cells, kind_at_far_end in ((10, VIEW), (20, None)):
+        seen = [np.zeros(0, dtype=np.int64) for _ in xs]
+        seen[1] = np.arange(100, 100 + near_cells)  # within reach
+        seen[-1] = np.arange(50)  # 5 hops out; a team of 3 has 3
+        assert (EXCURSION_WORTH * near_cells < 50) == (kind_at_far_end == VIEW)
+        posts = plan(g, seen, [(0.5, 0.0)] * 3, travel, min_gain=8)
+        view = next(p for p in posts if p.kind == VIEW)
+        assert (view.xy == (10.0, 0.0)) == (kind_at_far_end == VIEW)
