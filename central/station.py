@@ -18,7 +18,7 @@ from central.replan import Plan, replan
 from central.tree_policy import TreePolicy
 from mapcore.relay_tree import HOLD, VIEW
 from protocol import keys
-from mapcore.grid import GridMeta
+from mapcore.grid import UNKNOWN, GridMeta
 from protocol.codec import FrameError, RejectLog, decode, deflate_cells, encode, inflate_map
 from protocol.messages import (BeaconInfo, ChoiceReport, Completion, End, EvalIteration, EvalMap, EvalPlacement, EvalTeamEvent,
                                FrontierList, Home, MapUpdate, MissionConfig, PassDown, Placement)
@@ -30,6 +30,11 @@ from protocol.routing import Router
 log = logging.getLogger("central")
 HOME_END = "sent home by the operator"
 REACH_END = "no frontier within the team's reach"
+# the relay tree's run also ends when its views stop paying: the last STALL_ITERATIONS iterations revealed
+# fewer than STALL_CELLS_PER_ITERATION x min_frontier_cells cells between them (office, 1 robot at 4 m:
+# its last 20 iterations added 0.1 % to the cap, each view looking at cells no reachable place shows)
+STALL_ITERATIONS = 5
+STALL_CELLS_PER_ITERATION = 2
 IDLE_KINDS = ("start", HOLD)  # a robot with nothing to do this iteration (Algorithm 7's last case, or a hold)
 GOAL_KINDS = ("direct", "relay", "backup", VIEW)  # goals at a frontier: their failures and visits count
 
@@ -69,6 +74,7 @@ class Station:
         # robots not heard for lost_after_s are lost: not waited for, and re-planned around
         self.presence = Presence(0, mission.robots, mission.lost_after_s)
         self.all_start_streak = 0
+        self.known_cells: list[int] = []  # known cells of the merged map at the end of each iteration
         self.idle = False  # the last iteration had nothing for anyone (every robot defaulted to its start)
         self.tried: list[tuple[float, float]] = []  # frontier goals robots failed to reach
         self.visited: list[tuple[float, float]] = []  # frontier goals robots completed (either way)
@@ -339,6 +345,9 @@ class Station:
                     self._next_try_t = t + 1.0
                     return
                 self._settle_views(t, grid, meta)
+                stalled = self._stalled() if self.m.policy == "tree" else None
+                if stalled:
+                    return self._end(t, out, stalled)
                 poses, kinds, n_views = self._posts(grid, meta, order, t)
                 if n_views == 0 and len(order) == len(self.m.robots):
                     return self._end(t, out, REACH_END if self.m.policy == "tree" else "no frontiers left")
@@ -462,6 +471,14 @@ class Station:
         if merged is not None and c.kind == VIEW and cells:
             self.tree.viewed(merged[0], merged[1], cells)
 
+    def _stalled(self) -> str | None:
+        """Why the relay tree's views have stopped paying, or None (STALL_ITERATIONS)."""
+        k = STALL_ITERATIONS
+        floor = STALL_CELLS_PER_ITERATION * self.m.min_frontier_cells * k
+        if len(self.known_cells) > k and self.known_cells[-1] - self.known_cells[-1 - k] < floor:
+            return f"the last {k} iterations revealed fewer than {floor} cells"
+        return None
+
     def _settle_views(self, t: float, grid, meta) -> None:
         """Count the views that completed beyond reach, now that their completion and the map sent with
         it are in; a view whose completion has not come ``iteration_timeout_s`` after its iteration
@@ -485,6 +502,8 @@ class Station:
 
     def _end_iteration(self, t: float, out: TickOutput) -> None:
         merged = self._merged()
+        if merged is not None:
+            self.known_cells.append(int(np.count_nonzero(merged[0] != UNKNOWN)))
         for c in self.completions.values():
             self._count_goal(c, self.expected.pop(_goal_key(c.goal), None), merged)
         for key, cells in self.expected.items():

@@ -108,3 +108,20 @@ def test_a_robot_back_from_beyond_reach_is_waited_for_before_a_plan():
     assert st.iteration == 0 and st.state == "initial" and st._next_try_t == 11.0
     st._start_iteration(9.0 + st.SETTLE_TIMEOUT_S + 0.1, out)  # it never came: plan without it
     assert st.iteration == 1 and st.state == "running"
+
+
+def test_views_that_stop_paying_end_the_run_and_say_so():
+    """STALL_ITERATIONS iterations that revealed next to nothing end the relay tree's run; growth does not."""
+    from central.station import STALL_CELLS_PER_ITERATION, STALL_ITERATIONS
+    st = _station(_room(unknown_east=True))
+    floor = STALL_CELLS_PER_ITERATION * MISSION.min_frontier_cells * STALL_ITERATIONS
+    st.known_cells = [1000 + 100 * k for k in range(STALL_ITERATIONS + 1)]  # still paying
+    out = TickOutput()
+    st._start_iteration(10.0, out)
+    assert st.ended is None and st.state == "running"
+    st.known_cells += [st.known_cells[-1] + (floor - 1) // STALL_ITERATIONS] * STALL_ITERATIONS
+    st.state = "initial"
+    st._start_iteration(20.0, out)
+    assert st.ended == f"the last {STALL_ITERATIONS} iterations revealed fewer than {floor} cells"
+    ends = [decode(v, End) for k, v in out.publish if k == keys.CONTROL_END]
+    assert len(ends) == 1 and ends[0].reason == st.ended
