@@ -35,6 +35,7 @@ REACH_END = "no frontier within the team's reach"
 # its last 20 iterations added 0.1 % to the cap, each view looking at cells no reachable place shows)
 STALL_ITERATIONS = 5
 STALL_CELLS_PER_ITERATION = 2
+STALL_END = "the team's views stopped paying"
 IDLE_KINDS = ("start", HOLD)  # a robot with nothing to do this iteration (Algorithm 7's last case, or a hold)
 GOAL_KINDS = ("direct", "relay", "backup", VIEW)  # goals at a frontier: their failures and visits count
 
@@ -472,11 +473,13 @@ class Station:
             self.tree.viewed(merged[0], merged[1], cells)
 
     def _stalled(self) -> str | None:
-        """Why the relay tree's views have stopped paying, or None (STALL_ITERATIONS)."""
+        """STALL_END when the relay tree's views have stopped paying (STALL_ITERATIONS), else None."""
         k = STALL_ITERATIONS
         floor = STALL_CELLS_PER_ITERATION * self.m.min_frontier_cells * k
         if len(self.known_cells) > k and self.known_cells[-1] - self.known_cells[-1 - k] < floor:
-            return f"the last {k} iterations revealed fewer than {floor} cells"
+            log.info("the last %d iterations revealed %d cells, fewer than %d", k,
+                     self.known_cells[-1] - self.known_cells[-1 - k], floor)
+            return STALL_END
         return None
 
     def _settle_views(self, t: float, grid, meta) -> None:

@@ -19,7 +19,7 @@ EXIT_INTERRUPTED = 130
 
 # the thesis's ends, and the operator's "go home" (relaymap ctl home): the run ended as its user asked
 NORMAL_ENDS = ("no frontiers left", "every robot defaulted to its start", "sent home by the operator",
-               "no frontier within the team's reach")
+               "no frontier within the team's reach", "the team's views stopped paying")
 # end reason prefix -> the command-line cap that makes ending there normal
 CAP_ENDS = {"sim time cap": "--max-sim-time", "iteration cap": "--max-iterations"}
 

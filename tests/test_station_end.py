@@ -112,7 +112,7 @@ def test_a_robot_back_from_beyond_reach_is_waited_for_before_a_plan():
 
 def test_views_that_stop_paying_end_the_run_and_say_so():
     """STALL_ITERATIONS iterations that revealed next to nothing end the relay tree's run; growth does not."""
-    from central.station import STALL_CELLS_PER_ITERATION, STALL_ITERATIONS
+    from central.station import STALL_CELLS_PER_ITERATION, STALL_END, STALL_ITERATIONS
     st = _station(_room(unknown_east=True))
     floor = STALL_CELLS_PER_ITERATION * MISSION.min_frontier_cells * STALL_ITERATIONS
     st.known_cells = [1000 + 100 * k for k in range(STALL_ITERATIONS + 1)]  # still paying
@@ -122,6 +122,6 @@ def test_views_that_stop_paying_end_the_run_and_say_so():
     st.known_cells += [st.known_cells[-1] + (floor - 1) // STALL_ITERATIONS] * STALL_ITERATIONS
     st.state = "initial"
     st._start_iteration(20.0, out)
-    assert st.ended == f"the last {STALL_ITERATIONS} iterations revealed fewer than {floor} cells"
+    assert st.ended == STALL_END
     ends = [decode(v, End) for k, v in out.publish if k == keys.CONTROL_END]
     assert len(ends) == 1 and ends[0].reason == st.ended
