@@ -18,6 +18,7 @@ import json
 import math
 import sys
 import time
+from contextlib import contextmanager
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -31,20 +32,28 @@ for p in (ROOT, ROOT / "bench"):
 from bench_slam_team import _parse_variant, variant_config  # noqa: E402
 
 
+@contextmanager
+def tracker_variant(variant: dict):
+    """Inside: every Robot built builds its tracker with its configuration (range, teammate fixes)
+    changed by ``variant`` (``variant_config``); after it, the robots' own tracker again."""
+    import agents.robot
+
+    original = agents.robot.PoseTracker
+    agents.robot.PoseTracker = lambda grid, config: original(grid, variant_config(config, variant))
+    try:
+        yield
+    finally:
+        agents.robot.PoseTracker = original  # a pool worker runs the next variant with a clean tracker
+
+
 def run_one(scenario: str, robots: int, range_m: float, seed: int, variant: dict, until_s: float | None) -> dict:
     """One in-process run with every robot's tracker built with ``variant``; the evaluator's result."""
-    import agents.robot
     from relaymap.inprocess import run_in_process
     from world.scenario import load_scenario
 
-    original = agents.robot.PoseTracker
-    # every robot builds its tracker with its configuration (range, teammate fixes) changed by the variant
-    agents.robot.PoseTracker = lambda grid, config: original(grid, variant_config(config, variant))
-    try:
+    with tracker_variant(variant):
         sc = load_scenario(scenario, robots=robots, range_m=range_m, seed=seed)
         res = run_in_process(sc, seed, until_s=until_s)
-    finally:
-        agents.robot.PoseTracker = original  # a pool worker runs the next variant with a clean tracker
     worst = max(res["ate"].values(), key=lambda a: a["rmse_m"] or 0.0)
     return {"seed": seed, "occupied_precision": res["map_quality"]["occupied_precision"],
             "free_precision": res["map_quality"]["free_precision"], "completion_pct": res["completion_pct"],
@@ -52,15 +61,17 @@ def run_one(scenario: str, robots: int, range_m: float, seed: int, variant: dict
             "wall_s": res["wall_time_s"]}
 
 
-def seed_summary(base: list, runs: list) -> str:
-    """A variant's occupied precision against the default's, seed by seed: the mean difference with its
-    standard error, and on how many seeds it is better or worse by more than 0.002. One closed-loop run
-    swings by up to 0.05 with its path alone (docs/slam.md, "Measured and not taken"), so a mean difference within
-    two standard errors is not a change."""
-    d = np.array([(r["occupied_precision"] or 0.0) - (b["occupied_precision"] or 0.0) for b, r in zip(base, runs)])
+def seed_summary(base: list, runs: list, key: str = "occupied_precision", unit: str = "seeds",
+                 tie: float = 0.002) -> str:
+    """A variant's ``key`` (the occupied precision) against the default's, run by run: the mean difference
+    with its standard error, and on how many runs it is higher or lower by more than ``tie``. One
+    closed-loop run swings by up to 0.05 with its path alone (docs/slam.md, "Measured and not taken"),
+    so a mean difference within two standard errors is not a change."""
+    d = np.array([(r[key] or 0.0) - (b[key] or 0.0) for b, r in zip(base, runs)])
     se = float(d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else math.nan
-    return (f"{float(d.mean()):+.4f} +- {se:.4f} (standard error) against the default; better on"
-            f" {int(np.sum(d > 0.002))}, worse on {int(np.sum(d < -0.002))} of {len(d)} seeds")
+    word = ("better", "worse") if key.endswith("precision") else ("higher", "lower")
+    return (f"{float(d.mean()):+.4f} +- {se:.4f} (standard error) against the default; {word[0]} on"
+            f" {int(np.sum(d > tie))}, {word[1]} on {int(np.sum(d < -tie))} of {len(d)} {unit}")
 
 
 def main(argv=None) -> int:
