@@ -448,26 +448,65 @@ def _connect(spaces: list[Space], root: Space, rng, grid, meta, house: bool) -> 
 # Pieces per use: (what, length along a wall or its long side in m (lo, hi), depth (lo, hi), how placed,
 # chance, count (lo, hi)). "wall": against a wall, its length along it; "free": standing in the room.
 PIECES = {
-    "office": [("desk", (1.2, 1.8), (0.6, 0.8), "wall", 1.0, (1, 3)), ("shelf", (0.8, 2.0), (0.3, 0.45), "wall", 0.7, (1, 1)),
-               ("cabinet", (0.5, 0.6), (0.45, 0.6), "wall", 0.4, (1, 1)), ("pillar", (0.3, 0.5), None, "free", 0.15, (1, 1))],
-    "meeting": [("table", (1.8, 3.6), (0.9, 1.4), "free", 1.0, (1, 1)), ("shelf", (0.8, 1.8), (0.3, 0.45), "wall", 0.5, (1, 1))],
-    "open": [("desk island", (2.4, 3.6), (1.2, 1.6), "free", 1.0, (2, 5)), ("pillar", (0.3, 0.5), None, "free", 0.8, (1, 3)),
-             ("shelf", (1.0, 2.4), (0.35, 0.5), "wall", 0.8, (1, 2))],
-    "storage": [("shelf", (1.0, 2.5), (0.4, 0.6), "wall", 1.0, (2, 3))],
-    "lobby": [("pillar", (0.3, 0.6), None, "free", 1.0, (2, 4)), ("counter", (1.6, 2.4), (0.6, 0.8), "free", 0.7, (1, 1)),
-              ("bench", (1.2, 2.0), (0.45, 0.5), "wall", 0.5, (1, 2))],
-    "living": [("sofa", (1.8, 2.4), (0.8, 0.95), "wall", 1.0, (1, 1)), ("coffee table", (0.8, 1.2), (0.5, 0.7), "free", 0.8, (1, 1)),
-               ("tv unit", (1.2, 2.0), (0.4, 0.45), "wall", 0.7, (1, 1)), ("armchair", (0.75, 0.85), (0.75, 0.85), "free", 0.5, (1, 2)),
-               ("bookshelf", (0.8, 1.6), (0.3, 0.4), "wall", 0.5, (1, 1))],
-    "kitchen": [("counter", (1.8, 3.6), (0.6, 0.65), "wall", 1.0, (1, 2)), ("island", (1.2, 2.0), (0.8, 1.0), "free", 0.5, (1, 1)),
-                ("fridge", (0.7, 0.75), (0.65, 0.7), "wall", 0.8, (1, 1))],
-    "dining": [("table", (1.4, 2.2), (0.8, 1.0), "free", 1.0, (1, 1)), ("sideboard", (1.0, 1.6), (0.4, 0.5), "wall", 0.5, (1, 1))],
-    "entry": [("shoe shelf", (0.8, 1.2), (0.3, 0.4), "wall", 0.8, (1, 1))],
-    "bedroom": [("bed", (0.9, 1.8), (2.0, 2.1), "wall", 1.0, (1, 1)), ("wardrobe", (1.0, 2.0), (0.55, 0.65), "wall", 0.8, (1, 1)),
-                ("desk", (1.0, 1.4), (0.5, 0.65), "wall", 0.4, (1, 1)), ("nightstand", (0.4, 0.5), (0.4, 0.45), "wall", 0.5, (1, 1))],
-    "study": [("desk", (1.2, 1.8), (0.6, 0.8), "wall", 1.0, (1, 2)), ("bookshelf", (0.8, 2.0), (0.3, 0.4), "wall", 0.9, (1, 2))],
-    "bath": [("tub", (1.5, 1.7), (0.7, 0.75), "wall", 0.6, (1, 1)), ("vanity", (0.6, 1.2), (0.45, 0.55), "wall", 1.0, (1, 1))],
-    "closet": [("shelf", (0.8, 1.6), (0.4, 0.5), "wall", 1.0, (1, 2))],
+    "office": [
+        ('desk', (1.2, 1.8), (0.6, 0.8), 'wall', 1.0, (1, 3)),
+        ('shelf', (0.8, 2.0), (0.3, 0.45), 'wall', 0.7, (1, 1)),
+        ('cabinet', (0.5, 0.6), (0.45, 0.6), 'wall', 0.4, (1, 1)),
+        ('pillar', (0.3, 0.5), None, 'free', 0.15, (1, 1)),
+    ],
+    "meeting": [
+        ('table', (1.8, 3.6), (0.9, 1.4), 'free', 1.0, (1, 1)),
+        ('shelf', (0.8, 1.8), (0.3, 0.45), 'wall', 0.5, (1, 1)),
+    ],
+    "open": [
+        ('desk island', (2.4, 3.6), (1.2, 1.6), 'free', 1.0, (2, 5)),
+        ('pillar', (0.3, 0.5), None, 'free', 0.8, (1, 3)),
+        ('shelf', (1.0, 2.4), (0.35, 0.5), 'wall', 0.8, (1, 2)),
+    ],
+    "storage": [
+        ('shelf', (1.0, 2.5), (0.4, 0.6), 'wall', 1.0, (2, 3)),
+    ],
+    "lobby": [
+        ('pillar', (0.3, 0.6), None, 'free', 1.0, (2, 4)),
+        ('counter', (1.6, 2.4), (0.6, 0.8), 'free', 0.7, (1, 1)),
+        ('bench', (1.2, 2.0), (0.45, 0.5), 'wall', 0.5, (1, 2)),
+    ],
+    "living": [
+        ('sofa', (1.8, 2.4), (0.8, 0.95), 'wall', 1.0, (1, 1)),
+        ('coffee table', (0.8, 1.2), (0.5, 0.7), 'free', 0.8, (1, 1)),
+        ('tv unit', (1.2, 2.0), (0.4, 0.45), 'wall', 0.7, (1, 1)),
+        ('armchair', (0.75, 0.85), (0.75, 0.85), 'free', 0.5, (1, 2)),
+        ('bookshelf', (0.8, 1.6), (0.3, 0.4), 'wall', 0.5, (1, 1)),
+    ],
+    "kitchen": [
+        ('counter', (1.8, 3.6), (0.6, 0.65), 'wall', 1.0, (1, 2)),
+        ('island', (1.2, 2.0), (0.8, 1.0), 'free', 0.5, (1, 1)),
+        ('fridge', (0.7, 0.75), (0.65, 0.7), 'wall', 0.8, (1, 1)),
+    ],
+    "dining": [
+        ('table', (1.4, 2.2), (0.8, 1.0), 'free', 1.0, (1, 1)),
+        ('sideboard', (1.0, 1.6), (0.4, 0.5), 'wall', 0.5, (1, 1)),
+    ],
+    "entry": [
+        ('shoe shelf', (0.8, 1.2), (0.3, 0.4), 'wall', 0.8, (1, 1)),
+    ],
+    "bedroom": [
+        ('bed', (0.9, 1.8), (2.0, 2.1), 'wall', 1.0, (1, 1)),
+        ('wardrobe', (1.0, 2.0), (0.55, 0.65), 'wall', 0.8, (1, 1)),
+        ('desk', (1.0, 1.4), (0.5, 0.65), 'wall', 0.4, (1, 1)),
+        ('nightstand', (0.4, 0.5), (0.4, 0.45), 'wall', 0.5, (1, 1)),
+    ],
+    "study": [
+        ('desk', (1.2, 1.8), (0.6, 0.8), 'wall', 1.0, (1, 2)),
+        ('bookshelf', (0.8, 2.0), (0.3, 0.4), 'wall', 0.9, (1, 2)),
+    ],
+    "bath": [
+        ('tub', (1.5, 1.7), (0.7, 0.75), 'wall', 0.6, (1, 1)),
+        ('vanity', (0.6, 1.2), (0.45, 0.55), 'wall', 1.0, (1, 1)),
+    ],
+    "closet": [
+        ('shelf', (0.8, 1.6), (0.4, 0.5), 'wall', 1.0, (1, 2)),
+    ],
 }
 
 
@@ -490,10 +529,12 @@ def _keep_clear(space: Space, source_cell) -> list:
     out = []
     deep, wide = m(1.0), m(0.25)
     for (dx0, dy0, dx1, dy1), _, axis in space.doors:
-        if axis == 0:
-            out.append((x0, dy0 - wide, x0 + deep, dy1 + wide) if dx1 == x0 else (x1 - deep, dy0 - wide, x1, dy1 + wide))
-        else:
-            out.append((dx0 - wide, y0, dx1 + wide, y0 + deep) if dy1 == y0 else (dx0 - wide, y1 - deep, dx1 + wide, y1))
+        if axis == 0:   # a doorway in the room's west or east wall
+            out.append((x0, dy0 - wide, x0 + deep, dy1 + wide) if dx1 == x0 else
+                       (x1 - deep, dy0 - wide, x1, dy1 + wide))
+        else:           # in its south or north wall
+            out.append((dx0 - wide, y0, dx1 + wide, y0 + deep) if dy1 == y0 else
+                       (dx0 - wide, y1 - deep, dx1 + wide, y1))
     if source_cell is not None:
         sx, sy = source_cell
         r = m(1.4)

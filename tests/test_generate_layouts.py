@@ -21,7 +21,8 @@ def layouts():
 def _cells(layout, rect):
     """The grid cells of a rectangle in metres."""
     x0, y0, x1, y1 = rect
-    (r0, c0), (r1, c1) = world_to_cell(layout.meta, x0 + 0.01, y0 + 0.01), world_to_cell(layout.meta, x1 - 0.01, y1 - 0.01)
+    r0, c0 = world_to_cell(layout.meta, x0 + 0.01, y0 + 0.01)
+    r1, c1 = world_to_cell(layout.meta, x1 - 0.01, y1 - 0.01)
     return layout.grid[r0:r1 + 1, c0:c1 + 1]
 
 
