@@ -257,8 +257,11 @@ class Station:
         if self.home_asked:
             self._send_home(t)
         if self.state == "home":
-            # every robot still heard is back at its start (lost ones are not waited for), or it is time
-            awaited = self.presence.present()
+            # every robot is back at its start, or it is time; a robot lost for missing_wait_s is not
+            # waited for, one lost more recently most likely is beyond reach (the relay tree sends robots
+            # there) and hears "home" once it is back in reach
+            awaited = [r for r in self.m.robots
+                       if t - self.presence.lost_at.get(r, t) < self.m.missing_wait_s]
             if all(r in self.homed for r in awaited) or t - self.state_t > self.m.iteration_timeout_s:
                 missing = sorted(set(awaited) - self.homed)
                 if missing:
@@ -293,7 +296,7 @@ class Station:
     def _send_home(self, t: float) -> None:
         """The operator's "go home": no more iterations; every robot is told over the radio (relayed like
         any frame, so a robot out of reach hears it once it is back in reach) to drive to its start and
-        report back; the run ends when every robot still heard has."""
+        report back; the run ends when every robot has (but one lost for missing_wait_s)."""
         self.home_asked = False
         for r in sorted(self.m.robots):
             self.router.send(r, "home", encode(Home(t)))

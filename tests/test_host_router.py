@@ -87,7 +87,7 @@ def test_the_world_allows_a_host_router_what_its_robots_may_do_and_nothing_else(
     rules = {r["id"]: r for r in acl["rules"] if r["id"] in policy["rules"]}
     puts = {k for r in rules.values() if r["messages"] == ["put"] and r["flows"] == ["ingress"] for k in r["key_exprs"]}
     assert puts == {keys.radio_tx(k) for k in (2, 3)} | {keys.cmd(k) for k in (2, 3)} | {
-        f(k) for f in (keys.eval_stats, keys.eval_estimate, keys.eval_team) for k in (2, 3)}
+        f(k) for f in (keys.eval_stats, keys.eval_estimate, keys.eval_team, keys.working) for k in (2, 3)}
     receives = {k for r in rules.values() if r["messages"] == ["put"] and r["flows"] == ["egress"] for k in r["key_exprs"]}
     assert keys.radio_rx(1) not in receives and keys.sensors(1) not in receives and keys.EVAL_TRUTH not in receives
     assert {keys.radio_rx(2), keys.radio_rx(3), keys.sensors(3), keys.CLOCK} <= receives

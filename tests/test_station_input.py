@@ -82,3 +82,18 @@ def test_the_operator_s_home_stops_the_iterations_and_ends_once_every_robot_is_b
     assert st.ended == HOME_END and st.state == "home"
     st.on_home(Home(2.0))  # a second one after the end changes nothing
     assert not st.home_asked
+
+
+def test_home_waits_for_a_robot_lost_lately_and_not_for_one_lost_long_ago():
+    """A robot lost lately is most likely beyond reach on an excursion and hears "home" once back in
+    reach: the run waits for it; one lost for missing_wait_s is not waited for."""
+    from central.station import HOME_END
+    from protocol.messages import Home
+    for lost_for, ends in ((10.0, False), (MISSION.missing_wait_s + 1.0, True)):
+        st = Station(MISSION)
+        _tick(st, 10, [])
+        st.on_home(Home(1.0))
+        _tick(st, 11, [])
+        st.presence.lost_at[2] = 1.2 - lost_for  # robot 2 went silent this long before tick 12
+        _tick(st, 12, [_completion(1, 1, "home")])
+        assert (st.ended == HOME_END) == ends, lost_for
