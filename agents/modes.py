@@ -10,6 +10,7 @@ finding a refuge or a local frontier is asked of callbacks, and only when a tran
 Transitions, in the order ``before_nav`` checks them (at most one fires per tick; the order matters):
 
 1. standing in a moving teammate's way in GOAL, IDLE, RETURN or WAIT, with a refuge: YIELD to it;
+   without one, only 3 may fire (a robot cut off still regroups, which clears the way);
 2. WAIT and the way clear for ``YIELD_WAIT_S``: resume, to GOAL if it has a goal, else RETURN to the post;
 3. IDLE without a route to central for ``STRANDED_S``: REGROUP, back toward the start, near the source
    (what Algorithm 7's fallback sends a robot to when nothing qualifies; here no frontier list can arrive);
@@ -116,6 +117,11 @@ class Modes:
             spot = find_refuge()
             if spot is not None:
                 self._enter(Mode.YIELD, spot)
+            elif self.mode is Mode.IDLE and self.unlinked_for(t) > STRANDED_S:
+                # Nowhere to give way and cut off: standing still would block the teammate for good (two
+                # robots cut off face to face in a hallway, each waiting on the other); going back toward
+                # the start is what both want, and it clears the way.
+                self._enter(Mode.REGROUP, START)
         elif self.mode is Mode.WAIT and t - self.clear_since > YIELD_WAIT_S:
             self._resume()
         elif self.mode is Mode.IDLE and self.unlinked_for(t) > STRANDED_S:

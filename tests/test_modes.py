@@ -119,6 +119,17 @@ def test_blocked_without_a_refuge_stays_put():
     assert (d.mode, d.act, d.retarget) == (Mode.IDLE, Act.STOP, False)
 
 
+def test_cut_off_and_blocked_without_a_refuge_still_regroups():
+    """House, 2 robots at 2 m, seed 1: both robots cut off, face to face in the 1 m hallway. Robot 2 drove
+    back toward its start and failed on robot 1 in its way; robot 1, blocking a moving teammate with no
+    refuge, stood still, never regrouped, and the run waited 2600 s for the sim-time cap."""
+    m = Modes()
+    tick(m, 100.0, linked=False, blocking=True)
+    assert tick(m, 100.0 + STRANDED_S, linked=False, blocking=True).mode is Mode.IDLE
+    d = tick(m, 100.0 + STRANDED_S + 0.1, linked=False, blocking=True)
+    assert (d.mode, d.act, d.retarget, d.goal) == (Mode.REGROUP, Act.NAVIGATE, True, START)
+
+
 def test_wait_after_the_refuge_until_the_way_stays_clear():
     m = yielded(Modes(), t=10.0)
     assert tick(m, 10.0 + YIELD_WAIT_S).mode is Mode.WAIT  # exactly YIELD_WAIT_S: not yet
