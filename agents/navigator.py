@@ -27,12 +27,17 @@ class Navigator:
         self.deadline = 0.0
         self.plan_failures = 0
         self.blocked = 0
+        self.failure = ""  # why the last drive failed, for the log: a user asks first why a goal failed
 
     def set_goal(self, goal_xy, t: float) -> None:
         self.clear()
         self.goal = (float(goal_xy[0]), float(goal_xy[1]))
         self.next_plan = t
         self.deadline = None
+
+    def _fail(self, why: str):
+        self.failure = why
+        return 0.0, 0.0, "failed"
 
     def on_scan(self, scan) -> None:
         self.scan = scan
@@ -45,7 +50,7 @@ class Navigator:
             d = math.hypot(self.goal[0] - pose[0], self.goal[1] - pose[1])
             self.deadline = deadlines.drive_deadline(t, d, self.cfg)
         if t > self.deadline:
-            return 0.0, 0.0, "failed"
+            return self._fail(f"drive deadline ({self.deadline:.0f} s) passed")
         if self.path is None or t >= self.next_plan:
             path = plan(grid.to_grid(), grid.meta, (pose[0], pose[1]), self.goal, self.cfg.radius)
             self.next_plan = t + deadlines.REPLAN_S
@@ -53,7 +58,7 @@ class Navigator:
                 self.plan_failures += 1
                 self.path = None
                 if self.plan_failures >= deadlines.MAX_PLAN_FAILURES:
-                    return 0.0, 0.0, "failed"
+                    return self._fail(f"no path on its map {self.plan_failures} times in a row")
                 self.next_plan = t + deadlines.PLAN_RETRY_S
                 return 0.0, 0.0, "planning"
             self.plan_failures = 0
@@ -67,6 +72,6 @@ class Navigator:
         if status == "blocked":
             self.blocked += 1
             if self.blocked >= deadlines.MAX_BLOCKED:
-                return 0.0, 0.0, "failed"
+                return self._fail(f"blocked {self.blocked} times by what its map does not show")
             self.next_plan = t  # replan around whatever blocks us
         return v, w, "following"

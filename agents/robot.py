@@ -324,13 +324,14 @@ class Robot:
 
     def _apply(self, decision: Decision, t: float) -> None:
         """Carry out a mode decision: the navigator's new drive, and the goal's completion."""
+        why = self.nav.failure or "the goal's deadline passed"  # read before a retarget clears it
         if decision.retarget:
             if decision.goal is None:
                 self.nav.clear()
             else:
                 self.nav.set_goal(decision.goal, t)
         if decision.act in (Act.ARRIVED, Act.FAILED):
-            self._complete(decision.act.value, t)
+            self._complete(decision.act.value, t, why if decision.act is Act.FAILED else "")
 
     # ------------------------------------------------------------------ radio payloads
 
@@ -407,12 +408,14 @@ class Robot:
         self.modes.assign(goal, deadlines.goal_deadline(t, d, self.cfg))
         self.nav.set_goal(goal, t)
 
-    def _complete(self, status: str, t: float) -> None:
-        """Tell central the goal completed (``status``: arrived | failed), with the map as it is now."""
+    def _complete(self, status: str, t: float, why: str = "") -> None:
+        """Tell central the goal completed (``status``: arrived | failed, ``why`` it failed), with the map
+        as it is now."""
         self._send_map(t)
         msg = Completion(self.goal_iteration, self.id, status, self.goal_kind, self.map_version, self.goal_common)
         self.router.send(CENTRAL, "completion", encode(msg))
-        log.info("robot %d iteration %d: %s (%s)", self.id, self.goal_iteration, status, self.goal_kind)
+        log.info("robot %d iteration %d: %s (%s)%s", self.id, self.goal_iteration, status, self.goal_kind,
+                 f": {why}" if why else "")
         self.goal_iteration = None
 
     def _send_map(self, t: float) -> None:
