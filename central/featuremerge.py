@@ -409,9 +409,13 @@ def _correlative(a: _MapData, b: _MapData):
         qmin = q.min(0)
         u = np.floor((q - qmin) / res).astype(np.int64)
         img = np.bincount(u[:, 1] * sw + u[:, 0], minlength=sh * sw).astype(np.float32).reshape(sh, sw)
-        corr = scipy_fft.irfft2(Fa * np.conj(scipy_fft.rfft2(img)), (sh, sw)) / n
-        # corr[dr, dc]: b's point in raster cell u lands on a's cell u + (dc, dr); negative shifts wrap.
-        flat = np.argpartition(corr.ravel(), -3)[-3:]
+        corr = scipy_fft.irfft2(Fa * np.conj(scipy_fft.rfft2(img)), (sh, sw)).ravel()
+        # corr[dr, dc] / n: b's point in raster cell u lands on a's cell u + (dc, dr); negative shifts
+        # wrap. The best 3 that can reach CORR_MIN_SCORE (the rest are dropped below), found among the
+        # few shifts above it rather than by a partition of the whole array.
+        flat = np.flatnonzero(corr >= (1.0 - 1e-6) * CORR_MIN_SCORE * n)
+        if len(flat) > 3:
+            flat = flat[np.argpartition(corr[flat], -3)[-3:]]
         cx, cy = c * centre[0] - s * centre[1], s * centre[0] + c * centre[1]
         for f in flat:
             dr, dc = divmod(int(f), sw)
@@ -420,7 +424,7 @@ def _correlative(a: _MapData, b: _MapData):
             # p_a = R (p_b - centre) + t': t' puts the raster cell centres on a's cell centres.
             tx = ma.origin_x + dc * res - qmin[0]
             ty = ma.origin_y + dr * res - qmin[1]
-            cands.append((float(corr.ravel()[f]), (tx - cx, ty - cy, wrap_angle(th))))
+            cands.append((float(corr[f] / n), (tx - cx, ty - cy, wrap_angle(th))))
     cands.sort(key=lambda x: -x[0])
     out = []
     for score, T in cands:
@@ -534,6 +538,8 @@ def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool, features:
                 break
         else:
             passing.append((T, conf, k, agree, conflict, overlap))
+            if len(passing) > 1:
+                return None                                # ambiguous, whatever the rest show
     if len(passing) != 1:
         return None                                        # nothing fits, or ambiguous
     T, conf, k, agree, conflict, overlap = passing[0]
@@ -713,22 +719,26 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
 
 
 def _box(d: _MapData, P):
-    """Axis-aligned box (lo, hi) of map d's grid placed by P."""
+    """Axis-aligned box ((x_lo, y_lo), (x_hi, y_hi)) of map d's grid placed by P. In plain floats (the
+    same arithmetic as transform_points): a merge takes hundreds of boxes of four corners each, where
+    numpy's per-call cost was most of the time."""
     m = d.meta
     h, w = d.grid.shape
-    c = np.array([[m.origin_x, m.origin_y], [m.origin_x + w * m.resolution, m.origin_y],
-                  [m.origin_x, m.origin_y + h * m.resolution],
-                  [m.origin_x + w * m.resolution, m.origin_y + h * m.resolution]])
-    p = transform_points(P, c)
-    return p.min(0), p.max(0)
+    c, s = math.cos(P[2]), math.sin(P[2])
+    x0, y0 = m.origin_x, m.origin_y
+    x1, y1 = m.origin_x + w * m.resolution, m.origin_y + h * m.resolution
+    xs = [c * x - s * y + P[0] for x, y in ((x0, y0), (x1, y0), (x0, y1), (x1, y1))]
+    ys = [s * x + c * y + P[1] for x, y in ((x0, y0), (x1, y0), (x0, y1), (x1, y1))]
+    return (min(xs), min(ys)), (max(xs), max(ys))
 
 
 def _box_overlap(a: _MapData, b: _MapData, T_a_b):
     """Area (m^2) shared by a's grid box and b's placed in a by T_a_b (b's box made axis-aligned)."""
     lo_a, hi_a = _box(a, (0.0, 0.0, 0.0))
     lo_b, hi_b = _box(b, T_a_b)
-    d = np.minimum(hi_a, hi_b) - np.maximum(lo_a, lo_b)
-    return float(d[0] * d[1]) if np.all(d > 0) else 0.0
+    dx = min(hi_a[0], hi_b[0]) - max(lo_a[0], lo_b[0])
+    dy = min(hi_a[1], hi_b[1]) - max(lo_a[1], lo_b[1])
+    return float(dx * dy) if dx > 0 and dy > 0 else 0.0
 
 
 def _consistent(A, B, data, keys=None, memo=None):
@@ -743,7 +753,7 @@ def _consistent(A, B, data, keys=None, memo=None):
     for k, Pk in A.items():
         for l, Pl in B.items():
             (lo_k, hi_k), (lo_l, hi_l) = boxes[k], boxes[l]
-            if not (np.all(lo_k <= hi_l) and np.all(lo_l <= hi_k)):
+            if not (lo_k[0] <= hi_l[0] and lo_k[1] <= hi_l[1] and lo_l[0] <= hi_k[0] and lo_l[1] <= hi_k[1]):
                 continue
             T = compose(invert(Pk), Pl)
             key = None
@@ -783,8 +793,22 @@ def _joint_icp(placed, anchor, data, keys=None, memo=None):
         w = walls.get(j)
         if w is None or w[0] != out[j]:
             p = transform_points(out[j], data[j].occ)
-            w = walls[j] = (out[j], p, p.min(0) - JOINT_BOX_MARGIN_M, p.max(0) + JOINT_BOX_MARGIN_M)
+            lo, hi = p.min(0) - JOINT_BOX_MARGIN_M, p.max(0) + JOINT_BOX_MARGIN_M
+            w = walls[j] = (out[j], p, (float(lo[0]), float(lo[1])), (float(hi[0]), float(hi[1])))
         return w[1:]
+
+    def neighbours(i, lo, hi, first=False):
+        """Maps whose walls come near i's (no others can be within the ICP gates); only the first
+        one found if ``first`` (whether there is any)."""
+        out_ids = []
+        for j in placed:
+            if j != i and len(data[j].occ):
+                _, lo_j, hi_j = box(j)
+                if lo_j[0] <= hi[0] and lo_j[1] <= hi[1] and lo[0] <= hi_j[0] and lo[1] <= hi_j[1]:
+                    out_ids.append(j)
+                    if first:
+                        break
+        return out_ids
 
     for i in placed:
         if i == anchor:
@@ -792,22 +816,19 @@ def _joint_icp(placed, anchor, data, keys=None, memo=None):
         if not len(data[i].occ):
             continue
         _, lo, hi = box(i)
-        # Only maps whose walls come near i's: no others can be within the ICP gates.
-        near_ids = []
-        for j in placed:
-            if j != i and len(data[j].occ):
-                _, lo_j, hi_j = box(j)
-                if np.all(lo_j <= hi) and np.all(lo <= hi_j):
-                    near_ids.append(j)
-        if not near_ids:
-            continue
-        key = None
+        key = hit = None
         if memo is not None and keys is not None:
             key = (anchor, keys[i])
             hit = memo.get(key)
-            if hit is not None and _close(out[i], hit[0], MAX_REFINE_T_M, MAX_REFINE_TH_RAD):
-                out[i] = hit[1]
-                continue
+            if hit is not None and not _close(out[i], hit[0], MAX_REFINE_T_M, MAX_REFINE_TH_RAD):
+                hit = None
+        # A map kept at its earlier refined pose needs only to know that some other is near it.
+        near_ids = neighbours(i, lo, hi, first=hit is not None)
+        if not near_ids:
+            continue
+        if hit is not None:
+            out[i] = hit[1]
+            continue
         chained = out[i]
         dst = np.concatenate([box(j)[0] for j in near_ids])
         # Only the others' walls within JOINT_BOX_MARGIN_M of i's box can be within the gates of a
