@@ -9,7 +9,8 @@ spanning tree of accepted pairs and refined (each map re-aligned by ICP on the o
 - the similarity from RANSAC must have scale 1 within ``SCALE_TOL`` and is made rigid;
 - small maps give ORB too few repeatable corners, so an exhaustive correlative search (every rotation,
   FFT over translations) adds its best distinct peaks as hypotheses of their own;
-- each hypothesis is refined by ICP on occupied cells and then verified geometrically: walls of one map
+- each hypothesis is refined on occupied cells (Gauss-Newton on the other map's distance field, which
+  slides along a corridor where point-to-point ICP creeps) and then verified geometrically: walls of one map
   must land on walls of the other, not in its free space. A pair with two distinct hypotheses that both
   pass (self-similar rooms) is rejected as ambiguous rather than guessed;
 - a map connected to the anchor by no accepted pair is left out, never placed by a guess;
@@ -36,7 +37,7 @@ from scipy.spatial import cKDTree
 
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 from mapcore.poses import compose, invert, wrap_angle
-from mapcore.registration import icp, kabsch, transform_points
+from mapcore.registration import DistanceField, align_to_field, icp, kabsch, transform_points
 
 from central.mergecache import LRU, map_key
 
@@ -202,7 +203,7 @@ class _MapData:
         rr, cc = np.nonzero(occ)
         self.occ = np.column_stack((meta.origin_x + (cc + 0.5) * meta.resolution,
                                     meta.origin_y + (rr + 0.5) * meta.resolution))
-        self._tree = False
+        self._field = False
         # Cell classes: 0 unknown, 1 free, 2 occupied; distance (cells) to the nearest occupied cell.
         self.cls = np.zeros(grid.shape, np.uint8)
         self.cls[grid == FREE] = 1
@@ -211,10 +212,12 @@ class _MapData:
         self._coarse = None
 
     @property
-    def tree(self):
-        if self._tree is False:
-            self._tree = cKDTree(self.occ) if len(self.occ) else None
-        return self._tree
+    def field(self):
+        """Distance to this map's walls (mapcore.registration.DistanceField), what pair ICP aligns to."""
+        if self._field is False:
+            self._field = (DistanceField(self.cls == 2, self.meta.resolution, (self.meta.origin_x, self.meta.origin_y))
+                           if len(self.occ) else None)
+        return self._field
 
     def _features(self):
         """ORB keypoints (metres, own frame) and descriptors, computed on first use: a pair whose prior
@@ -511,7 +514,7 @@ def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool, features:
         # A cheap look before ICP: a hypothesis whose walls barely meet is not worth refining.
         if _verify(a, b, T0, lambda *_: False)[0] < PRECHECK_AGREEMENT:
             continue
-        T = icp(T0, b.occ, a.tree, a.occ, res, gates=ICP_GATES, max_points=ICP_MAX_POINTS)
+        T = align_to_field(T0, b.occ, a.field, res, gates=ICP_GATES, max_points=ICP_MAX_POINTS)
         if not _close(T, T0, 2 * SAME_T_M, 2 * SAME_TH_RAD):
             continue                                       # ICP ran away: the hypothesis was poor
         # The patch only decides a placement that passes the rest of the gate; rivals do not use it.

@@ -1,5 +1,6 @@
-"""Rigid registration of 2-D point sets: the least-squares transform of matched points (Kabsch) and a
-trimmed point-to-point ICP.
+"""Rigid registration of 2-D point sets: the least-squares transform of matched points (Kabsch), a
+trimmed point-to-point ICP, and a trimmed Gauss-Newton alignment of points to a grid's distance field
+(``align_to_field``: point-to-line ICP whose nearest walls are a table lookup).
 
 Transforms are poses ``T = (x, y, theta)`` acting as ``p' = R(theta) p + (x, y)`` (mapcore.poses).
 Used by central's feature merging to refine and verify map-to-map placements.
@@ -8,11 +9,12 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
 from mapcore.poses import compose, invert
 
-__all__ = ["transform_points", "kabsch", "icp"]
+__all__ = ["transform_points", "kabsch", "icp", "DistanceField", "align_to_field"]
 
 
 def transform_points(T, pts: np.ndarray) -> np.ndarray:
@@ -58,3 +60,79 @@ def icp(T, src: np.ndarray, tree, dst: np.ndarray, res: float, gates=(4.0, 2.0, 
             if math.hypot(step[0], step[1]) < 1e-2 * res and abs(step[2]) < 1e-4:
                 break
     return T
+
+
+class DistanceField:
+    """Distance (m) from any point to the nearest marked cell centre of a grid, bilinear between cell
+    centres, with its gradient: a nearest-neighbour stand-in for aligning points to a grid's walls.
+
+    ``mask`` (H, W) marks the cells; ``res`` and ``origin`` place cell (row, col) at centre
+    origin + ((col, row) + 0.5) res. Padded by ``pad`` cells so that points just off the grid still
+    see the walls at its edge; beyond that the distance is infinite."""
+
+    def __init__(self, mask, res: float, origin=(0.0, 0.0), pad: int = 6):
+        h, w = mask.shape
+        padded = np.zeros((h + 2 * pad, w + 2 * pad), np.uint8)
+        padded[pad:pad + h, pad:pad + w] = mask
+        d = cv2.distanceTransform((padded == 0).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        self.d = (d * res).astype(np.float64).ravel()
+        self.shape = padded.shape
+        self.res = float(res)
+        # cell coordinate u of x: x = o + (u + 0.5) res, u counted in the padded grid
+        self.o = (origin[0] - pad * res, origin[1] - pad * res)
+
+    def sample(self, pts: np.ndarray):
+        """(d, gx, gy) at ``pts`` (N, 2); d is inf where a point's 2 x 2 cell block leaves the grid."""
+        H, W = self.shape
+        u = (pts[:, 0] - self.o[0]) / self.res - 0.5
+        v = (pts[:, 1] - self.o[1]) / self.res - 0.5
+        c0, r0 = np.floor(u), np.floor(v)
+        fu, fv = u - c0, v - r0
+        inside = (c0 >= 0) & (c0 < W - 1) & (r0 >= 0) & (r0 < H - 1)
+        k = np.where(inside, r0 * W + c0, 0).astype(np.intp)
+        d00, d01 = self.d[k], self.d[k + 1]
+        d10, d11 = self.d[k + W], self.d[k + W + 1]
+        top, bottom = d00 + fu * (d01 - d00), d10 + fu * (d11 - d10)
+        d = top + fv * (bottom - top)
+        gx = ((1.0 - fv) * (d01 - d00) + fv * (d11 - d10)) / self.res
+        gy = (bottom - top) / self.res
+        d[~inside] = np.inf
+        return d, gx, gy
+
+
+def align_to_field(T, src: np.ndarray, field: DistanceField, res: float, gates=(4.0, 2.0, 1.5),
+                   iters: int = 8, max_points: int = 1500):
+    """``src`` moved by T and refined onto ``field``'s walls: Gauss-Newton on the sum of squared wall
+    distances (point-to-line ICP without the nearest-neighbour search), trimmed by a shrinking gate (in
+    units of ``res``) so that only the overlap pulls. Point-to-point ICP creeps along a corridor, where
+    only the few cross walls pull against the many side walls' zero; a Gauss-Newton step weighs each
+    wall by its own direction and slides the whole way. Returns the refined T; T unchanged when fewer
+    than 3 source points, or fewer than 10 within the gate."""
+    if field is None or len(src) < 3:
+        return T
+    if len(src) > max_points:
+        src = src[:: int(math.ceil(len(src) / max_points))]
+    x, y, th = (float(T[0]), float(T[1]), float(T[2]))
+    for gate in gates:
+        for _ in range(iters):
+            p = transform_points((x, y, th), src)
+            d, gx, gy = field.sample(p)
+            ok = d <= gate * res
+            if ok.sum() < 10:
+                return (x, y, th)
+            p, d, gx, gy = p[ok], d[ok], gx[ok], gy[ok]
+            # Linearised about the points' centroid (well conditioned far from the frame origin):
+            # p -> R(a) (p - m) + m + t.
+            m = p.mean(0)
+            J = np.column_stack((gx, gy, gx * -(p[:, 1] - m[1]) + gy * (p[:, 0] - m[0])))
+            H = J.T @ J
+            H[np.diag_indices(3)] += 1e-9 + 1e-6 * np.trace(H)   # a corridor leaves its length free
+            tx, ty, a = np.linalg.solve(H, -(J.T @ d))
+            c, s = math.cos(a), math.sin(a)
+            # T <- (rotation a about m, then t) composed with T
+            ox, oy = m[0] - (c * m[0] - s * m[1]) + tx, m[1] - (s * m[0] + c * m[1]) + ty
+            x, y = c * x - s * y + ox, s * x + c * y + oy
+            th += a
+            if math.hypot(tx, ty) < 1e-2 * res and abs(a) < 1e-4:
+                break
+    return (x, y, th)
