@@ -81,23 +81,36 @@ class DistanceField:
         # cell coordinate u of x: x = o + (u + 0.5) res, u counted in the padded grid
         self.o = (origin[0] - pad * res, origin[1] - pad * res)
 
-    def sample(self, pts: np.ndarray):
-        """(d, gx, gy) at ``pts`` (N, 2); d is inf where a point's 2 x 2 cell block leaves the grid."""
+    def sample(self, x: np.ndarray, y: np.ndarray):
+        """(d, gx, gy) at the points (x, y); d is inf where a point's 2 x 2 cell block leaves the grid."""
         H, W = self.shape
-        u = (pts[:, 0] - self.o[0]) / self.res - 0.5
-        v = (pts[:, 1] - self.o[1]) / self.res - 0.5
+        u = (x - self.o[0]) * (1.0 / self.res) - 0.5
+        v = (y - self.o[1]) * (1.0 / self.res) - 0.5
         c0, r0 = np.floor(u), np.floor(v)
         fu, fv = u - c0, v - r0
         inside = (c0 >= 0) & (c0 < W - 1) & (r0 >= 0) & (r0 < H - 1)
-        k = np.where(inside, r0 * W + c0, 0).astype(np.intp)
+        k = (np.clip(r0, 0, H - 2) * W + np.clip(c0, 0, W - 2)).astype(np.intp)
         d00, d01 = self.d[k], self.d[k + 1]
         d10, d11 = self.d[k + W], self.d[k + W + 1]
         top, bottom = d00 + fu * (d01 - d00), d10 + fu * (d11 - d10)
         d = top + fv * (bottom - top)
-        gx = ((1.0 - fv) * (d01 - d00) + fv * (d11 - d10)) / self.res
-        gy = (bottom - top) / self.res
+        gx = (d01 - d00 + fv * (d11 - d10 - d01 + d00)) * (1.0 / self.res)
+        gy = (bottom - top) * (1.0 / self.res)
         d[~inside] = np.inf
         return d, gx, gy
+
+
+def _solve_sym3(a, b, c, d, e, f, r0, r1, r2):
+    """x solving [[a, b, c], [b, d, e], [c, e, f]] x = r (Cramer's rule, in floats: numpy's solve costs
+    more than the rest of an alignment step), damped on the diagonal so that a direction the points do
+    not constrain (a corridor's length) stays put."""
+    k = 1e-9 + 1e-6 * (a + d + f)
+    a, d, f = a + k, d + k, f + k
+    m0, m1, m2 = d * f - e * e, c * e - b * f, b * e - c * d      # first row of the adjugate
+    det = a * m0 + b * m1 + c * m2
+    return ((m0 * r0 + m1 * r1 + m2 * r2) / det,
+            (m1 * r0 + (a * f - c * c) * r1 + (b * c - a * e) * r2) / det,
+            (m2 * r0 + (b * c - a * e) * r1 + (a * d - b * b) * r2) / det)
 
 
 def align_to_field(T, src: np.ndarray, field: DistanceField, res: float, gates=(4.0, 2.0, 1.5),
@@ -112,25 +125,27 @@ def align_to_field(T, src: np.ndarray, field: DistanceField, res: float, gates=(
         return T
     if len(src) > max_points:
         src = src[:: int(math.ceil(len(src) / max_points))]
+    sx, sy = np.ascontiguousarray(src[:, 0]), np.ascontiguousarray(src[:, 1])
     x, y, th = (float(T[0]), float(T[1]), float(T[2]))
     for gate in gates:
         for _ in range(iters):
-            p = transform_points((x, y, th), src)
-            d, gx, gy = field.sample(p)
+            c, s = math.cos(th), math.sin(th)
+            px, py = c * sx - s * sy + x, s * sx + c * sy + y
+            d, gx, gy = field.sample(px, py)
             ok = d <= gate * res
-            if ok.sum() < 10:
+            n = int(np.count_nonzero(ok))
+            if n < 10:
                 return (x, y, th)
-            p, d, gx, gy = p[ok], d[ok], gx[ok], gy[ok]
+            px, py, d, gx, gy = px[ok], py[ok], d[ok], gx[ok], gy[ok]
             # Linearised about the points' centroid (well conditioned far from the frame origin):
             # p -> R(a) (p - m) + m + t.
-            m = p.mean(0)
-            J = np.column_stack((gx, gy, gx * -(p[:, 1] - m[1]) + gy * (p[:, 0] - m[0])))
-            H = J.T @ J
-            H[np.diag_indices(3)] += 1e-9 + 1e-6 * np.trace(H)   # a corridor leaves its length free
-            tx, ty, a = np.linalg.solve(H, -(J.T @ d))
+            mx, my = px.sum() / n, py.sum() / n
+            ga = gy * (px - mx) - gx * (py - my)
+            tx, ty, a = _solve_sym3(float(gx @ gx), float(gx @ gy), float(gx @ ga), float(gy @ gy),
+                                    float(gy @ ga), float(ga @ ga), -float(gx @ d), -float(gy @ d), -float(ga @ d))
             c, s = math.cos(a), math.sin(a)
             # T <- (rotation a about m, then t) composed with T
-            ox, oy = m[0] - (c * m[0] - s * m[1]) + tx, m[1] - (s * m[0] + c * m[1]) + ty
+            ox, oy = mx - (c * mx - s * my) + tx, my - (s * mx + c * my) + ty
             x, y = c * x - s * y + ox, s * x + c * y + oy
             th += a
             if math.hypot(tx, ty) < 1e-2 * res and abs(a) < 1e-4:
