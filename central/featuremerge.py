@@ -33,11 +33,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from scipy import fft as scipy_fft
-from scipy.spatial import cKDTree
 
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 from mapcore.poses import compose, invert, wrap_angle
-from mapcore.registration import DistanceField, align_to_field, icp, kabsch, transform_points
+from mapcore.registration import DistanceField, align_to_field, kabsch, transform_points
 
 from central.mergecache import LRU, map_key
 
@@ -90,6 +89,9 @@ START_AREA_M = 4.0
 START_AREA_MIN_CELLS = 300
 JOINT_ROUNDS = 1
 JOINT_GATES = (2.0, 1.5)
+# The others' walls are rasterised this many times finer than the map's cells for the joint refinement:
+# a wall snapped to the lattice moves by up to half a lattice cell, all of it the same way.
+JOINT_FIELD_SUBCELLS = 2
 # Two groups of maps joined by a pair disagree where a map of one lays a wall this long across the
 # other's free space (twice the pair gate's patch: the maps in between were not matched directly).
 CONSISTENT_BLOB_M = 2.0 * MAX_CONFLICT_BLOB_M
@@ -776,6 +778,16 @@ def _consistent(A, B, data, keys=None, memo=None):
     return True
 
 
+def _points_field(pts, lo, cell):
+    """DistanceField of points (m) rasterised on a lattice of ``cell`` metres from ``lo``: the others'
+    walls of a joint refinement, placed off their own lattices, to align a map to by table lookup."""
+    u = np.floor((pts - lo) / cell).astype(np.int64)
+    w, h = u.max(0) + 1
+    mask = np.zeros((int(h), int(w)), np.uint8)
+    mask[u[:, 1], u[:, 0]] = 1
+    return DistanceField(mask, cell, (float(lo[0]), float(lo[1])))
+
+
 def _joint_icp(placed, anchor, data, keys=None, memo=None):
     """Align each placed map's walls near its start (START_AREA_M) against the others' occupied cells
     in the common frame, a bounded nudge (Gauss-Seidel: maps in the order they joined, each against
@@ -841,14 +853,15 @@ def _joint_icp(placed, anchor, data, keys=None, memo=None):
             continue
         res = data[i].meta.resolution
         src = data[i].occ
-        tree = cKDTree(dst)
+        field = _points_field(dst, lo, res / JOINT_FIELD_SUBCELLS)
         near = src[np.hypot(src[:, 0], src[:, 1]) <= START_AREA_M]
         if len(near):
             # Only where the others mapped the start area too: walls there must have partners.
-            d, _ = tree.query(transform_points(out[i], near), distance_upper_bound=2.0 * res)
-            if int(np.isfinite(d).sum()) >= START_AREA_MIN_CELLS:
+            p = transform_points(out[i], near)
+            d, _, _ = field.sample(p[:, 0], p[:, 1])
+            if int((d <= 2.0 * res).sum()) >= START_AREA_MIN_CELLS:
                 src = near
-        T = icp(out[i], src, tree, dst, res, gates=JOINT_GATES, max_points=ICP_FINAL_POINTS)
+        T = align_to_field(out[i], src, field, res, gates=JOINT_GATES, max_points=ICP_FINAL_POINTS)
         if _close(T, out[i], MAX_REFINE_T_M, MAX_REFINE_TH_RAD):
             out[i] = T
         if key is not None:

@@ -1,6 +1,6 @@
-"""Rigid registration of 2-D point sets: the least-squares transform of matched points (Kabsch), a
-trimmed point-to-point ICP, and a trimmed Gauss-Newton alignment of points to a grid's distance field
-(``align_to_field``: point-to-line ICP whose nearest walls are a table lookup).
+"""Rigid registration of 2-D point sets: the least-squares transform of matched points (Kabsch) and a
+trimmed Gauss-Newton alignment of points to a grid's distance field (``align_to_field``: point-to-line
+ICP whose nearest walls are a table lookup).
 
 Transforms are poses ``T = (x, y, theta)`` acting as ``p' = R(theta) p + (x, y)`` (mapcore.poses).
 Used by central's feature merging to refine and verify map-to-map placements.
@@ -12,9 +12,7 @@ import math
 import cv2
 import numpy as np
 
-from mapcore.poses import compose, invert
-
-__all__ = ["transform_points", "kabsch", "icp", "DistanceField", "align_to_field"]
+__all__ = ["transform_points", "kabsch", "DistanceField", "align_to_field"]
 
 
 def transform_points(T, pts: np.ndarray) -> np.ndarray:
@@ -32,34 +30,6 @@ def kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[float, float, float]:
     th = math.atan2(H[0, 1] - H[1, 0], H[0, 0] + H[1, 1])
     c, s = math.cos(th), math.sin(th)
     return (md[0] - (c * ms[0] - s * ms[1]), md[1] - (s * ms[0] + c * ms[1]), th)
-
-
-def icp(T, src: np.ndarray, tree, dst: np.ndarray, res: float, gates=(4.0, 2.0, 1.5), iters: int = 8,
-        max_points: int = 1500):
-    """Point-to-point ICP of ``src`` onto ``dst`` (indexed by the cKDTree ``tree``) from T, trimmed by a
-    shrinking distance gate (in units of ``res``) so that only the overlap pulls. Returns the refined T;
-    T unchanged when fewer than 3 source points, or fewer than 10 within the gate. An iteration that
-    finds the same correspondences as the last ends its gate: Kabsch would return the same T."""
-    if tree is None or len(src) < 3:
-        return T
-    if len(src) > max_points:
-        src = src[:: int(math.ceil(len(src) / max_points))]
-    for gate in gates:
-        last = None
-        for _ in range(iters):
-            d, idx = tree.query(transform_points(T, src), distance_upper_bound=gate * res)
-            ok = np.isfinite(d)
-            if ok.sum() < 10:
-                return T
-            if last is not None and np.array_equal(idx, last):
-                break
-            last = idx
-            T_new = kabsch(src[ok], dst[idx[ok]])
-            step = compose(T_new, invert(T))
-            T = T_new
-            if math.hypot(step[0], step[1]) < 1e-2 * res and abs(step[2]) < 1e-4:
-                break
-    return T
 
 
 class DistanceField:
