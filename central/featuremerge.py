@@ -56,6 +56,10 @@ MIN_INLIERS = 5
 # Verification, distances in cells of the coarser map.
 AGREE_TOL_CELLS = 2.0
 PRECHECK_AGREEMENT = 0.3      # at the RANSAC pose, before ICP
+# After the widest ICP gate. Far below what the gate and a rival need (MIN_AGREEMENT, and
+# RIVAL_AGREEMENT_GAP under it): on the bench's 30 office maps every hypothesis that ended at 0.75 or
+# more had 0.71 or more here.
+PROMISING_AGREEMENT = 0.6
 MIN_AGREEMENT = 0.8           # fraction of occupied cells in the overlap matched by the other map
 MAX_CONFLICT = 0.05           # fraction of them lying in the other map's free space, away from walls
 # Longest side of one connected patch of conflict: noise scatters, and a teammate seen in one map (a
@@ -516,7 +520,12 @@ def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool, features:
         # A cheap look before ICP: a hypothesis whose walls barely meet is not worth refining.
         if _verify(a, b, T0, lambda *_: False)[0] < PRECHECK_AGREEMENT:
             continue
-        T = align_to_field(T0, b.occ, a.field, res, gates=ICP_GATES, max_points=ICP_MAX_POINTS)
+        # The widest gate first; a hypothesis whose walls still meet less than PROMISING_AGREEMENT there
+        # ends here (most do: 69 of 101 matched pairs fail), the rest go on to the finer gates.
+        T = align_to_field(T0, b.occ, a.field, res, gates=ICP_GATES[:1], max_points=ICP_MAX_POINTS)
+        if _verify(a, b, T, lambda *_: False)[0] < PROMISING_AGREEMENT:
+            continue
+        T = align_to_field(T, b.occ, a.field, res, gates=ICP_GATES[1:], max_points=ICP_MAX_POINTS)
         if not _close(T, T0, 2 * SAME_T_M, 2 * SAME_TH_RAD):
             continue                                       # ICP ran away: the hypothesis was poor
         # The patch only decides a placement that passes the rest of the gate; rivals do not use it.
