@@ -74,8 +74,9 @@ def baseline_module(commit=BASE_COMMIT):
     """The feature merge as it was at ``commit``, loaded from git as its own module."""
     src = subprocess.run(["git", "show", f"{commit}:central/featuremerge.py"], cwd=ROOT,
                          capture_output=True, text=True, check=True).stdout
-    if "from mapcore.registration import" in src and commit != BASE_COMMIT:
-        # with the ICP of its own commit, so that the comparison is of the whole merge
+    if "from mapcore.registration import" in src:
+        # with the ICP of its own commit, so that the comparison is of the whole merge (and the point-to-
+        # point icp it imports is gone from mapcore.registration since)
         reg = subprocess.run(["git", "show", f"{commit}:mapcore/registration.py"], cwd=ROOT,
                              capture_output=True, text=True, check=True).stdout
         rpath = Path("/tmp") / f"registration_{commit}.py"
