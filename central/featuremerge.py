@@ -2,7 +2,7 @@
 
 As in multirobot_map_merge, each pair of maps is matched with image features (ORB, 2-NN both ways with
 a ratio test) and ``cv2.estimateAffinePartial2D`` with RANSAC; transforms are chained over a maximum
-spanning tree of accepted pairs and refined (each map re-aligned by ICP on the others). Unlike it:
+spanning tree of accepted pairs and refined (each map re-aligned on the others' walls). Unlike it:
 
 - keypoints are converted to metres in their map's own frame (resolution and origin) before any
   estimation, so every transform is in metres and radians and maps of different resolutions match;
@@ -10,7 +10,8 @@ spanning tree of accepted pairs and refined (each map re-aligned by ICP on the o
 - small maps give ORB too few repeatable corners, so an exhaustive correlative search (every rotation,
   FFT over translations) adds its best distinct peaks as hypotheses of their own;
 - each hypothesis is refined on occupied cells (Gauss-Newton on the other map's distance field, which
-  slides along a corridor where point-to-point ICP creeps) and then verified geometrically: walls of one map
+  slides along a corridor where point-to-point ICP creeps; one whose walls barely meet after the widest
+  gate goes no further) and then verified geometrically: walls of one map
   must land on walls of the other, not in its free space. A pair with two distinct hypotheses that both
   pass (self-similar rooms) is rejected as ambiguous rather than guessed;
 - a map connected to the anchor by no accepted pair is left out, never placed by a guess;
@@ -856,7 +857,7 @@ def _joint_icp(placed, anchor, data, keys=None, memo=None):
         chained = out[i]
         dst = np.concatenate([box(j)[0] for j in near_ids])
         # Only the others' walls within JOINT_BOX_MARGIN_M of i's box can be within the gates of a
-        # nudge; the rest of the building only makes the tree bigger.
+        # nudge; the rest of the building only makes the field bigger.
         dst = dst[np.all((dst >= lo) & (dst <= hi), axis=1)]
         if len(dst) < 10:
             continue
