@@ -45,7 +45,7 @@ class DistanceField:
         padded = np.zeros((h + 2 * pad, w + 2 * pad), np.uint8)
         padded[pad:pad + h, pad:pad + w] = mask
         d = cv2.distanceTransform((padded == 0).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-        self.d = (d * res).astype(np.float64).ravel()
+        self.d = (d * np.float32(res)).ravel()     # float32: cached with each map, 4 MB a million cells
         self.shape = padded.shape
         self.res = float(res)
         # cell coordinate u of x: x = o + (u + 0.5) res, u counted in the padded grid
