@@ -11,9 +11,9 @@ spanning tree of accepted pairs and refined (each map re-aligned on the others' 
   FFT over translations) adds its best distinct peaks as hypotheses of their own;
 - each hypothesis is refined on occupied cells (Gauss-Newton on the other map's distance field, which
   slides along a corridor where point-to-point ICP creeps; one whose walls barely meet after the widest
-  gate goes no further) and then verified geometrically: walls of one map
-  must land on walls of the other, not in its free space. A pair with two distinct hypotheses that both
-  pass (self-similar rooms) is rejected as ambiguous rather than guessed;
+  gate goes no further) and then verified geometrically: walls of one map must land on walls of the
+  other, not in its free space. A pair with two distinct hypotheses that both pass (self-similar
+  rooms) is rejected as ambiguous rather than guessed;
 - a map connected to the anchor by no accepted pair is left out, never placed by a guess;
 - pairs are matched only while they join two groups of maps not yet connected (n - 1 accepted pairs
   place n maps, against n (n - 1) / 2 matched before), and a pair that joins two groups must agree with
@@ -58,8 +58,8 @@ MIN_INLIERS = 5
 AGREE_TOL_CELLS = 2.0
 PRECHECK_AGREEMENT = 0.3      # at the RANSAC pose, before ICP
 # After the widest ICP gate. Far below what the gate and a rival need (MIN_AGREEMENT, and
-# RIVAL_AGREEMENT_GAP under it): on the bench's 30 office maps every hypothesis that ended at 0.75 or
-# more had 0.71 or more here.
+# RIVAL_AGREEMENT_GAP under it): in the bench's 30-map merges (office seeds 1 to 3, house seed 1) every
+# hypothesis that ended at 0.75 or more had 0.71 or more here.
 PROMISING_AGREEMENT = 0.6
 MIN_AGREEMENT = 0.8           # fraction of occupied cells in the overlap matched by the other map
 MAX_CONFLICT = 0.05           # fraction of them lying in the other map's free space, away from walls
@@ -522,7 +522,7 @@ def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool, features:
         if _verify(a, b, T0, lambda *_: False)[0] < PRECHECK_AGREEMENT:
             continue
         # The widest gate first; a hypothesis whose walls still meet less than PROMISING_AGREEMENT there
-        # ends here (most do: 69 of 101 matched pairs fail), the rest go on to the finer gates.
+        # ends here (144 of 325 in the bench's 30-map merge), the rest go on to the finer gates.
         T = align_to_field(T0, b.occ, a.field, res, gates=ICP_GATES[:1], max_points=ICP_MAX_POINTS)
         if _verify(a, b, T, lambda *_: False)[0] < PROMISING_AGREEMENT:
             continue
