@@ -2,16 +2,18 @@
 
 As in multirobot_map_merge, each pair of maps is matched with image features (ORB, 2-NN both ways with
 a ratio test) and ``cv2.estimateAffinePartial2D`` with RANSAC; transforms are chained over a maximum
-spanning tree of accepted pairs and refined (each map re-aligned by ICP on the others). Unlike it:
+spanning tree of accepted pairs and refined (each map re-aligned on the others' walls). Unlike it:
 
 - keypoints are converted to metres in their map's own frame (resolution and origin) before any
   estimation, so every transform is in metres and radians and maps of different resolutions match;
 - the similarity from RANSAC must have scale 1 within ``SCALE_TOL`` and is made rigid;
 - small maps give ORB too few repeatable corners, so an exhaustive correlative search (every rotation,
   FFT over translations) adds its best distinct peaks as hypotheses of their own;
-- each hypothesis is refined by ICP on occupied cells and then verified geometrically: walls of one map
-  must land on walls of the other, not in its free space. A pair with two distinct hypotheses that both
-  pass (self-similar rooms) is rejected as ambiguous rather than guessed;
+- each hypothesis is refined on occupied cells (Gauss-Newton on the other map's distance field, which
+  slides along a corridor where point-to-point ICP creeps; one whose walls barely meet after the widest
+  gate goes no further) and then verified geometrically: walls of one map must land on walls of the
+  other, not in its free space. A pair with two distinct hypotheses that both pass (self-similar
+  rooms) is rejected as ambiguous rather than guessed;
 - a map connected to the anchor by no accepted pair is left out, never placed by a guess;
 - pairs are matched only while they join two groups of maps not yet connected (n - 1 accepted pairs
   place n maps, against n (n - 1) / 2 matched before), and a pair that joins two groups must agree with
@@ -32,11 +34,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from scipy import fft as scipy_fft
-from scipy.spatial import cKDTree
 
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 from mapcore.poses import compose, invert, wrap_angle
-from mapcore.registration import icp, kabsch, transform_points
+from mapcore.registration import DistanceField, align_to_field, kabsch, transform_points
 
 from central.mergecache import LRU, map_key
 
@@ -56,6 +57,10 @@ MIN_INLIERS = 5
 # Verification, distances in cells of the coarser map.
 AGREE_TOL_CELLS = 2.0
 PRECHECK_AGREEMENT = 0.3      # at the RANSAC pose, before ICP
+# After the widest ICP gate. Far below what the gate and a rival need (MIN_AGREEMENT, and
+# RIVAL_AGREEMENT_GAP under it): in the bench's 30-map merges (office seeds 1 to 3, house seed 1) every
+# hypothesis that ended at 0.75 or more had 0.71 or more here.
+PROMISING_AGREEMENT = 0.6
 MIN_AGREEMENT = 0.8           # fraction of occupied cells in the overlap matched by the other map
 MAX_CONFLICT = 0.05           # fraction of them lying in the other map's free space, away from walls
 # Longest side of one connected patch of conflict: noise scatters, and a teammate seen in one map (a
@@ -89,6 +94,9 @@ START_AREA_M = 4.0
 START_AREA_MIN_CELLS = 300
 JOINT_ROUNDS = 1
 JOINT_GATES = (2.0, 1.5)
+# The others' walls are rasterised this many times finer than the map's cells for the joint refinement:
+# a wall snapped to the lattice moves by up to half a lattice cell, all of it the same way.
+JOINT_FIELD_SUBCELLS = 2
 # Two groups of maps joined by a pair disagree where a map of one lays a wall this long across the
 # other's free space (twice the pair gate's patch: the maps in between were not matched directly).
 CONSISTENT_BLOB_M = 2.0 * MAX_CONFLICT_BLOB_M
@@ -202,7 +210,7 @@ class _MapData:
         rr, cc = np.nonzero(occ)
         self.occ = np.column_stack((meta.origin_x + (cc + 0.5) * meta.resolution,
                                     meta.origin_y + (rr + 0.5) * meta.resolution))
-        self._tree = False
+        self._field = False
         # Cell classes: 0 unknown, 1 free, 2 occupied; distance (cells) to the nearest occupied cell.
         self.cls = np.zeros(grid.shape, np.uint8)
         self.cls[grid == FREE] = 1
@@ -211,10 +219,12 @@ class _MapData:
         self._coarse = None
 
     @property
-    def tree(self):
-        if self._tree is False:
-            self._tree = cKDTree(self.occ) if len(self.occ) else None
-        return self._tree
+    def field(self):
+        """Distance to this map's walls (mapcore.registration.DistanceField), what pair ICP aligns to."""
+        if self._field is False:
+            self._field = (DistanceField(self.cls == 2, self.meta.resolution, (self.meta.origin_x, self.meta.origin_y))
+                           if len(self.occ) else None)
+        return self._field
 
     def _features(self):
         """ORB keypoints (metres, own frame) and descriptors, computed on first use: a pair whose prior
@@ -511,7 +521,12 @@ def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool, features:
         # A cheap look before ICP: a hypothesis whose walls barely meet is not worth refining.
         if _verify(a, b, T0, lambda *_: False)[0] < PRECHECK_AGREEMENT:
             continue
-        T = icp(T0, b.occ, a.tree, a.occ, res, gates=ICP_GATES, max_points=ICP_MAX_POINTS)
+        # The widest gate first; a hypothesis whose walls still meet less than PROMISING_AGREEMENT there
+        # ends here (144 of 325 in the bench's 30-map merge), the rest go on to the finer gates.
+        T = align_to_field(T0, b.occ, a.field, res, gates=ICP_GATES[:1], max_points=ICP_MAX_POINTS)
+        if _verify(a, b, T, lambda *_: False)[0] < PROMISING_AGREEMENT:
+            continue
+        T = align_to_field(T, b.occ, a.field, res, gates=ICP_GATES[1:], max_points=ICP_MAX_POINTS)
         if not _close(T, T0, 2 * SAME_T_M, 2 * SAME_TH_RAD):
             continue                                       # ICP ran away: the hypothesis was poor
         # The patch only decides a placement that passes the rest of the gate; rivals do not use it.
@@ -773,6 +788,16 @@ def _consistent(A, B, data, keys=None, memo=None):
     return True
 
 
+def _points_field(pts, lo, cell):
+    """DistanceField of points (m) rasterised on a lattice of ``cell`` metres from ``lo``: the others'
+    walls of a joint refinement, placed off their own lattices, to align a map to by table lookup."""
+    u = np.floor((pts - lo) / cell).astype(np.int64)
+    w, h = u.max(0) + 1
+    mask = np.zeros((int(h), int(w)), np.uint8)
+    mask[u[:, 1], u[:, 0]] = 1
+    return DistanceField(mask, cell, (float(lo[0]), float(lo[1])))
+
+
 def _joint_icp(placed, anchor, data, keys=None, memo=None):
     """Align each placed map's walls near its start (START_AREA_M) against the others' occupied cells
     in the common frame, a bounded nudge (Gauss-Seidel: maps in the order they joined, each against
@@ -832,20 +857,21 @@ def _joint_icp(placed, anchor, data, keys=None, memo=None):
         chained = out[i]
         dst = np.concatenate([box(j)[0] for j in near_ids])
         # Only the others' walls within JOINT_BOX_MARGIN_M of i's box can be within the gates of a
-        # nudge; the rest of the building only makes the tree bigger.
+        # nudge; the rest of the building only makes the field bigger.
         dst = dst[np.all((dst >= lo) & (dst <= hi), axis=1)]
         if len(dst) < 10:
             continue
         res = data[i].meta.resolution
         src = data[i].occ
-        tree = cKDTree(dst)
+        field = _points_field(dst, lo, res / JOINT_FIELD_SUBCELLS)
         near = src[np.hypot(src[:, 0], src[:, 1]) <= START_AREA_M]
         if len(near):
             # Only where the others mapped the start area too: walls there must have partners.
-            d, _ = tree.query(transform_points(out[i], near), distance_upper_bound=2.0 * res)
-            if int(np.isfinite(d).sum()) >= START_AREA_MIN_CELLS:
+            p = transform_points(out[i], near)
+            d, _, _ = field.sample(p[:, 0], p[:, 1])
+            if int((d <= 2.0 * res).sum()) >= START_AREA_MIN_CELLS:
                 src = near
-        T = icp(out[i], src, tree, dst, res, gates=JOINT_GATES, max_points=ICP_FINAL_POINTS)
+        T = align_to_field(out[i], src, field, res, gates=JOINT_GATES, max_points=ICP_FINAL_POINTS)
         if _close(T, out[i], MAX_REFINE_T_M, MAX_REFINE_TH_RAD):
             out[i] = T
         if key is not None:

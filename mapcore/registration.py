@@ -1,5 +1,6 @@
 """Rigid registration of 2-D point sets: the least-squares transform of matched points (Kabsch) and a
-trimmed point-to-point ICP.
+trimmed Gauss-Newton alignment of points to a grid's distance field (``align_to_field``: point-to-line
+ICP whose nearest walls are a table lookup).
 
 Transforms are poses ``T = (x, y, theta)`` acting as ``p' = R(theta) p + (x, y)`` (mapcore.poses).
 Used by central's feature merging to refine and verify map-to-map placements.
@@ -8,11 +9,10 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
-from mapcore.poses import compose, invert
-
-__all__ = ["transform_points", "kabsch", "icp"]
+__all__ = ["transform_points", "kabsch", "DistanceField", "align_to_field"]
 
 
 def transform_points(T, pts: np.ndarray) -> np.ndarray:
@@ -32,29 +32,92 @@ def kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[float, float, float]:
     return (md[0] - (c * ms[0] - s * ms[1]), md[1] - (s * ms[0] + c * ms[1]), th)
 
 
-def icp(T, src: np.ndarray, tree, dst: np.ndarray, res: float, gates=(4.0, 2.0, 1.5), iters: int = 8,
-        max_points: int = 1500):
-    """Point-to-point ICP of ``src`` onto ``dst`` (indexed by the cKDTree ``tree``) from T, trimmed by a
-    shrinking distance gate (in units of ``res``) so that only the overlap pulls. Returns the refined T;
-    T unchanged when fewer than 3 source points, or fewer than 10 within the gate. An iteration that
-    finds the same correspondences as the last ends its gate: Kabsch would return the same T."""
-    if tree is None or len(src) < 3:
+class DistanceField:
+    """Distance (m) from any point to the nearest marked cell centre of a grid, bilinear between cell
+    centres, with its gradient: a nearest-neighbour stand-in for aligning points to a grid's walls.
+
+    ``mask`` (H, W) marks the cells; ``res`` and ``origin`` place cell (row, col) at centre
+    origin + ((col, row) + 0.5) res. Padded by ``pad`` cells so that points just off the grid still
+    see the walls at its edge; beyond that the distance is infinite."""
+
+    def __init__(self, mask, res: float, origin=(0.0, 0.0), pad: int = 6):
+        h, w = mask.shape
+        padded = np.zeros((h + 2 * pad, w + 2 * pad), np.uint8)
+        padded[pad:pad + h, pad:pad + w] = mask
+        d = cv2.distanceTransform((padded == 0).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        self.d = (d * np.float32(res)).ravel()     # float32: cached with each map, 4 MB a million cells
+        self.shape = padded.shape
+        self.res = float(res)
+        # cell coordinate u of x: x = o + (u + 0.5) res, u counted in the padded grid
+        self.o = (origin[0] - pad * res, origin[1] - pad * res)
+
+    def sample(self, x: np.ndarray, y: np.ndarray):
+        """(d, gx, gy) at the points (x, y); d is inf where a point's 2 x 2 cell block leaves the grid."""
+        H, W = self.shape
+        u = (x - self.o[0]) * (1.0 / self.res) - 0.5
+        v = (y - self.o[1]) * (1.0 / self.res) - 0.5
+        c0, r0 = np.floor(u), np.floor(v)
+        fu, fv = u - c0, v - r0
+        inside = (c0 >= 0) & (c0 < W - 1) & (r0 >= 0) & (r0 < H - 1)
+        k = (np.clip(r0, 0, H - 2) * W + np.clip(c0, 0, W - 2)).astype(np.intp)
+        d00, d01 = self.d[k], self.d[k + 1]
+        d10, d11 = self.d[k + W], self.d[k + W + 1]
+        top, bottom = d00 + fu * (d01 - d00), d10 + fu * (d11 - d10)
+        d = top + fv * (bottom - top)
+        gx = (d01 - d00 + fv * (d11 - d10 - d01 + d00)) * (1.0 / self.res)
+        gy = (bottom - top) * (1.0 / self.res)
+        d[~inside] = np.inf
+        return d, gx, gy
+
+
+def _solve_sym3(a, b, c, d, e, f, r0, r1, r2):
+    """x solving [[a, b, c], [b, d, e], [c, e, f]] x = r (Cramer's rule, in floats: numpy's solve costs
+    more than the rest of an alignment step), damped on the diagonal so that a direction the points do
+    not constrain (a corridor's length) stays put."""
+    k = 1e-9 + 1e-6 * (a + d + f)
+    a, d, f = a + k, d + k, f + k
+    m0, m1, m2 = d * f - e * e, c * e - b * f, b * e - c * d      # first row of the adjugate
+    det = a * m0 + b * m1 + c * m2
+    return ((m0 * r0 + m1 * r1 + m2 * r2) / det,
+            (m1 * r0 + (a * f - c * c) * r1 + (b * c - a * e) * r2) / det,
+            (m2 * r0 + (b * c - a * e) * r1 + (a * d - b * b) * r2) / det)
+
+
+def align_to_field(T, src: np.ndarray, field: DistanceField, res: float, gates=(4.0, 2.0, 1.5),
+                   iters: int = 8, max_points: int = 1500):
+    """``src`` moved by T and refined onto ``field``'s walls: Gauss-Newton on the sum of squared wall
+    distances (point-to-line ICP without the nearest-neighbour search), trimmed by a shrinking gate (in
+    units of ``res``) so that only the overlap pulls. Point-to-point ICP creeps along a corridor, where
+    only the few cross walls pull against the many side walls' zero; a Gauss-Newton step weighs each
+    wall by its own direction and slides the whole way. Returns the refined T; T unchanged when fewer
+    than 3 source points, or fewer than 10 within the gate."""
+    if field is None or len(src) < 3:
         return T
     if len(src) > max_points:
         src = src[:: int(math.ceil(len(src) / max_points))]
+    sx, sy = np.ascontiguousarray(src[:, 0]), np.ascontiguousarray(src[:, 1])
+    x, y, th = (float(T[0]), float(T[1]), float(T[2]))
     for gate in gates:
-        last = None
         for _ in range(iters):
-            d, idx = tree.query(transform_points(T, src), distance_upper_bound=gate * res)
-            ok = np.isfinite(d)
-            if ok.sum() < 10:
-                return T
-            if last is not None and np.array_equal(idx, last):
+            c, s = math.cos(th), math.sin(th)
+            px, py = c * sx - s * sy + x, s * sx + c * sy + y
+            d, gx, gy = field.sample(px, py)
+            ok = d <= gate * res
+            n = int(np.count_nonzero(ok))
+            if n < 10:
+                return (x, y, th)
+            px, py, d, gx, gy = px[ok], py[ok], d[ok], gx[ok], gy[ok]
+            # Linearised about the points' centroid (well conditioned far from the frame origin):
+            # p -> R(a) (p - m) + m + t.
+            mx, my = px.sum() / n, py.sum() / n
+            ga = gy * (px - mx) - gx * (py - my)
+            tx, ty, a = _solve_sym3(float(gx @ gx), float(gx @ gy), float(gx @ ga), float(gy @ gy),
+                                    float(gy @ ga), float(ga @ ga), -float(gx @ d), -float(gy @ d), -float(ga @ d))
+            c, s = math.cos(a), math.sin(a)
+            # T <- (rotation a about m, then t) composed with T
+            ox, oy = mx - (c * mx - s * my) + tx, my - (s * mx + c * my) + ty
+            x, y = c * x - s * y + ox, s * x + c * y + oy
+            th += a
+            if math.hypot(tx, ty) < 1e-2 * res and abs(a) < 1e-4:
                 break
-            last = idx
-            T_new = kabsch(src[ok], dst[idx[ok]])
-            step = compose(T_new, invert(T))
-            T = T_new
-            if math.hypot(step[0], step[1]) < 1e-2 * res and abs(step[2]) < 1e-4:
-                break
-    return T
+    return (x, y, th)
