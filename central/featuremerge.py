@@ -747,6 +747,11 @@ def _box(d: _MapData, P):
     return (min(xs), min(ys)), (max(xs), max(ys))
 
 
+def _boxes_meet(lo_a, hi_a, lo_b, hi_b) -> bool:
+    """Whether two axis-aligned boxes ((x, y) corners, as ``_box`` gives them) touch or overlap."""
+    return lo_a[0] <= hi_b[0] and lo_a[1] <= hi_b[1] and lo_b[0] <= hi_a[0] and lo_b[1] <= hi_a[1]
+
+
 def _box_overlap(a: _MapData, b: _MapData, T_a_b):
     """Area (m^2) shared by a's grid box and b's placed in a by T_a_b (b's box made axis-aligned)."""
     lo_a, hi_a = _box(a, (0.0, 0.0, 0.0))
@@ -768,7 +773,7 @@ def _consistent(A, B, data, keys=None, memo=None):
     for k, Pk in A.items():
         for l, Pl in B.items():
             (lo_k, hi_k), (lo_l, hi_l) = boxes[k], boxes[l]
-            if not (lo_k[0] <= hi_l[0] and lo_k[1] <= hi_l[1] and lo_l[0] <= hi_k[0] and lo_l[1] <= hi_k[1]):
+            if not _boxes_meet(lo_k, hi_k, lo_l, hi_l):
                 continue
             T = compose(invert(Pk), Pl)
             key = None
@@ -829,7 +834,7 @@ def _joint_icp(placed, anchor, data, keys=None, memo=None):
         for j in placed:
             if j != i and len(data[j].occ):
                 _, lo_j, hi_j = box(j)
-                if lo_j[0] <= hi[0] and lo_j[1] <= hi[1] and lo[0] <= hi_j[0] and lo[1] <= hi_j[1]:
+                if _boxes_meet(lo, hi, lo_j, hi_j):
                     out_ids.append(j)
                     if first:
                         break
