@@ -216,7 +216,16 @@ class _MapData:
         self.cls[grid == FREE] = 1
         self.cls[occ] = 2
         self.dist = cv2.distanceTransform((~occ).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        self._codes = {}
         self._coarse = None
+
+    def code(self, tol):
+        """Cell class plus 4 where a wall is within ``tol`` cells (``_verify``'s one image per map: a
+        uint8 warp and a histogram instead of a float warp and a dozen whole-grid masks)."""
+        c = self._codes.get(tol)
+        if c is None:
+            c = self._codes[tol] = self.cls + np.uint8(4) * (self.dist <= tol).view(np.uint8)
+        return c
 
     @property
     def field(self):
@@ -329,8 +338,9 @@ def _unit_scale(M):
     return abs(math.hypot(M[0, 0], M[1, 0]) - 1.0) <= SCALE_TOL
 
 
-def _warp_into(a: _MapData, b: _MapData, T_a_b):
-    """b's cell classes and wall distances (in b cells) sampled at a's cell centres (nearest)."""
+def _warp_into(a: _MapData, b: _MapData, T_a_b, tol):
+    """b's ``code(tol)`` (cell class, wall within ``tol`` of b's cells) sampled at a's cell centres
+    (nearest)."""
     ra, rb = a.meta.resolution, b.meta.resolution
     c, s = math.cos(T_a_b[2]), math.sin(T_a_b[2])
     Rt = np.array([[c, s], [-s, c]])                       # R^T
@@ -342,9 +352,27 @@ def _warp_into(a: _MapData, b: _MapData, T_a_b):
     M = np.hstack((A, off[:, None])).astype(np.float64)
     h, w = a.grid.shape
     flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
-    cls = cv2.warpAffine(b.cls, M, (w, h), flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    dist = cv2.warpAffine(b.dist, M, (w, h), flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    return cls, dist * (rb / ra)
+    return cv2.warpAffine(b.code(tol), M, (w, h), flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def _verify_tables():
+    """Per pair of codes (8 a's code + b's code, as ``_MapData.code``): weights of the overlap, the
+    occupied cells in it, the matched ones and the conflicting ones, and whether the cell conflicts."""
+    w = np.zeros((64, 4))
+    bad = np.zeros(64, np.uint8)
+    for ca, cb in itertools.product(range(8), repeat=2):
+        ka, kb, na, nb = ca & 3, cb & 3, bool(ca & 4), bool(cb & 4)
+        if ka == 0 or kb == 0 or ka == 3 or kb == 3:
+            continue
+        a_occ, b_occ = ka == 2, kb == 2
+        a_bad = a_occ and kb == 1 and not nb               # a's wall in b's room, away from b's walls
+        b_bad = b_occ and ka == 1 and not na
+        w[8 * ca + cb] = (1, a_occ + b_occ, (a_occ and nb) + (b_occ and na), a_bad + b_bad)
+        bad[8 * ca + cb] = a_bad or b_bad
+    return w, bad
+
+
+_VERIFY_W, _VERIFY_BAD = _verify_tables()
 
 
 def _verify(a: _MapData, b: _MapData, T_a_b, blob_if=None):
@@ -358,23 +386,18 @@ def _verify(a: _MapData, b: _MapData, T_a_b, blob_if=None):
     Counted on a's lattice. Agreement: occupied cells of either map in the overlap with an occupied
     cell of the other within AGREE_TOL_CELLS. Conflict: those lying in the other map's free space
     farther than that from its walls (a wall of one map across a room of the other)."""
-    bcls, bdist = _warp_into(a, b, T_a_b)
     coarse = max(a.meta.resolution, b.meta.resolution)
-    tol = AGREE_TOL_CELLS * coarse / a.meta.resolution
-    both = (a.cls > 0) & (bcls > 0)
-    overlap = int(both.sum())
-    a_occ = both & (a.cls == 2)
-    b_occ = both & (bcls == 2)
-    n_occ = int(a_occ.sum() + b_occ.sum())
+    bcode = _warp_into(a, b, T_a_b, AGREE_TOL_CELLS * coarse / b.meta.resolution)
+    # Both maps' codes in one byte, counted at once; a's code is at most 6.
+    pair = cv2.add(a.code(AGREE_TOL_CELLS * coarse / a.meta.resolution) << 3, bcode)
+    hist = cv2.calcHist([pair], [0], None, [64], [0, 64]).ravel().astype(np.float64)
+    overlap, n_occ, matched, conflict = (int(round(v)) for v in hist @ _VERIFY_W)
     if n_occ == 0:
         return 0.0, 1.0, overlap, 0, 0.0
-    matched = int((a_occ & (bdist <= tol)).sum() + (b_occ & (a.dist <= tol)).sum())
-    bad = (a_occ & (bcls == 1) & (bdist > tol)) | (b_occ & (a.cls == 1) & (a.dist > tol))
-    conflict = int((a_occ & (bcls == 1) & (bdist > tol)).sum() + (b_occ & (a.cls == 1) & (a.dist > tol)).sum())
     agreement, conflict = matched / n_occ, conflict / n_occ
     if conflict == 0 or (blob_if is not None and not blob_if(agreement, conflict, overlap, n_occ)):
         return agreement, conflict, overlap, n_occ, 0.0
-    n, _, stats, _ = cv2.connectedComponentsWithStats(bad.view(np.uint8), connectivity=8)
+    n, _, stats, _ = cv2.connectedComponentsWithStats(_VERIFY_BAD[pair], connectivity=8)
     # Longest side (m) of the largest conflict patch.
     blob = (float(np.maximum(stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT]).max()) * a.meta.resolution
             if n > 1 else 0.0)
