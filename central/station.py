@@ -20,6 +20,7 @@ from mapcore.relay_tree import HOLD, VIEW
 from protocol import keys
 from mapcore.grid import UNKNOWN, GridMeta
 from protocol.codec import FrameError, RejectLog, decode, deflate_cells, encode, inflate_map
+from protocol.hierarchy import handed_directly
 from protocol.messages import (BeaconInfo, ChoiceReport, Completion, End, EvalIteration, EvalMap, EvalPlacement, EvalTeamEvent,
                                FrontierList, Home, MapUpdate, MissionConfig, PassDown, Placement)
 from protocol.node import TickInput, TickOutput
@@ -412,11 +413,17 @@ class Station:
         self._changed = True
 
     def _hand(self, plan: Plan) -> None:
-        """Send ``plan``'s lists to the head of its order."""
+        """Send ``plan``'s lists to the head of its order (the thesis's hand-down), or, for a plan central
+        made (relay tree, greedy), every robot its own post at once (protocol/hierarchy.py)."""
         self.plan = plan
         self._changed = True
-        self.router.send(plan.order[0], "frontiers", encode(plan.frontiers))
-        self.router.send(plan.order[0], "passdown", encode(plan.passdown))
+        if self.m.policy == "thesis":
+            handed = {plan.order[0]: (plan.frontiers, plan.passdown)}
+        else:
+            handed = handed_directly(plan.frontiers, plan.passdown)
+        for robot, (fl, pd) in handed.items():
+            self.router.send(robot, "frontiers", encode(fl))
+            self.router.send(robot, "passdown", encode(pd))
 
     def _watch_team(self, t: float, out: TickOutput) -> None:
         """Who is lost or back (protocol/presence.py), reported to the evaluator; a robot lost in the middle
@@ -428,6 +435,8 @@ class Station:
             out.publish.append((keys.eval_team(0), encode(EvalTeamEvent(0, t, e.about, e.event, ""))))
             if e.event != "lost" or self.state != "running" or e.about in self.completions or self.plan is None:
                 continue
+            if self.m.policy != "thesis":
+                continue  # every robot was handed its own post: nobody waits on the lost one's lists
             if self._handed_down(e.about):
                 continue  # it chose and handed the lists on: the robots below count on it, and it on them
             new = replan(self.plan, e.about, self.presence.lost, set(self.completions))

@@ -4,6 +4,12 @@ Robot k receives a FrontierList and a PassDown, chooses by Algorithm 6 (mapcore/
 the remaining frontier points and the pass-down poses to the next robot of the order. The step is a
 pure function of the two messages, so central can replay it to know what any robot of the order was
 handed (central/replan.py) without asking it.
+
+A plan made by central (the relay tree, greedy) has nothing left for a robot to decide, so central
+hands every robot its own post at once (``handed_directly``) instead of down the order: in a team of 30
+spread over several hops, the hand-down took about 0.7 s of sim time a robot, and the robots that had
+their posts drove off and broke the routes the lists still had to travel (campus, 30 robots at 4 m:
+the lists reached robot 13 of 30 and stalled, and the iteration was re-planned three times).
 """
 from __future__ import annotations
 
@@ -34,4 +40,19 @@ def handed_to(fl: FrontierList, pd: PassDown) -> dict[int, tuple[FrontierList, P
         out[robot] = (fl, pd)
         if i + 1 < len(fl.order):
             fl, pd = handed_on(fl, choose_from(fl, pd, robot))
+    return out
+
+
+def handed_directly(fl: FrontierList, pd: PassDown) -> dict[int, tuple[FrontierList, PassDown]]:
+    """A centrally planned iteration (``pd`` one post per robot of ``fl.order``, in order, with its kind):
+    for each robot, lists naming it alone, with its post, so that it chooses that post (Algorithm 6's
+    first case) and hands nothing on. What it chooses is what the hand-down would have given it."""
+    if len(pd.poses) != len(fl.order) or len(pd.kinds) != len(fl.order):
+        raise ValueError(f"a central plan needs one post and one kind per robot of the order: "
+                         f"{len(fl.order)} robots, {len(pd.poses)} posts, {len(pd.kinds)} kinds")
+    out = {}
+    for robot, pose, kind in zip(fl.order, pd.poses, pd.kinds):
+        mine = FrontierList(fl.iteration, fl.revision, [robot], fl.source, fl.range_m, fl.points,
+                            {robot: fl.transforms[robot]}, fl.w_r, fl.w_n)
+        out[robot] = (mine, PassDown(fl.iteration, fl.revision, [tuple(pose)], [kind]))
     return out

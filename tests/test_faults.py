@@ -58,22 +58,35 @@ def _run(tmp_path, *extra, timeout=600):
     return p, result
 
 
-def test_a_robot_killed_holding_the_frontier_list_is_noticed_and_replanned_around(tmp_path):
-    # the survivor maps the corridor alone, beyond its chain and back, for longer than the scenario's cap
-    p, r = _run(tmp_path, "--fault", "kill:robot1@iteration2", "--max-sim-time", "600")
-    assert p.returncode == 0, p.stdout + p.stderr  # a fault is part of the experiment, not a failure
+def _assert_robot1_lost_for_good(r):
     outage = r["faults"]["outages"][0]
     assert outage["node"] == "1" and outage["how"] == "fault kill:robot1@iteration2"
     assert outage["back_at_s"] is None
     assert 0 < outage["noticed"]["central"]["after_s"] <= 5.0 and outage["noticed"]["2"]["after_s"] <= 5.0
-    assert outage["replans"] and "robots [2] handed what robot 1 was" in outage["replans"][0]
-    assert r["end_reason"] in NORMAL_ENDS or r["end_reason"] == "sim time cap 600 s"
     assert r["supervision"] == {"robot1": {"crashes": [], "fault_kills": 1, "lost": True}}
     later = [it for it in r["iteration_log"] if it["iteration"] > 2 and it["frontiers"] == -1]
     assert later and all(set(it["choices"]) <= {"2"} for it in later)  # the dead robot is in no later iteration
     if r["end_reason"] in NORMAL_ENDS:  # at the cap, the survivor may be out of reach with maps on board
         assert r["delivery"]["2"]["maps"]["lost"] == 0 and r["delivery"]["2"]["completions"]["lost"] == 0
+    return outage
+
+
+def test_a_robot_killed_in_a_relay_tree_iteration_is_noticed_and_strands_nobody(tmp_path):
+    # the survivor maps the corridor alone, beyond its chain and back, for longer than the scenario's cap
+    p, r = _run(tmp_path, "--fault", "kill:robot1@iteration2", "--max-sim-time", "600")
+    assert p.returncode == 0, p.stdout + p.stderr  # a fault is part of the experiment, not a failure
+    outage = _assert_robot1_lost_for_good(r)
+    assert outage["replans"] == []  # every robot was handed its own post: nothing to re-plan around
+    assert r["end_reason"] in NORMAL_ENDS or r["end_reason"] == "sim time cap 600 s"
     assert r["completion_pct"] > 60.0
+
+
+def test_a_robot_killed_holding_the_thesis_frontier_list_is_replanned_around(tmp_path):
+    p, r = _run(tmp_path, "--policy", "thesis", "--fault", "kill:robot1@iteration2", "--max-sim-time", "600")
+    assert p.returncode == 0, p.stdout + p.stderr
+    outage = _assert_robot1_lost_for_good(r)
+    assert outage["replans"] and "robots [2] handed what robot 1 was" in outage["replans"][0]
+    assert r["end_reason"] in NORMAL_ENDS or r["end_reason"] == "sim time cap 600 s"
 
 
 def test_central_killed_is_restarted_from_its_saved_state_and_the_run_completes(tmp_path):

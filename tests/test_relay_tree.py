@@ -201,6 +201,30 @@ def test_planned_posts_go_down_the_hierarchy_with_their_kinds():
     assert [got[r].pose for r in order] == [(1.0, 0.0), (2.0, 0.0), (0.5, 0.5)]
 
 
+def test_planned_posts_handed_directly_are_what_the_hand_down_gives_and_nothing_is_handed_on():
+    from protocol.hierarchy import choose_from, handed_directly
+    order = [3, 1, 2]
+    fl = FrontierList(4, 1, order, (0.0, 0.0), 2.0, [], {r: (float(r), 0.0, 0.0) for r in order}, 1.0, 1.0)
+    pd = PassDown(4, 1, [(1.0, 0.0), (2.0, 0.0), (0.5, 0.5)], [RELAY, VIEW, HOLD])
+    down = handed_to(fl, pd)
+    direct = handed_directly(fl, pd)
+    assert sorted(direct) == sorted(order)
+    for r in order:
+        mine, post = direct[r]
+        assert mine.order == [r] and mine.transforms == {r: (float(r), 0.0, 0.0)}  # nobody to hand on to
+        assert (mine.iteration, mine.revision, post.iteration, post.revision) == (4, 1, 4, 1)
+        a, b = choose_from(mine, post, r), choose_from(*down[r], r)
+        assert (a.pose, a.kind) == (b.pose, b.kind)
+        assert a.passdown == []
+
+
+def test_a_central_plan_without_a_post_for_every_robot_is_refused():
+    from protocol.hierarchy import handed_directly
+    fl = FrontierList(1, 0, [1, 2], (0.0, 0.0), 2.0, [], {1: (0.0, 0.0, 0.0), 2: (0.0, 0.0, 0.0)}, 1.0, 1.0)
+    with pytest.raises(ValueError, match="2 robots, 1 posts"):
+        handed_directly(fl, PassDown(1, 0, [(1.0, 0.0)], [VIEW]))
+
+
 def test_brute_force_tree_is_no_better_on_a_small_map():
     """On a small graph, the greedy tree reveals as much as the best of every set of posts that a team
     of n could hold (an exhaustive search), when the best branch is the greedy's first."""

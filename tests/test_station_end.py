@@ -41,6 +41,20 @@ def test_a_frontier_within_reach_starts_an_iteration_with_views():
     assert len(st.plan.passdown.poses) == 2
 
 
+def test_the_relay_tree_hands_every_robot_its_own_post_at_once():
+    from protocol.messages import FrontierList, PassDown
+    st = _station(_room(unknown_east=True))
+    sent = []
+    st.router.send = lambda dest, ptype, payload: sent.append((dest, ptype, payload))
+    st._start_iteration(10.0, TickOutput())
+    lists = {(dest, ptype): decode(p, FrontierList if ptype == "frontiers" else PassDown) for dest, ptype, p in sent}
+    assert sorted(lists) == [(1, "frontiers"), (1, "passdown"), (2, "frontiers"), (2, "passdown")]
+    for k, robot in enumerate(st.plan.order):
+        assert lists[(robot, "frontiers")].order == [robot]
+        assert lists[(robot, "passdown")].poses == [tuple(st.plan.passdown.poses[k])]
+        assert lists[(robot, "passdown")].kinds == [st.plan.passdown.kinds[k]]
+
+
 def test_nothing_left_within_reach_ends_the_run_and_says_so():
     st = _station(_room(unknown_east=False))
     out = TickOutput()
