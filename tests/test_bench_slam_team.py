@@ -11,7 +11,8 @@ import bench_slam_team as team  # noqa: E402
 
 
 def test_replay_reproduces_the_run_and_scores_it(tmp_path):
-    path = team.record(tmp_path / "house.npz", "house", 3, 4.0, 1, until_s=40.0)
+    # long enough for teammate fixes (robot 3 takes its first at 55 s)
+    path = team.record(tmp_path / "house.npz", "house", 3, 4.0, 1, until_s=70.0)
     res = team.replay(path, {})
     assert set(res["robots"]) == {1, 2, 3}
     import numpy as np
