@@ -2,7 +2,7 @@
 
 The corridor of test_integration (2 robots, 3 m, its far robot relayed) with path loss instead of the
 disk, 100 ms +/- 50 ms per hop, bursts (20 % of the time bad, 1 s, 80 % loss), 10 % i.i.d. loss and
-16 kbit/s per node behind a 3000-byte queue, set from the command line with --set. Each impairment's
+16 kbit/s per node behind a 2000-byte queue, set from the command line with --set. Each impairment's
 counter must move, and the run must still end by itself with a map that the relays brought in.
 """
 import json
@@ -15,7 +15,7 @@ from test_integration import corridor_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 IMPAIRED = ["radio.model=pathloss", "radio.latency_s=0.1", "radio.jitter_s=0.05", "radio.burst.bad_fraction=0.2",
-            "radio.drop_prob=0.1", "radio.bandwidth_bps=16000", "radio.queue_bytes=3000"]
+            "radio.drop_prob=0.1", "radio.bandwidth_bps=16000", "radio.queue_bytes=2000"]
 
 
 def test_an_impaired_run_counts_every_cause_and_still_maps(tmp_path):
