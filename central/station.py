@@ -426,8 +426,9 @@ class Station:
             self.router.send(robot, "passdown", encode(pd))
 
     def _watch_team(self, t: float, out: TickOutput) -> None:
-        """Who is lost or back (protocol/presence.py), reported to the evaluator; a robot lost in the middle
-        of an iteration it had not completed has the robots below it re-planned (central/replan.py)."""
+        """Who is lost or back (protocol/presence.py), reported to the evaluator; with the thesis policy, a
+        robot lost in the middle of an iteration it had not completed has the robots below it re-planned
+        (central/replan.py)."""
         for e in self.presence.update(self.router.heard, t):
             log.warning("sim %.1f s: robot %d %s", t, e.about, "lost" if e.event == "lost" else "heard again")
             if e.event == "back":
