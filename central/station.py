@@ -16,7 +16,7 @@ from central.merge import merge_known
 from central.planning import frontier_points
 from central.replan import Plan, replan
 from central.tree_policy import TreePolicy
-from mapcore.relay_tree import HOLD, VIEW
+from mapcore.relay_tree import EXCURSION_WORTH, HOLD, VIEW
 from protocol import keys
 from mapcore.grid import UNKNOWN, GridMeta
 from protocol.codec import FrameError, RejectLog, decode, deflate_cells, encode, inflate_map
@@ -31,9 +31,11 @@ from protocol.routing import Router
 log = logging.getLogger("central")
 HOME_END = "sent home by the operator"
 REACH_END = "no frontier within the team's reach"
-# the relay tree's run also ends when its views stop paying: the last STALL_ITERATIONS iterations revealed
-# fewer than STALL_CELLS_PER_ITERATION x min_frontier_cells cells between them (office, 1 robot at 4 m:
-# its last 20 iterations added 0.1 % to the cap, each view looking at cells no reachable place shows)
+# the relay tree's views stop paying when the last STALL_ITERATIONS iterations revealed fewer than
+# STALL_CELLS_PER_ITERATION x min_frontier_cells cells between them (office, 1 robot at 4 m: its last 20
+# iterations added 0.1 % to the cap, each view looking at cells no reachable place shows). The first time,
+# excursions go first from then on (house, 2 robots at 2 m: small views within reach kept the excursion
+# down the hallway waiting, and the run ended at 49.5 % of the house); the second time, the run ends.
 STALL_ITERATIONS = 5
 STALL_CELLS_PER_ITERATION = 2
 STALL_END = "the team's views stopped paying"
@@ -77,6 +79,7 @@ class Station:
         self.presence = Presence(0, mission.robots, mission.lost_after_s)
         self.all_start_streak = 0
         self.known_cells: list[int] = []  # known cells of the merged map at the end of each iteration
+        self.stalled_at: int | None = None  # index into known_cells when the views first stopped paying
         self.idle = False  # the last iteration had nothing for anyone (every robot defaulted to its start)
         self.tried: list[tuple[float, float]] = []  # frontier goals robots failed to reach
         self.visited: list[tuple[float, float]] = []  # frontier goals robots completed (either way)
@@ -384,7 +387,8 @@ class Station:
         """The relay-tree (or greedy) posts of the robots of ``order``: (poses, kinds, views)."""
         robot_xy = [self._robot_xy(r, t) for r in order]
         if self.m.policy == "tree":
-            tp = self.tree.plan(grid, meta, robot_xy, self._blacklisted)
+            worth = 0.0 if self.stalled_at is not None else EXCURSION_WORTH
+            tp = self.tree.plan(grid, meta, robot_xy, self._blacklisted, worth)
             self.reach = tp.reach
             posts = tp.posts
             self.expected = {_goal_key(posts[k].xy): cells for k, cells in tp.expected.items()}
@@ -486,14 +490,23 @@ class Station:
             self.tree.viewed(merged[0], merged[1], cells)
 
     def _stalled(self) -> str | None:
-        """STALL_END when the relay tree's views have stopped paying (STALL_ITERATIONS), else None."""
+        """STALL_END when the relay tree's views have stopped paying (STALL_ITERATIONS) a second time,
+        STALL_ITERATIONS or more iterations after the first, when excursions began to go first; else None."""
         k = STALL_ITERATIONS
         floor = STALL_CELLS_PER_ITERATION * self.m.min_frontier_cells * k
-        if len(self.known_cells) > k and self.known_cells[-1] - self.known_cells[-1 - k] < floor:
-            log.info("the last %d iterations revealed %d cells, fewer than %d", k,
+        last = len(self.known_cells) - 1
+        if last < k or self.known_cells[-1] - self.known_cells[-1 - k] >= floor:
+            return None
+        if self.stalled_at is None:
+            self.stalled_at = last
+            log.info("the last %d iterations revealed %d cells, fewer than %d: excursions go first now", k,
                      self.known_cells[-1] - self.known_cells[-1 - k], floor)
-            return STALL_END
-        return None
+            return None
+        if last - self.stalled_at < k:
+            return None
+        log.info("the last %d iterations revealed %d cells, fewer than %d, excursions first", k,
+                 self.known_cells[-1] - self.known_cells[-1 - k], floor)
+        return STALL_END
 
     def _settle_views(self, t: float, grid, meta) -> None:
         """Count the views that completed beyond reach, now that their completion and the map sent with

@@ -24,7 +24,7 @@ from mapcore import geodesic
 from mapcore.frontiers import frontier_mask
 from mapcore.grid import UNKNOWN, GridMeta, world_to_cell
 from mapcore.relay_graph import RelayGraph, cell_centres, disk, line_of_sight, sample_positions
-from mapcore.relay_tree import VIEW, Post, plan
+from mapcore.relay_tree import EXCURSION_WORTH, VIEW, Post, plan
 from mapcore.traversability import traversable
 from mapcore.viewpoints import visible_unknown
 
@@ -82,9 +82,10 @@ class TreePolicy:
         return targets
 
     def plan(self, grid: np.ndarray, meta: GridMeta, robot_xy: list[tuple[float, float]],
-             excluded=lambda x, y: False) -> TreePlan:
+             excluded=lambda x, y: False, excursion_worth: float = EXCURSION_WORTH) -> TreePlan:
         """The posts of the robots at ``robot_xy`` (common frame, the order's), on the merged map.
-        ``excluded(x, y)``: a spot central has dropped (goals failed there)."""
+        ``excluded(x, y)``: a spot central has dropped (goals failed there); ``excursion_worth``: as in
+        mapcore.relay_tree.plan."""
         passable = traversable(grid, meta.resolution, self.robot_radius)
         src_cell = world_to_cell(meta, *self.source)
         reachable = np.isfinite(geodesic.distance_field(passable, src_cell, meta.resolution).dist)
@@ -99,7 +100,7 @@ class TreePolicy:
         seen = self._seen(grid, meta, cells, xy, targets)
         rows = [world_to_cell(meta, x, y) for x, y in robot_xy]
         travel = geodesic.coarse_distances_at(passable, rows, meta.resolution, cells)
-        posts = plan(graph, seen, robot_xy, travel, self.min_gain)
+        posts = plan(graph, seen, robot_xy, travel, self.min_gain, excursion_worth)
         hops = graph.hops_from().hops
         within = [seen[i] for i in range(len(graph)) if 1 <= hops[i] <= len(robot_xy)]
         n_reach = int(np.unique(np.concatenate(within)).size) if within else 0

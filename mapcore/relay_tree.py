@@ -11,7 +11,8 @@ reach, the viewpoint with the best ``viewpoints.score`` (unknown cells it would 
 far do not, less a cost per metre of travel) becomes a post, with its chain. It stops when the robots are
 used up or no viewpoint reveals ``min_gain`` new cells. A relay sees too: what its post reveals counts as
 covered. When no view within reach is worth a robot, or the best view beyond reach reveals
-``EXCURSION_WORTH`` times what they would together, one robot goes beyond reach (``excursion``). Posts
+``excursion_worth`` times what they would together (``EXCURSION_WORTH``; central passes 0 once the views
+within reach have stopped paying), one robot goes beyond reach (``excursion``). Posts
 then go to robots by least total travel (the assignment problem, scipy's
 ``linear_sum_assignment``); a robot without a post holds where it stands.
 """
@@ -118,15 +119,17 @@ def assign(posts: list[Post], travel_m: np.ndarray) -> dict[int, int]:
 
 
 def plan(graph: RelayGraph, seen: list[np.ndarray], robot_xy: list[tuple[float, float]], travel_m: np.ndarray,
-         min_gain: int) -> list[Post]:
+         min_gain: int, excursion_worth: float = EXCURSION_WORTH) -> list[Post]:
     """Each robot's post (one per row of ``robot_xy``, in that order): the tree of ``choose_posts``
-    assigned by ``assign``, and HOLD where the robot stands for a robot without one."""
+    assigned by ``assign``, and HOLD where the robot stands for a robot without one. The excursion
+    replaces the tree when its view reveals more than ``excursion_worth`` times the tree's views (0: the
+    excursion whenever there is one)."""
     k = len(robot_xy)
     nearest = travel_m.min(axis=0) if k else np.zeros(len(graph))
     posts = choose_posts(graph, seen, k, nearest, min_gain)
     within = sum(p.gain for p in posts if p.kind == VIEW)
     far = excursion(graph, seen, k, nearest, min_gain)
-    if far and EXCURSION_WORTH * within < far[0].gain:
+    if far and excursion_worth * within < far[0].gain:
         posts = far
     who = assign(posts, travel_m)
     out = [Post(-1, (float(x), float(y)), HOLD) for x, y in robot_xy]

@@ -273,3 +273,9 @@ def test_a_view_beyond_reach_worth_much_more_than_what_is_within_reach_goes_firs
         posts = plan(g, seen, [(0.5, 0.0)] * 3, travel, min_gain=8)
         view = next(p for p in posts if p.kind == VIEW)
         assert (view.xy == (10.0, 0.0)) == (kind_at_far_end == VIEW)
+        # worth 0 (central's, once the views within reach stopped paying): the excursion either way, the
+        # best-scored view anywhere a robot can drive to, with relays toward it
+        from mapcore.relay_tree import excursion
+        far = excursion(g, seen, 3, travel.min(axis=0), 8)
+        got = plan(g, seen, [(0.5, 0.0)] * 3, travel, min_gain=8, excursion_worth=0.0)
+        assert sorted(p.xy for p in got if p.kind != HOLD) == sorted(p.xy for p in far)

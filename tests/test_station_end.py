@@ -124,18 +124,30 @@ def test_a_robot_back_from_beyond_reach_is_waited_for_before_a_plan():
     assert st.iteration == 1 and st.state == "running"
 
 
-def test_views_that_stop_paying_end_the_run_and_say_so():
-    """STALL_ITERATIONS iterations that revealed next to nothing end the relay tree's run; growth does not."""
+def test_views_that_stop_paying_put_excursions_first_then_end_the_run_and_say_so():
+    """STALL_ITERATIONS iterations that revealed next to nothing: excursions go first from then on; as
+    many again, and the relay tree's run ends. Growth does neither."""
     from central.station import STALL_CELLS_PER_ITERATION, STALL_END, STALL_ITERATIONS
     st = _station(_room(unknown_east=True))
     floor = STALL_CELLS_PER_ITERATION * MISSION.min_frontier_cells * STALL_ITERATIONS
     st.known_cells = [1000 + 100 * k for k in range(STALL_ITERATIONS + 1)]  # still paying
+    worths = []
+    plan = st.tree.plan
+    # the iteration's plan passes the worth; the end's reach check (a plan too) leaves it out
+    st.tree.plan = lambda *a: (worths.append(a[4]) if len(a) > 4 else None) or plan(*a)
     out = TickOutput()
     st._start_iteration(10.0, out)
-    assert st.ended is None and st.state == "running"
-    st.known_cells += [st.known_cells[-1] + (floor - 1) // STALL_ITERATIONS] * STALL_ITERATIONS
-    st.state = "initial"
-    st._start_iteration(20.0, out)
+    assert st.ended is None and st.state == "running" and st.stalled_at is None
+    little = (floor - 1) // STALL_ITERATIONS
+    for k in range(2 * STALL_ITERATIONS):
+        st.known_cells.append(st.known_cells[-1] + little)
+        st.state = "initial"
+        st._start_iteration(20.0 + k, out)
+        if k < 2 * STALL_ITERATIONS - 1:
+            assert st.ended is None, k
+    assert st.stalled_at == STALL_ITERATIONS + STALL_ITERATIONS
+    assert worths[0] > 0 and worths[STALL_ITERATIONS - 1] > 0  # still paying over the window
+    assert set(worths[STALL_ITERATIONS:]) == {0.0}  # stopped paying once: the excursion whenever there is one
     assert st.ended == STALL_END
     ends = [decode(v, End) for k, v in out.publish if k == keys.CONTROL_END]
     assert len(ends) == 1 and ends[0].reason == st.ended
