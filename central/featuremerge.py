@@ -37,7 +37,7 @@ from scipy import fft as scipy_fft
 
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 from mapcore.poses import compose, invert, wrap_angle
-from mapcore.registration import DistanceField, align_to_field, kabsch, transform_points
+from mapcore.registration import DistanceField, align_many, align_to_field, kabsch, transform_points
 
 from central.mergecache import LRU, map_key
 
@@ -219,12 +219,15 @@ class _MapData:
         self._codes = {}
         self._coarse = None
 
-    def code(self, tol):
+    def code(self, tol, shift=0):
         """Cell class plus 4 where a wall is within ``tol`` cells (``_verify``'s one image per map: a
-        uint8 warp and a histogram instead of a float warp and a dozen whole-grid masks)."""
-        c = self._codes.get(tol)
+        uint8 warp and a histogram instead of a float warp and a dozen whole-grid masks), shifted left
+        by ``shift`` bits (a's half of ``_verify``'s byte: kept, not shifted again at every call)."""
+        c = self._codes.get((tol, shift))
         if c is None:
-            c = self._codes[tol] = self.cls + np.uint8(4) * (self.dist <= tol).view(np.uint8)
+            c = (self.cls + np.uint8(4) * (self.dist <= tol).view(np.uint8) if shift == 0
+                 else self.code(tol) << shift)
+            self._codes[(tol, shift)] = c
         return c
 
     @property
@@ -311,25 +314,24 @@ class _MapData:
 
 # ------------------------------------------------------------------------------------------- matching
 
-_MATCHER = cv2.BFMatcher(cv2.NORM_HAMMING)
-
-
 def _ratio_matches(d1, d2):
-    out = {}
-    for pair in _MATCHER.knnMatch(d1, d2, k=2):
-        if len(pair) == 2 and pair[0].distance < RATIO * pair[1].distance:
-            out[pair[0].queryIdx] = pair[0].trainIdx
-    return out
+    """For each descriptor of d1, whether its nearest in d2 passes the ratio test, and that nearest.
+    cv2.batchDistance's two nearest (what BFMatcher.knnMatch runs), without a DMatch object a pair;
+    which of two equally near is first does not matter: such a pair fails the test."""
+    dist, idx = cv2.batchDistance(d1, d2, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=2)
+    return dist[:, 0] < RATIO * dist[:, 1], idx[:, 0]
 
 
 def _match(a: _MapData, b: _MapData):
-    """Index pairs (i in a, j in b) passing the ratio test in both directions and mutual."""
+    """Index pairs (i in a, j in b) passing the ratio test in both directions and mutual, by i."""
     if a.desc is None or b.desc is None or len(a.kp) < 2 or len(b.kp) < 2:
         return np.zeros((0, 2), np.int64)
-    ab = _ratio_matches(a.desc, b.desc)
-    ba = _ratio_matches(b.desc, a.desc)
-    pairs = [(i, j) for i, j in ab.items() if ba.get(j) == i]
-    return np.array(pairs, np.int64).reshape(-1, 2)
+    ok_ab, j_of = _ratio_matches(a.desc, b.desc)
+    ok_ba, i_of = _ratio_matches(b.desc, a.desc)
+    i = np.flatnonzero(ok_ab)
+    j = j_of[i]
+    keep = ok_ba[j] & (i_of[j] == i)
+    return np.column_stack((i[keep], j[keep])).astype(np.int64)
 
 
 def _unit_scale(M):
@@ -389,7 +391,7 @@ def _verify(a: _MapData, b: _MapData, T_a_b, blob_if=None):
     coarse = max(a.meta.resolution, b.meta.resolution)
     bcode = _warp_into(a, b, T_a_b, AGREE_TOL_CELLS * coarse / b.meta.resolution)
     # Both maps' codes in one byte, counted at once; a's code is at most 6.
-    pair = cv2.add(a.code(AGREE_TOL_CELLS * coarse / a.meta.resolution) << 3, bcode)
+    pair = cv2.add(a.code(AGREE_TOL_CELLS * coarse / a.meta.resolution, 3), bcode)
     hist = cv2.calcHist([pair], [0], None, [64], [0, 64]).ravel().astype(np.float64)
     overlap, n_occ, matched, conflict = (int(round(v)) for v in hist @ _VERIFY_W)
     if n_occ == 0:
@@ -433,16 +435,19 @@ def _correlative(a: _MapData, b: _MapData):
     sh, sw = cv2.getOptimalDFTSize(ha + ext), cv2.getOptimalDFTSize(wa + ext)
     Fa = a.field_fft((sh, sw))
     centre = pb.mean(0)
-    q0 = pb - centre
+    q0x, q0y = pb[:, 0] - centre[0], pb[:, 1] - centre[1]
     n = float(len(pb))
     cands = []
     for th in _rotations(a, b):
         c, s = math.cos(th), math.sin(th)
-        q = np.column_stack((c * q0[:, 0] - s * q0[:, 1], s * q0[:, 0] + c * q0[:, 1]))
-        qmin = q.min(0)
-        u = np.floor((q - qmin) / res).astype(np.int64)
-        img = np.bincount(u[:, 1] * sw + u[:, 0], minlength=sh * sw).astype(np.float32).reshape(sh, sw)
-        corr = scipy_fft.irfft2(Fa * np.conj(scipy_fft.rfft2(img)), (sh, sw)).ravel()
+        qx, qy = c * q0x - s * q0y, s * q0x + c * q0y
+        qmin = (qx.min(), qy.min())
+        ux = np.floor((qx - qmin[0]) / res).astype(np.int64)
+        uy = np.floor((qy - qmin[1]) / res).astype(np.int64)
+        # Rasterised on b's own extent; rfft2 pads it with zeros to the FFT size.
+        eh, ew = int(uy.max()) + 1, int(ux.max()) + 1
+        img = np.bincount(uy * ew + ux, minlength=eh * ew).astype(np.float32).reshape(eh, ew)
+        corr = scipy_fft.irfft2(Fa * np.conj(scipy_fft.rfft2(img, (sh, sw))), (sh, sw)).ravel()
         # corr[dr, dc] / n: b's point in raster cell u lands on a's cell u + (dc, dr); negative shifts
         # wrap. The best 3 that can reach CORR_MIN_SCORE (the rest are dropped below), found among the
         # few shifts above it rather than by a partition of the whole array.
@@ -538,18 +543,19 @@ def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool, features:
     if correlative:
         hyps += [(T, None) for T, _ in _correlative(a, b)]
 
+    # A cheap look before ICP: a hypothesis whose walls barely meet is not worth refining.
+    hyps = [(T0, k) for T0, k in hyps if _verify(a, b, T0, lambda *_: False)[0] >= PRECHECK_AGREEMENT]
+    # The widest gate first; a hypothesis whose walls still meet less than PROMISING_AGREEMENT there
+    # ends here (144 of 325 in the bench's 30-map merge), the rest go on to the finer gates. All of a
+    # pair's hypotheses are aligned together (the same points on the same field; align_many), which
+    # also refines those after a second passing one, where the loop below stops: a few pairs.
+    wide = align_many([T0 for T0, _ in hyps], b.occ, a.field, res, gates=ICP_GATES[:1], max_points=ICP_MAX_POINTS)
+    hyps = [(T0, k, T) for (T0, k), T in zip(hyps, wide) if _verify(a, b, T, lambda *_: False)[0] >= PROMISING_AGREEMENT]
+    fine = align_many([T for _, _, T in hyps], b.occ, a.field, res, gates=ICP_GATES[1:], max_points=ICP_MAX_POINTS)
+
     passing = []                                           # (T, conf, inliers, agree, conflict, overlap)
     rivals = []                                            # near misses, for the ambiguity test only
-    for T0, k in hyps:
-        # A cheap look before ICP: a hypothesis whose walls barely meet is not worth refining.
-        if _verify(a, b, T0, lambda *_: False)[0] < PRECHECK_AGREEMENT:
-            continue
-        # The widest gate first; a hypothesis whose walls still meet less than PROMISING_AGREEMENT there
-        # ends here (144 of 325 in the bench's 30-map merge), the rest go on to the finer gates.
-        T = align_to_field(T0, b.occ, a.field, res, gates=ICP_GATES[:1], max_points=ICP_MAX_POINTS)
-        if _verify(a, b, T, lambda *_: False)[0] < PROMISING_AGREEMENT:
-            continue
-        T = align_to_field(T, b.occ, a.field, res, gates=ICP_GATES[1:], max_points=ICP_MAX_POINTS)
+    for (T0, k, _), T in zip(hyps, fine):
         if not _close(T, T0, 2 * SAME_T_M, 2 * SAME_TH_RAD):
             continue                                       # ICP ran away: the hypothesis was poor
         # The patch only decides a placement that passes the rest of the gate; rivals do not use it.

@@ -12,7 +12,7 @@ import math
 import cv2
 import numpy as np
 
-__all__ = ["transform_points", "kabsch", "DistanceField", "align_to_field"]
+__all__ = ["transform_points", "kabsch", "DistanceField", "align_to_field", "align_many"]
 
 
 def transform_points(T, pts: np.ndarray) -> np.ndarray:
@@ -52,20 +52,25 @@ class DistanceField:
         self.o = (origin[0] - pad * res, origin[1] - pad * res)
 
     def sample(self, x: np.ndarray, y: np.ndarray):
-        """(d, gx, gy) at the points (x, y); d is inf where a point's 2 x 2 cell block leaves the grid."""
+        """(d, gx, gy) at the points (x, y); d is inf where a point's 2 x 2 cell block leaves the grid
+        (and the gradient there is meaningless)."""
         H, W = self.shape
         u = (x - self.o[0]) * (1.0 / self.res) - 0.5
         v = (y - self.o[1]) * (1.0 / self.res) - 0.5
         c0, r0 = np.floor(u), np.floor(v)
         fu, fv = u - c0, v - r0
         inside = (c0 >= 0) & (c0 < W - 1) & (r0 >= 0) & (r0 < H - 1)
-        k = (np.clip(r0, 0, H - 2) * W + np.clip(c0, 0, W - 2)).astype(np.intp)
-        d00, d01 = self.d[k], self.d[k + 1]
-        d10, d11 = self.d[k + W], self.d[k + W + 1]
-        top, bottom = d00 + fu * (d01 - d00), d10 + fu * (d11 - d10)
-        d = top + fv * (bottom - top)
+        # One float-to-index conversion, and take with clipped indices rather than np.clip and fancy
+        # indexing: a call is a few dozen numpy operations on ~1500 points, each mostly overhead.
+        k = (r0 * W + c0).astype(np.intp)
+        dd = self.d
+        d00, d01 = dd.take(k, mode="clip"), dd.take(k + 1, mode="clip")
+        d10, d11 = dd.take(k + W, mode="clip"), dd.take(k + (W + 1), mode="clip")
+        top = d00 + fu * (d01 - d00)
+        bt = d10 + fu * (d11 - d10) - top                  # bottom - top
+        d = top + fv * bt
         gx = (d01 - d00 + fv * (d11 - d10 - d01 + d00)) * (1.0 / self.res)
-        gy = (bottom - top) * (1.0 / self.res)
+        gy = bt * (1.0 / self.res)
         d[~inside] = np.inf
         return d, gx, gy
 
@@ -91,33 +96,54 @@ def align_to_field(T, src: np.ndarray, field: DistanceField, res: float, gates=(
     only the few cross walls pull against the many side walls' zero; a Gauss-Newton step weighs each
     wall by its own direction and slides the whole way. Returns the refined T; T unchanged when fewer
     than 3 source points, or fewer than 10 within the gate."""
+    return align_many([T], src, field, res, gates, iters, max_points)[0]
+
+
+def align_many(Ts, src: np.ndarray, field: DistanceField, res: float, gates=(4.0, 2.0, 1.5),
+               iters: int = 8, max_points: int = 1500):
+    """``align_to_field`` of the same points from each start in ``Ts``, the same result for each as
+    alone: the starts step together, so that moving and sampling the points is one set of numpy
+    calls a step for all of them (at ~1500 points a call is mostly overhead); only each start's own
+    sums are its own. Each start keeps its own gate and iteration count."""
     if field is None or len(src) < 3:
-        return T
+        return list(Ts)
     if len(src) > max_points:
         src = src[:: int(math.ceil(len(src) / max_points))]
     sx, sy = np.ascontiguousarray(src[:, 0]), np.ascontiguousarray(src[:, 1])
-    x, y, th = (float(T[0]), float(T[1]), float(T[2]))
-    for gate in gates:
-        for _ in range(iters):
-            c, s = math.cos(th), math.sin(th)
-            px, py = c * sx - s * sy + x, s * sx + c * sy + y
-            d, gx, gy = field.sample(px, py)
-            ok = d <= gate * res
-            n = int(np.count_nonzero(ok))
+    poses = [(float(T[0]), float(T[1]), float(T[2])) for T in Ts]
+    step = [(0, 0)] * len(Ts)                              # (gate index, iteration within it)
+    active = [h for h in range(len(Ts)) if gates]
+    while active:
+        x = np.array([[poses[h][0]] for h in active])
+        y = np.array([[poses[h][1]] for h in active])
+        c = np.array([[math.cos(poses[h][2])] for h in active])
+        s = np.array([[math.sin(poses[h][2])] for h in active])
+        PX, PY = c * sx - s * sy + x, s * sx + c * sy + y
+        D, GX, GY = (v.reshape(PX.shape) for v in field.sample(PX.ravel(), PY.ravel()))
+        still = []
+        for row, h in enumerate(active):
+            x, y, th = poses[h]
+            gi, it = step[h]
+            ok = np.flatnonzero(D[row] <= gates[gi] * res)
+            n = len(ok)
             if n < 10:
-                return (x, y, th)
-            px, py, d, gx, gy = px[ok], py[ok], d[ok], gx[ok], gy[ok]
+                continue                                   # stays where it is
+            px, py, d, gx, gy = PX[row].take(ok), PY[row].take(ok), D[row].take(ok), GX[row].take(ok), GY[row].take(ok)
             # Linearised about the points' centroid (well conditioned far from the frame origin):
             # p -> R(a) (p - m) + m + t.
             mx, my = px.sum() / n, py.sum() / n
             ga = gy * (px - mx) - gx * (py - my)
             tx, ty, a = _solve_sym3(float(gx @ gx), float(gx @ gy), float(gx @ ga), float(gy @ gy),
                                     float(gy @ ga), float(ga @ ga), -float(gx @ d), -float(gy @ d), -float(ga @ d))
-            c, s = math.cos(a), math.sin(a)
+            ca, sa = math.cos(a), math.sin(a)
             # T <- (rotation a about m, then t) composed with T
-            ox, oy = mx - (c * mx - s * my) + tx, my - (s * mx + c * my) + ty
-            x, y = c * x - s * y + ox, s * x + c * y + oy
-            th += a
-            if math.hypot(tx, ty) < 1e-2 * res and abs(a) < 1e-4:
-                break
-    return (x, y, th)
+            ox, oy = mx - (ca * mx - sa * my) + tx, my - (sa * mx + ca * my) + ty
+            poses[h] = (ca * x - sa * y + ox, sa * x + ca * y + oy, th + a)
+            it += 1
+            if it == iters or (math.hypot(tx, ty) < 1e-2 * res and abs(a) < 1e-4):
+                gi, it = gi + 1, 0                         # on to the next gate
+            step[h] = (gi, it)
+            if gi < len(gates):
+                still.append(h)
+        active = still
+    return poses
