@@ -431,13 +431,15 @@ def _correlative(a: _MapData, b: _MapData):
         return []
     res = ma.resolution
     ha, wa = fa.shape
-    ext = int(math.ceil(2.0 * np.abs(pb - pb.mean(0)).max() / res)) + 3   # any rotation of b fits
-    sh, sw = cv2.getOptimalDFTSize(ha + ext), cv2.getOptimalDFTSize(wa + ext)
-    Fa = a.field_fft((sh, sw))
     centre = pb.mean(0)
     q0x, q0y = pb[:, 0] - centre[0], pb[:, 1] - centre[1]
     n = float(len(pb))
-    cands = []
+    thr = (1.0 - 1e-6) * CORR_MIN_SCORE * n
+    # A shift can reach thr only with at least k of b's points over a's grid, since the field is at most
+    # 1 there (and 0 outside): half a point of slack for the FFT's rounding.
+    k = max(1, int(math.ceil(thr - 0.5)))
+    rasters = []
+    sh = sw = 0
     for th in _rotations(a, b):
         c, s = math.cos(th), math.sin(th)
         qx, qy = c * q0x - s * q0y, s * q0x + c * q0y
@@ -447,21 +449,39 @@ def _correlative(a: _MapData, b: _MapData):
         # Rasterised on b's own extent; rfft2 pads it with zeros to the FFT size.
         eh, ew = int(uy.max()) + 1, int(ux.max()) + 1
         img = np.bincount(uy * ew + ux, minlength=eh * ew).astype(np.float32).reshape(eh, ew)
+        # The row shifts dr that put k points in a's rows: from minus the k-th highest raster row to
+        # ha - 1 minus the k-th lowest; likewise columns. The FFT only has to keep those free of wrapped
+        # overlap (a shift dr and dr + sh must not both put points on a's rows), so it is ha plus about
+        # three quarters of b's raster a side rather than ha plus all of it.
+        ry = np.partition(uy, (k - 1, len(uy) - k))
+        rx = np.partition(ux, (k - 1, len(ux) - k))
+        rows = (-int(ry[len(uy) - k]), ha - 1 - int(ry[k - 1]))
+        cols = (-int(rx[len(ux) - k]), wa - 1 - int(rx[k - 1]))
+        sh = max(sh, ha - rows[0], rows[1] + eh)
+        sw = max(sw, wa - cols[0], cols[1] + ew)
+        rasters.append((th, c, s, qmin, img, rows, cols))
+    sh, sw = cv2.getOptimalDFTSize(sh), cv2.getOptimalDFTSize(sw)
+    Fa = a.field_fft((sh, sw))
+    cands = []
+    for th, c, s, qmin, img, rows, cols in rasters:
         corr = scipy_fft.irfft2(Fa * np.conj(scipy_fft.rfft2(img, (sh, sw))), (sh, sw)).ravel()
-        # corr[dr, dc] / n: b's point in raster cell u lands on a's cell u + (dc, dr); negative shifts
-        # wrap. The best 3 that can reach CORR_MIN_SCORE (the rest are dropped below), found among the
+        # corr[dr, dc] / n: b's point in raster cell u lands on a's cell u + (dc, dr), shifts taken
+        # modulo the FFT size into the ranges above (any other is a wrapped sum of shifts that cannot
+        # score). The best 3 that can reach CORR_MIN_SCORE (the rest are dropped below), found among the
         # few shifts above it rather than by a partition of the whole array.
-        flat = np.flatnonzero(corr >= (1.0 - 1e-6) * CORR_MIN_SCORE * n)
+        flat = np.flatnonzero(corr >= thr)
+        dr, dc = np.divmod(flat, sw)
+        dr, dc = (dr - rows[0]) % sh + rows[0], (dc - cols[0]) % sw + cols[0]
+        keep = np.flatnonzero((dr <= rows[1]) & (dc <= cols[1]))
+        flat, dr, dc = flat[keep], dr[keep], dc[keep]
         if len(flat) > 3:
-            flat = flat[np.argpartition(corr[flat], -3)[-3:]]
+            top = np.argpartition(corr[flat], -3)[-3:]
+            flat, dr, dc = flat[top], dr[top], dc[top]
         cx, cy = c * centre[0] - s * centre[1], s * centre[0] + c * centre[1]
-        for f in flat:
-            dr, dc = divmod(int(f), sw)
-            dr = dr - sh if dr > sh - ext else dr
-            dc = dc - sw if dc > sw - ext else dc
+        for f, r_, c_ in zip(flat, dr, dc):
             # p_a = R (p_b - centre) + t': t' puts the raster cell centres on a's cell centres.
-            tx = ma.origin_x + dc * res - qmin[0]
-            ty = ma.origin_y + dr * res - qmin[1]
+            tx = ma.origin_x + int(c_) * res - qmin[0]
+            ty = ma.origin_y + int(r_) * res - qmin[1]
             cands.append((float(corr[f] / n), (tx - cx, ty - cy, wrap_angle(th))))
     cands.sort(key=lambda x: -x[0])
     out = []
