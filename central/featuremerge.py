@@ -342,7 +342,8 @@ def _unit_scale(M):
 
 def _warp_into(a: _MapData, b: _MapData, T_a_b, tol):
     """b's ``code(tol)`` (cell class, wall within ``tol`` of b's cells) sampled at a's cell centres
-    (nearest)."""
+    (nearest), on the window of a's lattice that b's grid can cover: (codes, rows, cols), the window
+    as slices of a's grid. Elsewhere b's code would be 0 (unknown), which counts for nothing."""
     ra, rb = a.meta.resolution, b.meta.resolution
     c, s = math.cos(T_a_b[2]), math.sin(T_a_b[2])
     Rt = np.array([[c, s], [-s, c]])                       # R^T
@@ -353,8 +354,23 @@ def _warp_into(a: _MapData, b: _MapData, T_a_b, tol):
     off = (Rt @ (oa - np.array(T_a_b[:2])) - ob) / rb - 0.5
     M = np.hstack((A, off[:, None])).astype(np.float64)
     h, w = a.grid.shape
+    # b's grid edges in a's cell coordinates, 2 cells wider for the nearest rounding.
+    hb, wb = b.grid.shape
+    k = rb / ra
+    cols, rows = [], []
+    for u, v in ((-0.5, -0.5), (wb - 0.5, -0.5), (-0.5, hb - 0.5), (wb - 0.5, hb - 0.5)):
+        du, dv = u - off[0], v - off[1]
+        cols.append(k * (c * du - s * dv))                 # A^-1 = R rb / ra
+        rows.append(k * (s * du + c * dv))
+    x0, x1 = max(0, math.floor(min(cols)) - 2), min(w, math.ceil(max(cols)) + 3)
+    y0, y1 = max(0, math.floor(min(rows)) - 2), min(h, math.ceil(max(rows)) + 3)
+    if x1 <= x0 or y1 <= y0:
+        return np.zeros((0, 0), np.uint8), slice(0, 0), slice(0, 0)
+    # Warped from a's cell (0, 0) as before, only not past the window: warpAffine's fixed-point source
+    # coordinates of a cell depend on the cell and M alone, not on the output's size.
     flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
-    return cv2.warpAffine(b.code(tol), M, (w, h), flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    out = cv2.warpAffine(b.code(tol), M, (x1, y1), flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return out[y0:, x0:], slice(y0, y1), slice(x0, x1)
 
 
 def _verify_tables():
@@ -389,9 +405,9 @@ def _verify(a: _MapData, b: _MapData, T_a_b, blob_if=None):
     cell of the other within AGREE_TOL_CELLS. Conflict: those lying in the other map's free space
     farther than that from its walls (a wall of one map across a room of the other)."""
     coarse = max(a.meta.resolution, b.meta.resolution)
-    bcode = _warp_into(a, b, T_a_b, AGREE_TOL_CELLS * coarse / b.meta.resolution)
+    bcode, rows, cols = _warp_into(a, b, T_a_b, AGREE_TOL_CELLS * coarse / b.meta.resolution)
     # Both maps' codes in one byte, counted at once; a's code is at most 6.
-    pair = cv2.add(a.code(AGREE_TOL_CELLS * coarse / a.meta.resolution, 3), bcode)
+    pair = cv2.add(a.code(AGREE_TOL_CELLS * coarse / a.meta.resolution, 3)[rows, cols], bcode)
     hist = cv2.calcHist([pair], [0], None, [64], [0, 64]).ravel().astype(np.float64)
     overlap, n_occ, matched, conflict = (int(round(v)) for v in hist @ _VERIFY_W)
     if n_occ == 0:
@@ -909,10 +925,14 @@ def _joint_icp(placed, anchor, data, keys=None, memo=None):
             out[i] = hit[1]
             continue
         chained = out[i]
-        dst = np.concatenate([box(j)[0] for j in near_ids])
         # Only the others' walls within JOINT_BOX_MARGIN_M of i's box can be within the gates of a
         # nudge; the rest of the building only makes the field bigger.
-        dst = dst[np.all((dst >= lo) & (dst <= hi), axis=1)]
+        dst = []
+        for j in near_ids:
+            p = box(j)[0]
+            x, y = p[:, 0], p[:, 1]
+            dst.append(p[(x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])])
+        dst = np.concatenate(dst)
         if len(dst) < 10:
             continue
         res = data[i].meta.resolution
