@@ -218,6 +218,7 @@ class _MapData:
         self.dist = cv2.distanceTransform((~occ).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
         self._codes = {}
         self._coarse = None
+        self._coarse_grid = None
 
     def code(self, tol, shift=0):
         """Cell class plus 4 where a wall is within ``tol`` cells (``_verify``'s one image per map: a
@@ -273,7 +274,7 @@ class _MapData:
         rotated by theta land on a's walls only where a's histogram is b's shifted by theta (mod pi),
         as in Carpin's Hough-spectrum map merging (2008)."""
         if self._spectrum is None:
-            g, _ = _resample(self.grid, self.meta, max(CORR_RES_M, self.meta.resolution))
+            g, _ = self.coarse_grid()
             img = cv2.GaussianBlur((g == OCCUPIED).astype(np.float32), (0, 0), 1.5)
             gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3)
             gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3)
@@ -288,6 +289,13 @@ class _MapData:
             self._spectrum = h / n if n > 0 else None
         return self._spectrum
 
+    def coarse_grid(self):
+        """(grid, meta) at CORR_RES_M (or the map's own resolution if coarser), for the wall spectrum
+        and the correlative field alike."""
+        if self._coarse_grid is None:
+            self._coarse_grid = _resample(self.grid, self.meta, max(CORR_RES_M, self.meta.resolution))
+        return self._coarse_grid
+
     def field_fft(self, shape):
         """rfft2 of the coarse field at the FFT size ``shape`` (the last FA_SIZES sizes kept)."""
         if shape not in self._fa:
@@ -301,7 +309,7 @@ class _MapData:
         exp(-d^2 / 2 sigma^2) of the distance d to a wall, minus CORR_FREE_PENALTY on free cells more
         than two cells from any wall; the wall points are the coarse occupied cell centres (metres)."""
         if self._coarse is None:
-            g, m = _resample(self.grid, self.meta, max(CORR_RES_M, self.meta.resolution))
+            g, m = self.coarse_grid()
             occ = g == OCCUPIED
             d = cv2.distanceTransform((~occ).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * m.resolution
             field = np.exp(-(d * d) / (2.0 * CORR_SIGMA_M ** 2)).astype(np.float32)
@@ -517,12 +525,12 @@ def _rotations(a: _MapData, b: _MapData):
         return full
     # corr[k] = sum_i ha[i + k] hb[i]: b's orientation phi appears in a at phi + k bins.
     corr = np.fft.irfft(np.fft.rfft(ha) * np.conj(np.fft.rfft(hb)), SPEC_BINS)
-    peaks = [k for k in range(SPEC_BINS)
-             if corr[k] > 0 and corr[k] >= corr[k - 1] and corr[k] >= corr[(k + 1) % SPEC_BINS]]
-    if not peaks:
+    # circular local maxima above zero, in bin order
+    peaks = np.flatnonzero((corr > 0) & (corr >= np.roll(corr, 1)) & (corr >= np.roll(corr, -1)))
+    if not len(peaks):
         return full
-    best = max(corr[k] for k in peaks)
-    peaks = sorted((k for k in peaks if corr[k] >= SPEC_PEAK_FRAC * best), key=lambda k: -corr[k])[:SPEC_PEAKS]
+    best = corr[peaks].max()
+    peaks = sorted((int(k) for k in peaks if corr[k] >= SPEC_PEAK_FRAC * best), key=lambda k: -corr[k])[:SPEC_PEAKS]
     n = len(full)                                          # grid steps over 360 degrees
     per_bin = (math.pi / SPEC_BINS) / CORR_STEP_RAD        # grid steps per histogram bin
     steps = set()
