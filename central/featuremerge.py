@@ -488,7 +488,11 @@ def _correlative(a: _MapData, b: _MapData):
     Fa = a.field_fft((sh, sw))
     cands = []
     for th, c, s, qmin, img, rows, cols in rasters:
-        corr = scipy_fft.irfft2(Fa * np.conj(scipy_fft.rfft2(img, (sh, sw))), (sh, sw)).ravel()
+        # rfft2 as its two passes, the first over the raster's own rows only (the rest are zeros), and
+        # the product formed in place: the same numbers, about a tenth less time than rfft2 and a copy.
+        X = scipy_fft.fft(scipy_fft.rfft(img, sw, axis=1), sh, axis=0, overwrite_x=True)
+        np.multiply(Fa, np.conj(X, out=X), out=X)
+        corr = scipy_fft.irfft2(X, (sh, sw), overwrite_x=True).ravel()
         # corr[dr, dc] / n: b's point in raster cell u lands on a's cell u + (dc, dr), shifts taken
         # modulo the FFT size into the ranges above (any other is a wrapped sum of shifts that cannot
         # score). The best 3 that can reach CORR_MIN_SCORE (the rest are dropped below), found among the
