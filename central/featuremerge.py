@@ -462,28 +462,35 @@ def _correlative(a: _MapData, b: _MapData):
     # A shift can reach thr only with at least k of b's points over a's grid, since the field is at most
     # 1 there (and 0 outside): half a point of slack for the FFT's rounding.
     k = max(1, int(math.ceil(thr - 0.5)))
+    # b's walls in every rotation at once (rows of Q), each rasterised on its own extent (rfft pads it
+    # with zeros to the FFT size); the cosines from math, as one rotation at a time would have them.
+    ths = _rotations(a, b)
+    C = np.array([[math.cos(th)] for th in ths])
+    S = np.array([[math.sin(th)] for th in ths])
+    QX, QY = C * q0x - S * q0y, S * q0x + C * q0y
+    qxmin, qymin = QX.min(1), QY.min(1)
+    UX = np.floor((QX - qxmin[:, None]) / res).astype(np.int64)
+    UY = np.floor((QY - qymin[:, None]) / res).astype(np.int64)
+    EH, EW = UY.max(1) + 1, UX.max(1) + 1
+    start = np.concatenate(([0], np.cumsum(EH * EW)))
+    counts = np.bincount((UY * EW[:, None] + UX + start[:-1, None]).ravel(), minlength=int(start[-1])).astype(np.float32)
+    # The row shifts dr that put k points in a's rows: from minus the k-th highest raster row to ha - 1
+    # minus the k-th lowest; likewise columns. The FFT only has to keep those free of wrapped overlap
+    # (a shift dr and dr + sh must not both put points on a's rows), so it is ha plus about three
+    # quarters of b's raster a side rather than ha plus all of it.
+    m = UX.shape[1]
+    RY = np.partition(UY, (k - 1, m - k), axis=1)
+    RX = np.partition(UX, (k - 1, m - k), axis=1)
     rasters = []
     sh = sw = 0
-    for th in _rotations(a, b):
-        c, s = math.cos(th), math.sin(th)
-        qx, qy = c * q0x - s * q0y, s * q0x + c * q0y
-        qmin = (qx.min(), qy.min())
-        ux = np.floor((qx - qmin[0]) / res).astype(np.int64)
-        uy = np.floor((qy - qmin[1]) / res).astype(np.int64)
-        # Rasterised on b's own extent; rfft2 pads it with zeros to the FFT size.
-        eh, ew = int(uy.max()) + 1, int(ux.max()) + 1
-        img = np.bincount(uy * ew + ux, minlength=eh * ew).astype(np.float32).reshape(eh, ew)
-        # The row shifts dr that put k points in a's rows: from minus the k-th highest raster row to
-        # ha - 1 minus the k-th lowest; likewise columns. The FFT only has to keep those free of wrapped
-        # overlap (a shift dr and dr + sh must not both put points on a's rows), so it is ha plus about
-        # three quarters of b's raster a side rather than ha plus all of it.
-        ry = np.partition(uy, (k - 1, len(uy) - k))
-        rx = np.partition(ux, (k - 1, len(ux) - k))
-        rows = (-int(ry[len(uy) - k]), ha - 1 - int(ry[k - 1]))
-        cols = (-int(rx[len(ux) - k]), wa - 1 - int(rx[k - 1]))
+    for r, th in enumerate(ths):
+        eh, ew = int(EH[r]), int(EW[r])
+        img = counts[start[r]:start[r + 1]].reshape(eh, ew)
+        rows = (-int(RY[r, m - k]), ha - 1 - int(RY[r, k - 1]))
+        cols = (-int(RX[r, m - k]), wa - 1 - int(RX[r, k - 1]))
         sh = max(sh, ha - rows[0], rows[1] + eh)
         sw = max(sw, wa - cols[0], cols[1] + ew)
-        rasters.append((th, c, s, qmin, img, rows, cols))
+        rasters.append((th, float(C[r, 0]), float(S[r, 0]), (qxmin[r], qymin[r]), img, rows, cols))
     sh, sw = cv2.getOptimalDFTSize(sh), cv2.getOptimalDFTSize(sw)
     Fa = a.field_fft((sh, sw))
     cands = []
