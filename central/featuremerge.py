@@ -335,10 +335,13 @@ def _match(a: _MapData, b: _MapData):
     if a.desc is None or b.desc is None or len(a.kp) < 2 or len(b.kp) < 2:
         return np.zeros((0, 2), np.int64)
     ok_ab, j_of = _ratio_matches(a.desc, b.desc)
-    ok_ba, i_of = _ratio_matches(b.desc, a.desc)
     i = np.flatnonzero(ok_ab)
     j = j_of[i]
-    keep = ok_ba[j] & (i_of[j] == i)
+    # Back from b only from the descriptors that a's matches reach (a row's nearest does not depend on
+    # the other rows): a fraction of b's.
+    js, inv = np.unique(j, return_inverse=True)
+    ok_ba, i_of = _ratio_matches(b.desc[js], a.desc) if len(js) else (np.zeros(0, bool), np.zeros(0, np.int32))
+    keep = ok_ba[inv] & (i_of[inv] == i)
     return np.column_stack((i[keep], j[keep])).astype(np.int64)
 
 
