@@ -357,13 +357,13 @@ def _warp_into(a: _MapData, b: _MapData, T_a_b, tol):
     as slices of a's grid. Elsewhere b's code would be 0 (unknown), which counts for nothing."""
     ra, rb = a.meta.resolution, b.meta.resolution
     c, s = math.cos(T_a_b[2]), math.sin(T_a_b[2])
-    Rt = np.array([[c, s], [-s, c]])                       # R^T
-    oa = np.array([a.meta.origin_x + 0.5 * ra, a.meta.origin_y + 0.5 * ra])
-    ob = np.array([b.meta.origin_x, b.meta.origin_y])
-    # a cell (col, row) -> b cell coordinate with centres at integers: (R^T (p_a - t) - o_b) / rb - 0.5
-    A = Rt * (ra / rb)
-    off = (Rt @ (oa - np.array(T_a_b[:2])) - ob) / rb - 0.5
-    M = np.hstack((A, off[:, None])).astype(np.float64)
+    # a cell (col, row) -> b cell coordinate with centres at integers: (R^T (p_a - t) - o_b) / rb - 0.5,
+    # in plain floats (numpy's cost per call was most of this function's)
+    k = ra / rb
+    vx = a.meta.origin_x + 0.5 * ra - T_a_b[0]
+    vy = a.meta.origin_y + 0.5 * ra - T_a_b[1]
+    off = ((c * vx + s * vy - b.meta.origin_x) / rb - 0.5, (-s * vx + c * vy - b.meta.origin_y) / rb - 0.5)
+    M = np.array([[c * k, s * k, off[0]], [-s * k, c * k, off[1]]])
     h, w = a.grid.shape
     # b's grid edges in a's cell coordinates, 2 cells wider for the nearest rounding.
     hb, wb = b.grid.shape
@@ -420,7 +420,7 @@ def _verify(a: _MapData, b: _MapData, T_a_b, blob_if=None):
     # Both maps' codes in one byte, counted at once; a's code is at most 6.
     pair = cv2.add(a.code(AGREE_TOL_CELLS * coarse / a.meta.resolution, 3)[rows, cols], bcode)
     hist = cv2.calcHist([pair], [0], None, [64], [0, 64]).ravel().astype(np.float64)
-    overlap, n_occ, matched, conflict = (int(round(v)) for v in hist @ _VERIFY_W)
+    overlap, n_occ, matched, conflict = np.rint(hist @ _VERIFY_W).astype(np.int64).tolist()
     if n_occ == 0:
         return 0.0, 1.0, overlap, 0, 0.0
     agreement, conflict = matched / n_occ, conflict / n_occ
