@@ -508,6 +508,8 @@ def _correlative(a: _MapData, b: _MapData):
         # score). The best 3 that can reach CORR_MIN_SCORE (the rest are dropped below), found among the
         # few shifts above it rather than by a partition of the whole array.
         flat = np.flatnonzero(corr >= thr)
+        if not len(flat):
+            continue                                       # about half the rotations
         dr, dc = np.divmod(flat, sw)
         dr, dc = (dr - rows[0]) % sh + rows[0], (dc - cols[0]) % sw + cols[0]
         keep = np.flatnonzero((dr <= rows[1]) & (dc <= cols[1]))
