@@ -37,7 +37,7 @@ from scipy import fft as scipy_fft
 
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
 from mapcore.poses import compose, invert, wrap_angle
-from mapcore.registration import DistanceField, align_to_field, kabsch, transform_points
+from mapcore.registration import DistanceField, align_many, align_to_field, kabsch, transform_points
 
 from central.mergecache import LRU, map_key
 
@@ -218,13 +218,17 @@ class _MapData:
         self.dist = cv2.distanceTransform((~occ).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
         self._codes = {}
         self._coarse = None
+        self._coarse_grid = None
 
-    def code(self, tol):
+    def code(self, tol, shift=0):
         """Cell class plus 4 where a wall is within ``tol`` cells (``_verify``'s one image per map: a
-        uint8 warp and a histogram instead of a float warp and a dozen whole-grid masks)."""
-        c = self._codes.get(tol)
+        uint8 warp and a histogram instead of a float warp and a dozen whole-grid masks), shifted left
+        by ``shift`` bits (a's half of ``_verify``'s byte: kept, not shifted again at every call)."""
+        c = self._codes.get((tol, shift))
         if c is None:
-            c = self._codes[tol] = self.cls + np.uint8(4) * (self.dist <= tol).view(np.uint8)
+            c = (self.cls + np.uint8(4) * (self.dist <= tol).view(np.uint8) if shift == 0
+                 else self.code(tol) << shift)
+            self._codes[(tol, shift)] = c
         return c
 
     @property
@@ -270,7 +274,7 @@ class _MapData:
         rotated by theta land on a's walls only where a's histogram is b's shifted by theta (mod pi),
         as in Carpin's Hough-spectrum map merging (2008)."""
         if self._spectrum is None:
-            g, _ = _resample(self.grid, self.meta, max(CORR_RES_M, self.meta.resolution))
+            g, _ = self.coarse_grid()
             img = cv2.GaussianBlur((g == OCCUPIED).astype(np.float32), (0, 0), 1.5)
             gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3)
             gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3)
@@ -285,6 +289,13 @@ class _MapData:
             self._spectrum = h / n if n > 0 else None
         return self._spectrum
 
+    def coarse_grid(self):
+        """(grid, meta) at CORR_RES_M (or the map's own resolution if coarser), for the wall spectrum
+        and the correlative field alike."""
+        if self._coarse_grid is None:
+            self._coarse_grid = _resample(self.grid, self.meta, max(CORR_RES_M, self.meta.resolution))
+        return self._coarse_grid
+
     def field_fft(self, shape):
         """rfft2 of the coarse field at the FFT size ``shape`` (the last FA_SIZES sizes kept)."""
         if shape not in self._fa:
@@ -298,7 +309,7 @@ class _MapData:
         exp(-d^2 / 2 sigma^2) of the distance d to a wall, minus CORR_FREE_PENALTY on free cells more
         than two cells from any wall; the wall points are the coarse occupied cell centres (metres)."""
         if self._coarse is None:
-            g, m = _resample(self.grid, self.meta, max(CORR_RES_M, self.meta.resolution))
+            g, m = self.coarse_grid()
             occ = g == OCCUPIED
             d = cv2.distanceTransform((~occ).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * m.resolution
             field = np.exp(-(d * d) / (2.0 * CORR_SIGMA_M ** 2)).astype(np.float32)
@@ -311,25 +322,27 @@ class _MapData:
 
 # ------------------------------------------------------------------------------------------- matching
 
-_MATCHER = cv2.BFMatcher(cv2.NORM_HAMMING)
-
-
 def _ratio_matches(d1, d2):
-    out = {}
-    for pair in _MATCHER.knnMatch(d1, d2, k=2):
-        if len(pair) == 2 and pair[0].distance < RATIO * pair[1].distance:
-            out[pair[0].queryIdx] = pair[0].trainIdx
-    return out
+    """For each descriptor of d1, whether its nearest in d2 passes the ratio test, and that nearest.
+    cv2.batchDistance's two nearest (what BFMatcher.knnMatch runs), without a DMatch object a pair;
+    which of two equally near is first does not matter: such a pair fails the test."""
+    dist, idx = cv2.batchDistance(d1, d2, cv2.CV_32S, normType=cv2.NORM_HAMMING, K=2)
+    return dist[:, 0] < RATIO * dist[:, 1], idx[:, 0]
 
 
 def _match(a: _MapData, b: _MapData):
-    """Index pairs (i in a, j in b) passing the ratio test in both directions and mutual."""
+    """Index pairs (i in a, j in b) passing the ratio test in both directions and mutual, by i."""
     if a.desc is None or b.desc is None or len(a.kp) < 2 or len(b.kp) < 2:
         return np.zeros((0, 2), np.int64)
-    ab = _ratio_matches(a.desc, b.desc)
-    ba = _ratio_matches(b.desc, a.desc)
-    pairs = [(i, j) for i, j in ab.items() if ba.get(j) == i]
-    return np.array(pairs, np.int64).reshape(-1, 2)
+    ok_ab, j_of = _ratio_matches(a.desc, b.desc)
+    i = np.flatnonzero(ok_ab)
+    j = j_of[i]
+    # Back from b only from the descriptors that a's matches reach (a row's nearest does not depend on
+    # the other rows): a fraction of b's.
+    js, inv = np.unique(j, return_inverse=True)
+    ok_ba, i_of = _ratio_matches(b.desc[js], a.desc) if len(js) else (np.zeros(0, bool), np.zeros(0, np.int32))
+    keep = ok_ba[inv] & (i_of[inv] == i)
+    return np.column_stack((i[keep], j[keep])).astype(np.int64)
 
 
 def _unit_scale(M):
@@ -340,19 +353,35 @@ def _unit_scale(M):
 
 def _warp_into(a: _MapData, b: _MapData, T_a_b, tol):
     """b's ``code(tol)`` (cell class, wall within ``tol`` of b's cells) sampled at a's cell centres
-    (nearest)."""
+    (nearest), on the window of a's lattice that b's grid can cover: (codes, rows, cols), the window
+    as slices of a's grid. Elsewhere b's code would be 0 (unknown), which counts for nothing."""
     ra, rb = a.meta.resolution, b.meta.resolution
     c, s = math.cos(T_a_b[2]), math.sin(T_a_b[2])
-    Rt = np.array([[c, s], [-s, c]])                       # R^T
-    oa = np.array([a.meta.origin_x + 0.5 * ra, a.meta.origin_y + 0.5 * ra])
-    ob = np.array([b.meta.origin_x, b.meta.origin_y])
-    # a cell (col, row) -> b cell coordinate with centres at integers: (R^T (p_a - t) - o_b) / rb - 0.5
-    A = Rt * (ra / rb)
-    off = (Rt @ (oa - np.array(T_a_b[:2])) - ob) / rb - 0.5
-    M = np.hstack((A, off[:, None])).astype(np.float64)
+    # a cell (col, row) -> b cell coordinate with centres at integers: (R^T (p_a - t) - o_b) / rb - 0.5,
+    # in plain floats (numpy's cost per call was most of this function's)
+    k = ra / rb
+    vx = a.meta.origin_x + 0.5 * ra - T_a_b[0]
+    vy = a.meta.origin_y + 0.5 * ra - T_a_b[1]
+    off = ((c * vx + s * vy - b.meta.origin_x) / rb - 0.5, (-s * vx + c * vy - b.meta.origin_y) / rb - 0.5)
+    M = np.array([[c * k, s * k, off[0]], [-s * k, c * k, off[1]]])
     h, w = a.grid.shape
+    # b's grid edges in a's cell coordinates, 2 cells wider for the nearest rounding.
+    hb, wb = b.grid.shape
+    k = rb / ra
+    cols, rows = [], []
+    for u, v in ((-0.5, -0.5), (wb - 0.5, -0.5), (-0.5, hb - 0.5), (wb - 0.5, hb - 0.5)):
+        du, dv = u - off[0], v - off[1]
+        cols.append(k * (c * du - s * dv))                 # A^-1 = R rb / ra
+        rows.append(k * (s * du + c * dv))
+    x0, x1 = max(0, math.floor(min(cols)) - 2), min(w, math.ceil(max(cols)) + 3)
+    y0, y1 = max(0, math.floor(min(rows)) - 2), min(h, math.ceil(max(rows)) + 3)
+    if x1 <= x0 or y1 <= y0:
+        return np.zeros((0, 0), np.uint8), slice(0, 0), slice(0, 0)
+    # Warped from a's cell (0, 0) as before, only not past the window: warpAffine's fixed-point source
+    # coordinates of a cell depend on the cell and M alone, not on the output's size.
     flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
-    return cv2.warpAffine(b.code(tol), M, (w, h), flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    out = cv2.warpAffine(b.code(tol), M, (x1, y1), flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return out[y0:, x0:], slice(y0, y1), slice(x0, x1)
 
 
 def _verify_tables():
@@ -387,11 +416,11 @@ def _verify(a: _MapData, b: _MapData, T_a_b, blob_if=None):
     cell of the other within AGREE_TOL_CELLS. Conflict: those lying in the other map's free space
     farther than that from its walls (a wall of one map across a room of the other)."""
     coarse = max(a.meta.resolution, b.meta.resolution)
-    bcode = _warp_into(a, b, T_a_b, AGREE_TOL_CELLS * coarse / b.meta.resolution)
+    bcode, rows, cols = _warp_into(a, b, T_a_b, AGREE_TOL_CELLS * coarse / b.meta.resolution)
     # Both maps' codes in one byte, counted at once; a's code is at most 6.
-    pair = cv2.add(a.code(AGREE_TOL_CELLS * coarse / a.meta.resolution) << 3, bcode)
+    pair = cv2.add(a.code(AGREE_TOL_CELLS * coarse / a.meta.resolution, 3)[rows, cols], bcode)
     hist = cv2.calcHist([pair], [0], None, [64], [0, 64]).ravel().astype(np.float64)
-    overlap, n_occ, matched, conflict = (int(round(v)) for v in hist @ _VERIFY_W)
+    overlap, n_occ, matched, conflict = np.rint(hist @ _VERIFY_W).astype(np.int64).tolist()
     if n_occ == 0:
         return 0.0, 1.0, overlap, 0, 0.0
     agreement, conflict = matched / n_occ, conflict / n_occ
@@ -429,34 +458,70 @@ def _correlative(a: _MapData, b: _MapData):
         return []
     res = ma.resolution
     ha, wa = fa.shape
-    ext = int(math.ceil(2.0 * np.abs(pb - pb.mean(0)).max() / res)) + 3   # any rotation of b fits
-    sh, sw = cv2.getOptimalDFTSize(ha + ext), cv2.getOptimalDFTSize(wa + ext)
-    Fa = a.field_fft((sh, sw))
     centre = pb.mean(0)
-    q0 = pb - centre
+    q0x, q0y = pb[:, 0] - centre[0], pb[:, 1] - centre[1]
     n = float(len(pb))
+    thr = (1.0 - 1e-6) * CORR_MIN_SCORE * n
+    # A shift can reach thr only with at least k of b's points over a's grid, since the field is at most
+    # 1 there (and 0 outside): half a point of slack for the FFT's rounding.
+    k = max(1, int(math.ceil(thr - 0.5)))
+    # b's walls in every rotation at once (rows of Q), each rasterised on its own extent (rfft pads it
+    # with zeros to the FFT size); the cosines from math, as one rotation at a time would have them.
+    ths = _rotations(a, b)
+    C = np.array([[math.cos(th)] for th in ths])
+    S = np.array([[math.sin(th)] for th in ths])
+    QX, QY = C * q0x - S * q0y, S * q0x + C * q0y
+    qxmin, qymin = QX.min(1), QY.min(1)
+    UX = np.floor((QX - qxmin[:, None]) / res).astype(np.int64)
+    UY = np.floor((QY - qymin[:, None]) / res).astype(np.int64)
+    EH, EW = UY.max(1) + 1, UX.max(1) + 1
+    start = np.concatenate(([0], np.cumsum(EH * EW)))
+    counts = np.bincount((UY * EW[:, None] + UX + start[:-1, None]).ravel(), minlength=int(start[-1])).astype(np.float32)
+    # The row shifts dr that put k points in a's rows: from minus the k-th highest raster row to ha - 1
+    # minus the k-th lowest; likewise columns. The FFT only has to keep those free of wrapped overlap
+    # (a shift dr and dr + sh must not both put points on a's rows), so it is ha plus about three
+    # quarters of b's raster a side rather than ha plus all of it.
+    m = UX.shape[1]
+    RY = np.partition(UY, (k - 1, m - k), axis=1)
+    RX = np.partition(UX, (k - 1, m - k), axis=1)
+    rasters = []
+    sh = sw = 0
+    for r, th in enumerate(ths):
+        eh, ew = int(EH[r]), int(EW[r])
+        img = counts[start[r]:start[r + 1]].reshape(eh, ew)
+        rows = (-int(RY[r, m - k]), ha - 1 - int(RY[r, k - 1]))
+        cols = (-int(RX[r, m - k]), wa - 1 - int(RX[r, k - 1]))
+        sh = max(sh, ha - rows[0], rows[1] + eh)
+        sw = max(sw, wa - cols[0], cols[1] + ew)
+        rasters.append((th, float(C[r, 0]), float(S[r, 0]), (qxmin[r], qymin[r]), img, rows, cols))
+    sh, sw = cv2.getOptimalDFTSize(sh), cv2.getOptimalDFTSize(sw)
+    Fa = a.field_fft((sh, sw))
     cands = []
-    for th in _rotations(a, b):
-        c, s = math.cos(th), math.sin(th)
-        q = np.column_stack((c * q0[:, 0] - s * q0[:, 1], s * q0[:, 0] + c * q0[:, 1]))
-        qmin = q.min(0)
-        u = np.floor((q - qmin) / res).astype(np.int64)
-        img = np.bincount(u[:, 1] * sw + u[:, 0], minlength=sh * sw).astype(np.float32).reshape(sh, sw)
-        corr = scipy_fft.irfft2(Fa * np.conj(scipy_fft.rfft2(img)), (sh, sw)).ravel()
-        # corr[dr, dc] / n: b's point in raster cell u lands on a's cell u + (dc, dr); negative shifts
-        # wrap. The best 3 that can reach CORR_MIN_SCORE (the rest are dropped below), found among the
+    for th, c, s, qmin, img, rows, cols in rasters:
+        # rfft2 as its two passes, the first over the raster's own rows only (the rest are zeros), and
+        # the product formed in place: the same numbers, about a tenth less time than rfft2 and a copy.
+        X = scipy_fft.fft(scipy_fft.rfft(img, sw, axis=1), sh, axis=0, overwrite_x=True)
+        np.multiply(Fa, np.conj(X, out=X), out=X)
+        corr = scipy_fft.irfft2(X, (sh, sw), overwrite_x=True).ravel()
+        # corr[dr, dc] / n: b's point in raster cell u lands on a's cell u + (dc, dr), shifts taken
+        # modulo the FFT size into the ranges above (any other is a wrapped sum of shifts that cannot
+        # score). The best 3 that can reach CORR_MIN_SCORE (the rest are dropped below), found among the
         # few shifts above it rather than by a partition of the whole array.
-        flat = np.flatnonzero(corr >= (1.0 - 1e-6) * CORR_MIN_SCORE * n)
+        flat = np.flatnonzero(corr >= thr)
+        if not len(flat):
+            continue                                       # about half the rotations
+        dr, dc = np.divmod(flat, sw)
+        dr, dc = (dr - rows[0]) % sh + rows[0], (dc - cols[0]) % sw + cols[0]
+        keep = np.flatnonzero((dr <= rows[1]) & (dc <= cols[1]))
+        flat, dr, dc = flat[keep], dr[keep], dc[keep]
         if len(flat) > 3:
-            flat = flat[np.argpartition(corr[flat], -3)[-3:]]
+            top = np.argpartition(corr[flat], -3)[-3:]
+            flat, dr, dc = flat[top], dr[top], dc[top]
         cx, cy = c * centre[0] - s * centre[1], s * centre[0] + c * centre[1]
-        for f in flat:
-            dr, dc = divmod(int(f), sw)
-            dr = dr - sh if dr > sh - ext else dr
-            dc = dc - sw if dc > sw - ext else dc
+        for f, r_, c_ in zip(flat, dr, dc):
             # p_a = R (p_b - centre) + t': t' puts the raster cell centres on a's cell centres.
-            tx = ma.origin_x + dc * res - qmin[0]
-            ty = ma.origin_y + dr * res - qmin[1]
+            tx = ma.origin_x + int(c_) * res - qmin[0]
+            ty = ma.origin_y + int(r_) * res - qmin[1]
             cands.append((float(corr[f] / n), (tx - cx, ty - cy, wrap_angle(th))))
     cands.sort(key=lambda x: -x[0])
     out = []
@@ -476,12 +541,12 @@ def _rotations(a: _MapData, b: _MapData):
         return full
     # corr[k] = sum_i ha[i + k] hb[i]: b's orientation phi appears in a at phi + k bins.
     corr = np.fft.irfft(np.fft.rfft(ha) * np.conj(np.fft.rfft(hb)), SPEC_BINS)
-    peaks = [k for k in range(SPEC_BINS)
-             if corr[k] > 0 and corr[k] >= corr[k - 1] and corr[k] >= corr[(k + 1) % SPEC_BINS]]
-    if not peaks:
+    # circular local maxima above zero, in bin order
+    peaks = np.flatnonzero((corr > 0) & (corr >= np.roll(corr, 1)) & (corr >= np.roll(corr, -1)))
+    if not len(peaks):
         return full
-    best = max(corr[k] for k in peaks)
-    peaks = sorted((k for k in peaks if corr[k] >= SPEC_PEAK_FRAC * best), key=lambda k: -corr[k])[:SPEC_PEAKS]
+    best = corr[peaks].max()
+    peaks = sorted((int(k) for k in peaks if corr[k] >= SPEC_PEAK_FRAC * best), key=lambda k: -corr[k])[:SPEC_PEAKS]
     n = len(full)                                          # grid steps over 360 degrees
     per_bin = (math.pi / SPEC_BINS) / CORR_STEP_RAD        # grid steps per histogram bin
     steps = set()
@@ -538,18 +603,19 @@ def _estimate_from(a: _MapData, b: _MapData, prior, correlative: bool, features:
     if correlative:
         hyps += [(T, None) for T, _ in _correlative(a, b)]
 
+    # A cheap look before ICP: a hypothesis whose walls barely meet is not worth refining.
+    hyps = [(T0, k) for T0, k in hyps if _verify(a, b, T0, lambda *_: False)[0] >= PRECHECK_AGREEMENT]
+    # The widest gate first; a hypothesis whose walls still meet less than PROMISING_AGREEMENT there
+    # ends here (144 of 325 in the bench's 30-map merge), the rest go on to the finer gates. All of a
+    # pair's hypotheses are aligned together (the same points on the same field; align_many), which
+    # also refines those after a second passing one, where the loop below stops: a few pairs.
+    wide = align_many([T0 for T0, _ in hyps], b.occ, a.field, res, gates=ICP_GATES[:1], max_points=ICP_MAX_POINTS)
+    hyps = [(T0, k, T) for (T0, k), T in zip(hyps, wide) if _verify(a, b, T, lambda *_: False)[0] >= PROMISING_AGREEMENT]
+    fine = align_many([T for _, _, T in hyps], b.occ, a.field, res, gates=ICP_GATES[1:], max_points=ICP_MAX_POINTS)
+
     passing = []                                           # (T, conf, inliers, agree, conflict, overlap)
     rivals = []                                            # near misses, for the ambiguity test only
-    for T0, k in hyps:
-        # A cheap look before ICP: a hypothesis whose walls barely meet is not worth refining.
-        if _verify(a, b, T0, lambda *_: False)[0] < PRECHECK_AGREEMENT:
-            continue
-        # The widest gate first; a hypothesis whose walls still meet less than PROMISING_AGREEMENT there
-        # ends here (144 of 325 in the bench's 30-map merge), the rest go on to the finer gates.
-        T = align_to_field(T0, b.occ, a.field, res, gates=ICP_GATES[:1], max_points=ICP_MAX_POINTS)
-        if _verify(a, b, T, lambda *_: False)[0] < PROMISING_AGREEMENT:
-            continue
-        T = align_to_field(T, b.occ, a.field, res, gates=ICP_GATES[1:], max_points=ICP_MAX_POINTS)
+    for (T0, k, _), T in zip(hyps, fine):
         if not _close(T, T0, 2 * SAME_T_M, 2 * SAME_TH_RAD):
             continue                                       # ICP ran away: the hypothesis was poor
         # The patch only decides a placement that passes the rest of the gate; rivals do not use it.
@@ -883,10 +949,14 @@ def _joint_icp(placed, anchor, data, keys=None, memo=None):
             out[i] = hit[1]
             continue
         chained = out[i]
-        dst = np.concatenate([box(j)[0] for j in near_ids])
         # Only the others' walls within JOINT_BOX_MARGIN_M of i's box can be within the gates of a
         # nudge; the rest of the building only makes the field bigger.
-        dst = dst[np.all((dst >= lo) & (dst <= hi), axis=1)]
+        dst = []
+        for j in near_ids:
+            p = box(j)[0]
+            x, y = p[:, 0], p[:, 1]
+            dst.append(p[(x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])])
+        dst = np.concatenate(dst)
         if len(dst) < 10:
             continue
         res = data[i].meta.resolution
