@@ -4,9 +4,8 @@ Beyond thesis Algorithms 6 and 7 (docs/algorithms.md, "The relay-tree policy"). 
 the reachable free space (traversable with the robot's radius, connected to the source), a relay graph
 over it (mapcore/relay_graph.py; hops of the radio range less ``LINK_MARGIN_M``, line of sight when the
 scenario's radio needs it), what each node would reveal (mapcore/viewpoints.py), and the tree of views and
-relays the team can hold (mapcore/relay_tree.py). The posts go down the hierarchy as the PassDown list,
-one per robot of the order, so the hand-down and central's re-plan after a loss (central/replan.py)
-work as for the thesis policy.
+relays the team can hold (mapcore/relay_tree.py). The posts form a PassDown list, one per robot of the
+order, and central hands every robot its own at once (protocol/hierarchy.py ``handed_directly``).
 
 The same search says what lies within the team's reach at all: the unknown cells seen from a node a chain
 of at most n robots reaches. The run ends only when that is nothing worth a robot (``min_frontier_cells``
