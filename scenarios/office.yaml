@@ -11,6 +11,6 @@ radio: {range_m: 2.0, occlusion: false, drop_prob: 0.0}
 robot: {radius: 0.2, max_v: 0.26, max_w: 1.82}
 lidar: {beams: 360, range_min: 0.12, range_max: 3.5, rate_hz: 5.0, sigma: 0.01}
 odometry: {alpha_trans: 0.10, alpha_rot: 0.10, drift_rad_per_m: 0.015, slip_prob_per_m: 0.03, slip_max_m: 0.3, slip_max_deg: 10.0}  # worn TurtleBot3, docs/slam.md
-limits: {max_iterations: 100, max_sim_time_s: 3600}
+limits: {max_iterations: 100, max_sim_time_s: 7200}  # 2 robots at 2 m need more than an hour here (docs/experiments.md)
 frontiers: {min_size_cells: 8}
 slam: {teammate_fixes: true}  # fixes from teammates seen in the scan along corridors, docs/slam.md
