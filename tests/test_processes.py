@@ -1,6 +1,7 @@
 """Process management: Ctrl-C leaves no orphans; a crashed robot or central is restarted and stays on record."""
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -56,20 +57,28 @@ def test_ctrl_c_stops_every_process(tmp_path):
     assert _pids(f"127.0.0.1:{port}") == []
 
 
-def _kill_mid_run(tmp_path, who: str):
-    """A run with ``who`` (a process's command-line start, e.g. "agents --id 2") killed 4 s in; returns
-    (exit code, what the launcher printed, result.json), after checking no process is left."""
+def _kill_mid_run(tmp_path, who: str, at_sim_s: float = 10.0):
+    """A lockstep run with ``who`` (a process's command-line start, e.g. "agents --id 2") killed once the
+    launcher reports ``at_sim_s`` of sim time, so where the kill lands in the run does not depend on how
+    busy the machine is; returns (exit code, what the launcher printed, result.json), after checking no
+    process is left."""
     port = free_port()
-    proc = _start(tmp_path, port, "--rtf", "4", "--max-sim-time", "120")
-    _wait_for(proc, "world: waiting for central")
-    time.sleep(4.0)
+    proc = _start(tmp_path, port, "--max-sim-time", "120")
+    lines = _wait_for(proc, "world: waiting for central")
+    while True:
+        line = proc.stdout.readline()
+        assert line, "the run ended before the kill:\n" + "".join(lines)
+        lines.append(line)
+        sim = re.match(r"progress: .*\| sim +([0-9.]+)", line)  # the launcher's plain progress line
+        if sim and float(sim.group(1)) >= at_sim_s:
+            break
     victims = _pids(f"{who} --connect tcp/127.0.0.1:{port}")
     assert victims
     for pid in victims:
         os.kill(pid, signal.SIGKILL)
-    out, _ = proc.communicate(timeout=600)
+    rest, _ = proc.communicate(timeout=600)
     assert _pids(f"127.0.0.1:{port}") == []
-    return proc.returncode, out, json.loads((tmp_path / "out" / "result.json").read_text())
+    return proc.returncode, "".join(lines) + rest, json.loads((tmp_path / "out" / "result.json").read_text())
 
 
 def test_a_crashed_robot_is_restarted_and_the_crash_stays_on_record(tmp_path):
