@@ -99,7 +99,15 @@ def test_ctl_pauses_resumes_reports_and_sends_a_live_run_home(tmp_path):
 
         rc, text = ctl(port, cred, "pause")
         assert rc == 0 and "paused at sim" in text, text
+        # a tick already under way when the pause came still ends (the clock is held between ticks,
+        # world/server.py), so the held time is the one two readings a second apart agree on
         _, first = ctl(port, cred, "status")
+        for _ in range(10):
+            time.sleep(1.0)
+            _, again = ctl(port, cred, "status")
+            if sim_time(again) == sim_time(first):
+                break
+            first = again
         time.sleep(4.0)
         _, second = ctl(port, cred, "status")
         assert "paused" in second and sim_time(first) == sim_time(second)  # the clock is held
