@@ -17,12 +17,18 @@ Transitions, in the order ``before_nav`` checks them (at most one fires per tick
 4. IDLE, not placed by central, linked, and ``LOCAL_REPICK_S`` since the last pick: LOCAL, to a frontier
    of its own map near where it last had a route;
 5. LOCAL without a route for ``LOCAL_LINK_LOST_S``: RETURN to where it last had one;
-6. REGROUP and a route to central again: IDLE, where it stands.
+6. REGROUP and a route to central again: IDLE, where it stands, and that spot is its post from now on (the
+   post it had lies beyond the route; after yielding it goes back to where the route is).
 
 Then a GOAL past its deadline completes as failed, so that the iteration ends and central can drop the
 goal's frontier (docs/algorithms.md "Goals, and what a robot does between them"). ``after_nav``, when
 the navigator's drive ends (arrived or failed): YIELD becomes WAIT, RETURN, REGROUP and LOCAL become
-IDLE, and GOAL completes as arrived or failed and becomes IDLE at the post (where it completed). A new
+IDLE, and GOAL completes as arrived or failed and becomes IDLE at the post (where it completed). One
+exception: a RETURN to the post that ends without a route to central, when the robot had one as it left
+the post to yield, becomes REGROUP at once. The navigator stops within its goal tolerance (0.25 m), and a
+relay post is planned only 0.1 m inside the radio range, so the spot it stops at can lie beyond the
+route; standing there for ``STRANDED_S`` and regrouping then let two robots cut each other off in turn
+for good (office, 2 robots at 2 m, seed 2: 2100 s of sim time, the run capped). A new
 goal from the hierarchy (``assign``) puts the robot in GOAL from any mode. Time is sim time; the bounds
 are agents/deadlines.py.
 """
@@ -92,6 +98,8 @@ class Modes:
         self.last_linked: XY = START  # where it last had a route to central
         self.no_route_since: Optional[float] = None  # since when it has had no route to central
         self.clear_since = 0.0  # in WAIT: when the way was last blocked
+        self.linked_at_yield = False  # it had a route to central when it last left its post to yield
+        self.returning_to_linked_post = False  # in RETURN: back to a post it left with a route
         self.next_local_t = 0.0  # unplaced: when it may pick a local frontier again
         self._retarget = False
         self._goal: Optional[XY] = None
@@ -116,6 +124,8 @@ class Modes:
         if tick.blocking and self.mode in YIELDS_FROM:
             spot = find_refuge()
             if spot is not None:
+                if self.mode is Mode.IDLE:  # leaving the post (a yield from a detour keeps what the post had)
+                    self.linked_at_yield = tick.linked
                 self._enter(Mode.YIELD, spot)
             elif self.mode is Mode.IDLE and self.unlinked_for(t) > STRANDED_S:
                 # Nowhere to give way and cut off: standing still would block the teammate for good (two
@@ -135,6 +145,7 @@ class Modes:
         if self.mode is Mode.LOCAL and self.unlinked_for(t) > LOCAL_LINK_LOST_S:
             self._enter(Mode.RETURN, self.last_linked)
         if self.mode is Mode.REGROUP and self.no_route_since is None:
+            self.home = tick.xy
             self._enter(Mode.IDLE)
         if self.mode is Mode.GOAL and t > self.goal_deadline:
             self._finish_goal(tick.xy)
@@ -157,6 +168,9 @@ class Modes:
         if self.mode is Mode.GOAL:
             self._finish_goal(xy)
             return self._decide(Act.ARRIVED if status == "arrived" else Act.FAILED)
+        if self.mode is Mode.RETURN and self.returning_to_linked_post and self.no_route_since is not None:
+            self._enter(Mode.REGROUP, START)  # the post as reached is beyond the route (module docstring)
+            return self._decide(Act.STOP)
         self._enter(Mode.IDLE)  # a return, regroup or local drive is over, reached or not
         return self._decide(Act.STOP)
 
@@ -177,6 +191,7 @@ class Modes:
             self._enter(Mode.GOAL, self.goal)
         else:
             self._enter(Mode.RETURN, self.home)
+            self.returning_to_linked_post = self.linked_at_yield
 
     def _finish_goal(self, xy: XY) -> None:
         """The hierarchy goal completes here: this is the robot's post until the next goal."""
@@ -187,6 +202,7 @@ class Modes:
     def _enter(self, mode: Mode, goal: Optional[XY] = None) -> None:
         """Switch to ``mode``; the navigator stops its drive and starts one to ``goal`` if given."""
         self.mode = mode
+        self.returning_to_linked_post = False
         self._retarget = True
         self._goal = goal
 

@@ -160,6 +160,45 @@ def test_resume_to_the_post():
     assert (d.mode, d.act, d.retarget, d.goal) == (Mode.IDLE, Act.STOP, True, None)
 
 
+def test_back_at_a_post_left_with_a_route_and_without_one_now_regroups_at_once():
+    # the navigator stops within its tolerance of the post, which can lie beyond the route (module docstring)
+    m = with_goal()
+    m.after_nav("arrived", 5.0, (4.0, 1.0))
+    yielded(m, t=10.0)  # left the post with a route
+    tick(m, 11.0, linked=False)  # the refuge is beyond it
+    d = tick(m, 10.0 + YIELD_WAIT_S + 0.1, linked=False)
+    assert (d.mode, d.goal) == (Mode.RETURN, (4.0, 1.0))
+    d = m.after_nav("arrived", 20.0, (4.0, 1.2))
+    assert (d.mode, d.act, d.retarget, d.goal) == (Mode.REGROUP, Act.STOP, True, START)
+    assert tick(m, 20.1, linked=False).act is Act.NAVIGATE  # toward the start, before STRANDED_S is up
+    d = tick(m, 24.0, xy=(3.7, 1.0))  # the route is back
+    assert (d.mode, d.act) == (Mode.IDLE, Act.STOP)
+
+
+def test_back_at_a_post_left_without_a_route_waits_as_before():
+    # cut off already at the post (a relay ahead of it not there yet): no reason to give up the post early
+    m = with_goal()
+    m.after_nav("arrived", 5.0, (4.0, 1.0))
+    tick(m, 9.0, linked=False)
+    yielded(m, t=10.0, linked=False)
+    tick(m, 10.0 + YIELD_WAIT_S + 0.1, linked=False)
+    d = m.after_nav("arrived", 20.0, (4.0, 1.0))
+    assert (d.mode, d.act) == (Mode.IDLE, Act.STOP)
+    assert tick(m, 9.0 + STRANDED_S, linked=False).mode is Mode.IDLE
+    assert tick(m, 9.0 + STRANDED_S + 0.1, linked=False).mode is Mode.REGROUP
+
+
+def test_where_the_route_came_back_is_the_post_to_return_to():
+    m = with_goal()
+    m.after_nav("arrived", 5.0, (4.0, 1.0))  # a post beyond the route
+    tick(m, 6.0, linked=False)
+    assert tick(m, 6.0 + STRANDED_S + 0.1, linked=False).mode is Mode.REGROUP
+    assert tick(m, 60.0, xy=(3.0, 1.0)).mode is Mode.IDLE  # the route is back here
+    yielded(m, t=70.0)
+    d = tick(m, 70.0 + YIELD_WAIT_S + 0.1)
+    assert (d.mode, d.goal) == (Mode.RETURN, (3.0, 1.0))
+
+
 def test_resume_past_the_goal_deadline_fails_the_goal():
     m = yielded(with_goal(deadline=12.0))
     d = tick(m, 10.0 + YIELD_WAIT_S + 0.1)
