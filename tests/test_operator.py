@@ -14,8 +14,8 @@ from world.operator import OperatorConsole, RunView
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def view(t=12.5, tick=125, ended=None):
-    return RunView("corridor", t, tick, 2, 40.0, [1, 2], [1, 2], ended)
+def view(t=12.5, tick=125, ended=None, holds=(None, None)):
+    return RunView("corridor", t, tick, 2, 40.0, [1, 2], [1, 2], ended, *holds)
 
 
 class WallClock:
@@ -40,6 +40,15 @@ def test_pause_holds_resume_releases_and_the_held_time_is_on_record():
     assert c.record()["paused_wall_s"] == pytest.approx(30.0)
     assert [x["command"] for x in c.record()["commands"]] == ["pause", "pause", "resume"]
     assert c.record()["commands"][0]["tick"] == 125
+
+
+def test_a_pause_during_a_tick_says_the_clock_holds_at_its_end():
+    c = OperatorConsole(WallClock())
+    s = c.handle("pause", view(t=12.5, tick=125, holds=(12.6, 126)))
+    assert s.ok and "holds at sim 12.6 s (tick 126)" in s.detail
+    again = c.handle("pause", view(t=12.6, tick=126))
+    assert "already paused" in again.detail and "12.6 s (tick 126)" in again.detail
+    assert "holds at sim 30.0 s (tick 300)" in OperatorConsole(WallClock()).handle("pause", view(30.0, 300)).detail
 
 
 def test_home_is_pending_until_handed_on_then_reported_once():
@@ -98,16 +107,16 @@ def test_ctl_pauses_resumes_reports_and_sends_a_live_run_home(tmp_path):
         assert rc_robot == 2 and "not operator's" in text_robot
 
         rc, text = ctl(port, cred, "pause")
-        assert rc == 0 and "paused at sim" in text, text
+        assert rc == 0 and "the clock holds at sim" in text, text
+        holds = float(text.split("holds at sim ")[1].split()[0])
         # a tick already under way when the pause came still ends (the clock is held between ticks,
-        # world/server.py), so the held time is the one two readings a second apart agree on
-        _, first = ctl(port, cred, "status")
-        for _ in range(10):
-            time.sleep(1.0)
-            _, again = ctl(port, cred, "status")
-            if sim_time(again) == sim_time(first):
+        # world/server.py); the reply gives where it holds, and the status shows it once that tick is over
+        for _ in range(20):
+            _, first = ctl(port, cred, "status")
+            if sim_time(first) >= holds:
                 break
-            first = again
+            time.sleep(0.5)
+        assert sim_time(first) == holds and "paused" in first, (text, first)
         time.sleep(4.0)
         _, second = ctl(port, cred, "status")
         assert "paused" in second and sim_time(first) == sim_time(second)  # the clock is held

@@ -27,6 +27,10 @@ class RunView:
     live: list
     robots: list
     ended: str | None
+    # where a pause taken now holds the clock: this sim time and tick, or, while a tick is under way (it
+    # still ends: the clock is held between ticks), the end of that tick
+    holds_at_s: float | None = None
+    holds_at_tick: int | None = None
 
 
 class OperatorConsole:
@@ -34,6 +38,7 @@ class OperatorConsole:
         self.clock = clock  # wall clock: only for the record of how long the clock was held
         self.paused = False
         self._paused_since = 0.0
+        self._held_at = (0.0, 0)  # sim time and tick the current pause holds the clock at
         self.paused_wall_s = 0.0
         self.home_pending = False  # asked, not yet handed to central
         self.home_at_s: float | None = None  # sim time it was handed to central
@@ -58,9 +63,11 @@ class OperatorConsole:
             return False, f"the run is over: {view.ended}"
         if command == "pause":
             if self.paused:
-                return True, f"already paused at sim {view.sim_time_s:.1f} s"
+                return True, f"already paused: the clock holds at sim {self._held_at[0]:.1f} s (tick {self._held_at[1]})"
             self.paused, self._paused_since = True, self.clock()
-            return True, f"paused at sim {view.sim_time_s:.1f} s (tick {view.tick})"
+            self._held_at = (view.sim_time_s if view.holds_at_s is None else view.holds_at_s,
+                             view.tick if view.holds_at_tick is None else view.holds_at_tick)
+            return True, f"paused: the clock holds at sim {self._held_at[0]:.1f} s (tick {self._held_at[1]})"
         if command == "resume":
             if not self.paused:
                 return True, "not paused"

@@ -59,6 +59,7 @@ class WorldServer:
         self.acks: set[int] = set()
         self._fault_ids = 0
         self.console = OperatorConsole()  # relaymap ctl: status, pause, resume, home (world/operator.py)
+        self._tick_open = False  # a tick's inputs are out and its step not yet taken (world/operator.py RunView)
         self.status = status  # the start-up status the nodes hear until the first tick (world/startup.py)
 
     # ---------------------------------------------------------------- callbacks (enqueue only)
@@ -150,8 +151,9 @@ class WorldServer:
 
     def _answer(self, query, command: str) -> None:
         w, rec = self.world, self.rec
+        holds = (w.t + w.dt, w.tick + 1) if self._tick_open else (w.t, w.tick)
         view = RunView(rec.scenario.name, w.t, w.tick, rec.iteration_started, rec.coverage,
-                       sorted(n for n in self.engine.live if n != 0), sorted(w.robots), self.engine.over)
+                       sorted(n for n in self.engine.live if n != 0), sorted(w.robots), self.engine.over, *holds)
         status = self.console.handle(command, view)
         if command != "status":
             self.print(f"world: operator {command}: {status.detail}", flush=True)
@@ -234,9 +236,11 @@ class WorldServer:
             self._faults()
             self._operator_due()
             self._admit_joining()
+            self._tick_open = True  # from its inputs to its step, a tick under way still ends
             self._put(self.engine.inputs())
             self._await_replies(t_wall0)
             self._put(self.engine.advance())
+            self._tick_open = False
             if w.t >= next_progress:
                 next_progress += self.progress_every_s
                 wall = time.monotonic() - t_wall0
