@@ -24,6 +24,7 @@ LOCAL_REPICK_S = 10.0  # an unplaced robot picks a local frontier at most this o
 LOCAL_LINK_LOST_S = 3.0  # exploring unplaced without a route to central this long: back to where it had one
 YIELD_WAIT_S = 4.0  # after yielding, the way must stay clear this long before going back
 STRANDED_S = 45.0  # idle this long without a route to central (the relay chain never formed): drive back
+VIEW_DWELL_S = 3.0  # at a view reached without a route to central (beyond the chain's reach): map, then drive back
 
 
 def travel_deadline(t: float, distance: float, max_v: float, factor: float, slack_s: float,

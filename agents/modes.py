@@ -14,6 +14,9 @@ Transitions, in the order ``before_nav`` checks them (at most one fires per tick
 2. WAIT and the way clear for ``YIELD_WAIT_S``: resume, to GOAL if it has a goal, else RETURN to the post;
 3. IDLE without a route to central for ``STRANDED_S``: REGROUP, back toward the start, near the source
    (what Algorithm 7's fallback sends a robot to when nothing qualifies; here no frontier list can arrive);
+   after a view goal (a place to see from, not to hold) reached without a route, ``VIEW_DWELL_S`` after
+   it ended: the view's map is made, and its completion reaches central only once the robot is back in
+   reach, so standing out there longer only keeps the team waiting;
 4. IDLE, not placed by central, linked, and ``LOCAL_REPICK_S`` since the last pick: LOCAL, to a frontier
    of its own map near where it last had a route;
 5. LOCAL without a route for ``LOCAL_LINK_LOST_S``: RETURN to where it last had one;
@@ -38,7 +41,7 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import Callable, Optional
 
-from agents.deadlines import LOCAL_AFTER_S, LOCAL_LINK_LOST_S, LOCAL_REPICK_S, STRANDED_S, YIELD_WAIT_S
+from agents.deadlines import LOCAL_AFTER_S, LOCAL_LINK_LOST_S, LOCAL_REPICK_S, STRANDED_S, VIEW_DWELL_S, YIELD_WAIT_S
 
 XY = tuple[float, float]
 START: XY = (0.0, 0.0)  # the robot's start pose in its own frame: near the source, where the chain begins
@@ -94,6 +97,8 @@ class Modes:
         self.mode = Mode.IDLE
         self.goal: Optional[XY] = None  # the hierarchy goal (own frame) until it completes
         self.goal_deadline = 0.0  # when the hierarchy goal completes as failed (agents.deadlines.goal_deadline)
+        self.goal_is_view = False  # the hierarchy goal is a view: a place to see from, not to hold
+        self.turn_back_at: Optional[float] = None  # after a view ended: when to drive back if still cut off
         self.home: XY = START  # its post: where it completed its last goal
         self.last_linked: XY = START  # where it last had a route to central
         self.no_route_since: Optional[float] = None  # since when it has had no route to central
@@ -108,11 +113,14 @@ class Modes:
     def has_goal(self) -> bool:
         return self.goal is not None
 
-    def assign(self, goal: XY, deadline: float) -> None:
-        """A new goal from the hierarchy: drive to it (the caller gives it to the navigator) by ``deadline``."""
+    def assign(self, goal: XY, deadline: float, view: bool = False) -> None:
+        """A new goal from the hierarchy: drive to it (the caller gives it to the navigator) by ``deadline``.
+        ``view``: it is a place to see from (mapcore.post_kinds.VIEW), not a post to hold."""
         self.mode = Mode.GOAL
         self.goal = goal
         self.goal_deadline = deadline
+        self.goal_is_view = view
+        self.turn_back_at = None
 
     def before_nav(self, tick: Tick, find_refuge: Callable[[], Optional[XY]],
                    find_local_goal: Callable[[XY], Optional[XY]]) -> Decision:
@@ -127,14 +135,14 @@ class Modes:
                 if self.mode is Mode.IDLE:  # leaving the post (a yield from a detour keeps what the post had)
                     self.linked_at_yield = tick.linked
                 self._enter(Mode.YIELD, spot)
-            elif self.mode is Mode.IDLE and self.unlinked_for(t) > STRANDED_S:
+            elif self.mode is Mode.IDLE and self._cut_off(t):
                 # Nowhere to give way and cut off: standing still would block the teammate for good (two
                 # robots cut off face to face in a hallway, each waiting on the other); going back toward
                 # the start is what both want, and it clears the way.
                 self._enter(Mode.REGROUP, START)
         elif self.mode is Mode.WAIT and t - self.clear_since > YIELD_WAIT_S:
             self._resume()
-        elif self.mode is Mode.IDLE and self.unlinked_for(t) > STRANDED_S:
+        elif self.mode is Mode.IDLE and self._cut_off(t):
             self._enter(Mode.REGROUP, START)
         elif (self.mode is Mode.IDLE and not tick.placed and self.no_route_since is None
               and t >= self.next_local_t and t >= LOCAL_AFTER_S):
@@ -148,7 +156,7 @@ class Modes:
             self.home = tick.xy
             self._enter(Mode.IDLE)
         if self.mode is Mode.GOAL and t > self.goal_deadline:
-            self._finish_goal(tick.xy)
+            self._finish_goal(tick.xy, t)
             return self._decide(Act.FAILED)
         if self.mode in (Mode.WAIT, Mode.IDLE):
             if tick.blocking and self.mode is Mode.WAIT:
@@ -166,13 +174,19 @@ class Modes:
             self.clear_since = t
             return self._decide(Act.STOP)
         if self.mode is Mode.GOAL:
-            self._finish_goal(xy)
+            self._finish_goal(xy, t)
             return self._decide(Act.ARRIVED if status == "arrived" else Act.FAILED)
         if self.mode is Mode.RETURN and self.returning_to_linked_post and self.no_route_since is not None:
             self._enter(Mode.REGROUP, START)  # the post as reached is beyond the route (module docstring)
             return self._decide(Act.STOP)
         self._enter(Mode.IDLE)  # a return, regroup or local drive is over, reached or not
         return self._decide(Act.STOP)
+
+    def _cut_off(self, t: float) -> bool:
+        """Transition 3: idle without a route for STRANDED_S, or VIEW_DWELL_S after a view without one."""
+        if self.no_route_since is None:
+            return False
+        return self.unlinked_for(t) > STRANDED_S or (self.turn_back_at is not None and t > self.turn_back_at)
 
     def unlinked_for(self, t: float) -> float:
         """How long it has had no route to central (0 while it has one)."""
@@ -182,6 +196,7 @@ class Modes:
         if tick.linked:
             self.no_route_since = None
             self.last_linked = tick.xy
+            self.turn_back_at = None  # in reach after the view: it stays, as at any post
         elif self.no_route_since is None:
             self.no_route_since = tick.t
 
@@ -193,8 +208,10 @@ class Modes:
             self._enter(Mode.RETURN, self.home)
             self.returning_to_linked_post = self.linked_at_yield
 
-    def _finish_goal(self, xy: XY) -> None:
-        """The hierarchy goal completes here: this is the robot's post until the next goal."""
+    def _finish_goal(self, xy: XY, t: float) -> None:
+        """The hierarchy goal completes here at ``t``: this is the robot's post until the next goal."""
+        if self.goal_is_view:
+            self.turn_back_at = t + VIEW_DWELL_S
         self.goal = None
         self.home = xy
         self._enter(Mode.IDLE)
@@ -203,6 +220,8 @@ class Modes:
         """Switch to ``mode``; the navigator stops its drive and starts one to ``goal`` if given."""
         self.mode = mode
         self.returning_to_linked_post = False
+        if mode is Mode.REGROUP:
+            self.turn_back_at = None  # turned back: the view's wait is over
         self._retarget = True
         self._goal = goal
 

@@ -20,6 +20,7 @@ from agents.modes import START, Act, Decision, Mode, Modes, Tick
 from agents.navigator import Navigator
 from agents.slam import PoseTracker, SlamConfig, compose, relative
 from agents.yielding import Mate, in_the_way, refuge, upcoming
+from mapcore.post_kinds import VIEW
 from protocol import keys
 from protocol.codec import RejectLog, deflate_cells, encode
 from protocol.codec import FrameError, decode
@@ -405,7 +406,7 @@ class Robot:
         self.goal_common = tuple(choice.pose)
         goal = to_frame(self.transform, *choice.pose)
         d = math.hypot(goal[0] - self.pose[0], goal[1] - self.pose[1])
-        self.modes.assign(goal, deadlines.goal_deadline(t, d, self.cfg))
+        self.modes.assign(goal, deadlines.goal_deadline(t, d, self.cfg), view=choice.kind == VIEW)
         self.nav.set_goal(goal, t)
 
     def _complete(self, status: str, t: float, why: str = "") -> None:

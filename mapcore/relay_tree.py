@@ -23,10 +23,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from mapcore.post_kinds import HOLD, RELAY, VIEW
 from mapcore.relay_graph import RelayGraph
 from mapcore.viewpoints import score
 
-VIEW, RELAY, HOLD = "view", "relay_post", "hold"  # the kinds of post a robot is given
 # an excursion goes first when its view reveals this many times what the whole tree within reach would:
 # otherwise a team whose frontier within reach has crumbled into small views spends an iteration on each
 # (office, 1 robot at 4 m: 55 of its 100 iterations on views of tens of cells within reach, while the

@@ -4,7 +4,7 @@ import dataclasses
 import pytest
 
 from agents import deadlines
-from agents.deadlines import LOCAL_AFTER_S, LOCAL_LINK_LOST_S, LOCAL_REPICK_S, STRANDED_S, YIELD_WAIT_S
+from agents.deadlines import LOCAL_AFTER_S, LOCAL_LINK_LOST_S, LOCAL_REPICK_S, STRANDED_S, VIEW_DWELL_S, YIELD_WAIT_S
 from agents.modes import START, Act, Mode, Modes, Tick
 
 REFUGE = (2.0, 3.0)
@@ -211,6 +211,37 @@ def test_regroup_when_stranded():
     assert tick(m, 100.0 + STRANDED_S, linked=False).mode is Mode.IDLE
     d = tick(m, 100.0 + STRANDED_S + 0.1, linked=False)
     assert (d.mode, d.act, d.retarget, d.goal) == (Mode.REGROUP, Act.NAVIGATE, True, START)
+
+
+def test_a_view_reached_without_a_route_turns_back_after_the_dwell():
+    # an excursion: the route went while driving out; the view's map is made on arrival
+    m = Modes()
+    m.assign(GOAL, 500.0, view=True)
+    tick(m, 30.0, linked=False)
+    m.after_nav("arrived", 60.0, GOAL)
+    assert tick(m, 60.0 + VIEW_DWELL_S, linked=False).mode is Mode.IDLE  # exactly the dwell: not yet
+    d = tick(m, 60.0 + VIEW_DWELL_S + 0.1, linked=False)
+    assert (d.mode, d.act, d.retarget, d.goal) == (Mode.REGROUP, Act.NAVIGATE, True, START)
+    assert 60.0 + VIEW_DWELL_S + 0.1 - 30.0 < STRANDED_S  # sooner than a post held cut off
+
+
+def test_a_relay_post_reached_without_a_route_waits_for_the_chain():
+    m = Modes()
+    m.assign(GOAL, 500.0)  # not a view: a post to hold
+    tick(m, 30.0, linked=False)
+    m.after_nav("arrived", 60.0, GOAL)
+    assert tick(m, 30.0 + STRANDED_S, linked=False).mode is Mode.IDLE
+    assert tick(m, 30.0 + STRANDED_S + 0.1, linked=False).mode is Mode.REGROUP
+
+
+def test_a_view_in_reach_is_held_even_if_the_route_goes_later():
+    m = Modes()
+    m.assign(GOAL, 500.0, view=True)
+    m.after_nav("arrived", 60.0, GOAL)
+    assert tick(m, 61.0).mode is Mode.IDLE  # in reach at the view
+    tick(m, 70.0, linked=False)  # a relay moved away
+    assert tick(m, 70.0 + VIEW_DWELL_S + 1.0, linked=False).mode is Mode.IDLE
+    assert tick(m, 70.0 + STRANDED_S + 0.1, linked=False).mode is Mode.REGROUP
 
 
 def test_no_regroup_with_a_goal():
