@@ -20,8 +20,9 @@ MESSAGE_DATA = 0x01  # binary opcode: subscription id (uint32 LE), log time (uin
 WANTED = ("/map", "/robot1/pose/true")
 
 
-async def watch(port: int, deadline: float) -> dict:
-    """Connect (retrying until the server is up), subscribe to WANTED, and return each one's first payload."""
+async def watch(port: int, deadline: float, seen: list) -> dict:
+    """Connect (retrying until the server is up), subscribe to WANTED, and return each one's first payload.
+    ``seen`` gathers what the server sent (ops, advertised topics, data by topic), for a failure to show."""
     import websockets
 
     while True:
@@ -40,9 +41,14 @@ async def watch(port: int, deadline: float) -> dict:
                 msg = await asyncio.wait_for(ws.recv(), 1.0)
             except asyncio.TimeoutError:
                 continue
+            except websockets.exceptions.ConnectionClosed as e:
+                seen.append(f"closed: {e}")  # the run ended: what came until then is the answer
+                break
             if isinstance(msg, str):
                 body = json.loads(msg)
+                seen.append(body.get("op"))
                 if body.get("op") == "advertise":
+                    seen.append([ch["topic"] for ch in body["channels"]])
                     for ch in body["channels"]:
                         if ch["topic"] in WANTED and ch["topic"] not in subs.values():
                             assert (ch["encoding"], ch["schemaEncoding"]) == ("cdr", "ros2msg")
@@ -52,6 +58,8 @@ async def watch(port: int, deadline: float) -> dict:
                                                       "subscriptions": [{"id": sid, "channelId": ch["id"]}]}))
             elif msg[0] == MESSAGE_DATA:
                 topic = subs[int.from_bytes(msg[1:5], "little")]
+                if topic not in got:
+                    seen.append(topic)
                 got.setdefault(topic, (int.from_bytes(msg[5:13], "little"), bytes(msg[13:])))
     return got
 
@@ -65,10 +73,10 @@ def test_a_client_receives_a_map_and_a_pose_during_a_run(tmp_path):
 
     scenario = corridor_scenario(tmp_path)
     port = free_port()
-    got = {}
+    got, seen = {}, []
 
     def client():
-        got.update(asyncio.run(watch(port, time.monotonic() + 240)))
+        got.update(asyncio.run(watch(port, time.monotonic() + 240, seen)))
 
     th = threading.Thread(target=client, daemon=True)
     th.start()
@@ -81,7 +89,7 @@ def test_a_client_receives_a_map_and_a_pose_during_a_run(tmp_path):
     th.join(30)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert f"live view on ws://127.0.0.1:{port}" in proc.stdout
-    assert set(got) == set(WANTED), got.keys()
+    assert set(got) == set(WANTED), (got.keys(), seen[:20])
     t_pose, data = got["/robot1/pose/true"]
     pose = generate_dynamic("geometry_msgs/PoseStamped", definition("geometry_msgs/PoseStamped"))[
         "geometry_msgs/PoseStamped"](data)
