@@ -11,7 +11,9 @@ Robot 1 is the anchor, so the truth is inv(P1) P_k. Times are CPU seconds (time.
 the machine is shared; wall seconds are printed beside them.
 
 Prints:
-1. the fresh merge of all maps (no cache) and how many pairs it matched, against the baseline (the
+1. the fresh merge of all maps (no cache) and how many pairs it matched: the median of ``--repeat``
+   merges, each with an empty cache, after a first one that also pays the process's one-time set-up
+   (printed beside it); against the baseline (the
    branch point's central/featuremerge.py, which matches every pair): the baseline is timed on
    ``--baseline-pairs`` random pairs and extrapolated to all n (n - 1) / 2 pairs (a full run takes
    minutes);
@@ -122,11 +124,14 @@ def main() -> int:
     ap.add_argument("--scenario", default="office")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--baseline-pairs", type=int, default=4)
+    ap.add_argument("--repeat", type=int, default=3, help="fresh merges timed (the median is printed)")
     ap.add_argument("--prev", action=argparse.BooleanOptionalAction, default=True,
                     help=f"also time the code at {PREV_COMMIT} on the 30 maps and their re-merge")
     ap.add_argument("--check-fresh", action="store_true",
                     help="also merge the grown maps afresh (no cache) and print the largest difference")
     args = ap.parse_args()
+    if args.repeat < 1:
+        ap.error(f"--repeat must be at least 1, not {args.repeat}")
     wgrid, wmeta = load_map(ROOT / "scenarios" / f"{args.scenario}_map.yaml")
     base = baseline_module()
     prev = baseline_module(PREV_COMMIT) if args.prev else None
@@ -134,9 +139,15 @@ def main() -> int:
 
     # ---- 1. n maps from scratch
     maps, poses = team_maps(wgrid, wmeta, args.maps, args.seed)
-    featuremerge.estimate_transforms(dict(itertools.islice(maps.items(), 2)), cache=False)  # warm-up
-    cache = featuremerge.MergeCache()
-    T, cpu, wall = timed(lambda: featuremerge.estimate_transforms(maps, cache=cache))
+    # The first merge in a process also pays one-time set-up (FFT plans per size, OpenCV's tables, the
+    # allocator's first pages); a central merges many times a run, so the figure is a later merge's.
+    T_first, cpu_first, _ = timed(lambda: featuremerge.estimate_transforms(maps, cache=False))
+    fresh = []
+    for _ in range(args.repeat):
+        cache = featuremerge.MergeCache()
+        T, cpu, wall = timed(lambda: featuremerge.estimate_transforms(maps, cache=cache))
+        fresh.append((cpu, wall))
+    cpu, wall = sorted(fresh)[len(fresh) // 2]
     placed, wrong, worst = check(T, poses, "fresh")
     bad += wrong
     _, cpu_known, _ = timed(lambda: merge_known([(g, m, compose(invert(poses[1]), poses[r]))
@@ -152,8 +163,10 @@ def main() -> int:
     _, cpu_bp, _ = timed(base_pairs)
     cpu_base = cpu_bp / len(sample) * len(all_pairs)
     print(f"{args.scenario}, {args.maps} robot maps (6-10 m windows), seed {args.seed}; CPU s (wall s)")
-    print(f"fresh merge of {args.maps}: {cpu:.2f} s ({wall:.2f}), {cache.matched} of {len(all_pairs)} pairs "
-          f"matched; placed {placed}/{args.maps}, wrong {wrong}, worst {worst[0]:.3f} m {worst[1]:.2f} deg")
+    print(f"fresh merge of {args.maps}: {cpu:.2f} s ({wall:.2f}), the median of {args.repeat} (least "
+          f"{min(fresh)[0]:.2f} s; the first in this process {cpu_first:.2f} s, same result: {T_first == T}); "
+          f"{cache.matched} of {len(all_pairs)} pairs matched; placed {placed}/{args.maps}, wrong {wrong}, "
+          f"worst {worst[0]:.3f} m {worst[1]:.2f} deg")
     print(f"  baseline (every pair, {BASE_COMMIT}): {cpu_bp / len(sample):.3f} s a pair over "
           f"{len(sample)} sampled pairs -> {cpu_base:.0f} s for {len(all_pairs)}; ratio baseline / new "
           f"{cpu_base / cpu:.0f}x; known-pose merge of the same maps {cpu_known:.3f} s ({cpu / cpu_known:.0f}x)")

@@ -120,6 +120,7 @@ SPEC_BINS = 90
 SPEC_PEAKS = 4                # at most this many peaks (a Manhattan building has 2: 0 and 90 degrees)
 SPEC_PEAK_FRAC = 0.4          # of the best peak's correlation
 SPEC_SPREAD = 2
+CLIMB_RUN = 2 * SPEC_SPREAD + 1  # grid steps a climb covers: one orientation peak's spread
 FA_SIZES = 4                  # FFTs of a map's field kept, one per FFT size (memory: ~1 MB each)
 ORB_FEATURES = 3000
 ORB_PATCH = 31
@@ -447,9 +448,10 @@ def _passes(a, agreement, conflict, overlap, n_occ, blob):
 def _correlative(a: _MapData, b: _MapData):
     """Distinct T_a_b hypotheses ``[(T, score)]``, best first, from an exhaustive correlative search.
 
-    For every rotation (CORR_STEP_RAD apart) b's coarse wall points are rasterised and cross-correlated
-    with a's coarse field by FFT, which scores every translation at once (Olson 2009's correlative
-    matching, on whole maps). Peaks closer than CORR_DISTINCT_M / CORR_DISTINCT_RAD to a better one are
+    For each rotation tried (CORR_STEP_RAD apart, around the wall spectrum's peaks: ``_rotations``) b's
+    coarse wall points are rasterised and cross-correlated with a's coarse field by FFT, which scores
+    every translation at once (Olson 2009's correlative matching, on whole maps). The rotations around
+    a peak are climbed from its middle (``_climb``), not all correlated. Peaks closer than CORR_DISTINCT_M / CORR_DISTINCT_RAD to a better one are
     the same hypothesis. Each is only a start: ``_estimate`` refines and verifies it like an ORB one.
     """
     fa, ma, _ = a.coarse()
@@ -497,32 +499,7 @@ def _correlative(a: _MapData, b: _MapData):
     sh, sw = cv2.getOptimalDFTSize(sh), cv2.getOptimalDFTSize(sw)
     Fa = a.field_fft((sh, sw))
     cands = []
-    for th, c, s, qmin, img, rows, cols in rasters:
-        # rfft2 as its two passes, the first over the raster's own rows only (the rest are zeros), and
-        # the product formed in place: the same numbers, about a tenth less time than rfft2 and a copy.
-        X = scipy_fft.fft(scipy_fft.rfft(img, sw, axis=1), sh, axis=0, overwrite_x=True)
-        np.multiply(Fa, np.conj(X, out=X), out=X)
-        corr = scipy_fft.irfft2(X, (sh, sw), overwrite_x=True).ravel()
-        # corr[dr, dc] / n: b's point in raster cell u lands on a's cell u + (dc, dr), shifts taken
-        # modulo the FFT size into the ranges above (any other is a wrapped sum of shifts that cannot
-        # score). The best 3 that can reach CORR_MIN_SCORE (the rest are dropped below), found among the
-        # few shifts above it rather than by a partition of the whole array.
-        flat = np.flatnonzero(corr >= thr)
-        if not len(flat):
-            continue                                       # about half the rotations
-        dr, dc = np.divmod(flat, sw)
-        dr, dc = (dr - rows[0]) % sh + rows[0], (dc - cols[0]) % sw + cols[0]
-        keep = np.flatnonzero((dr <= rows[1]) & (dc <= cols[1]))
-        flat, dr, dc = flat[keep], dr[keep], dc[keep]
-        if len(flat) > 3:
-            top = np.argpartition(corr[flat], -3)[-3:]
-            flat, dr, dc = flat[top], dr[top], dc[top]
-        cx, cy = c * centre[0] - s * centre[1], s * centre[0] + c * centre[1]
-        for f, r_, c_ in zip(flat, dr, dc):
-            # p_a = R (p_b - centre) + t': t' puts the raster cell centres on a's cell centres.
-            tx = ma.origin_x + int(c_) * res - qmin[0]
-            ty = ma.origin_y + int(r_) * res - qmin[1]
-            cands.append((float(corr[f] / n), (tx - cx, ty - cy, wrap_angle(th))))
+    _climb(ths, lambda r: _score_rotation(rasters[r], Fa, sh, sw, n, thr, centre, ma, cands))
     cands.sort(key=lambda x: -x[0])
     out = []
     for score, T in cands:
@@ -531,6 +508,87 @@ def _correlative(a: _MapData, b: _MapData):
         if all(not _close(T, o[0], CORR_DISTINCT_M, CORR_DISTINCT_RAD) for o in out):
             out.append((T, score))
     return out
+
+
+def _score_rotation(raster, Fa, sh, sw, n, thr, centre, ma, cands):
+    """Correlate one rotation's raster with a's field and append its best shifts to ``cands``. Returns
+    how well the rotation scores, for ``_climb``: its best shift's correlation (a fraction of b's
+    points) where one reaches CORR_MIN_SCORE, else the highest raw correlation less 1, so that any
+    scoring rotation ranks above any other."""
+    res = ma.resolution
+    th, c, s, qmin, img, rows, cols = raster
+    # rfft2 as its two passes, the first over the raster's own rows only (the rest are zeros), and
+    # the product formed in place: the same numbers, about a tenth less time than rfft2 and a copy.
+    X = scipy_fft.fft(scipy_fft.rfft(img, sw, axis=1), sh, axis=0, overwrite_x=True)
+    np.multiply(Fa, np.conj(X, out=X), out=X)
+    corr = scipy_fft.irfft2(X, (sh, sw), overwrite_x=True).ravel()
+    # corr[dr, dc] / n: b's point in raster cell u lands on a's cell u + (dc, dr), shifts taken
+    # modulo the FFT size into the ranges above (any other is a wrapped sum of shifts that cannot
+    # score). The best 3 that can reach CORR_MIN_SCORE (the rest are dropped below), found among the
+    # few shifts above it rather than by a partition of the whole array.
+    flat = np.flatnonzero(corr >= thr)
+    if not len(flat):
+        return float(corr.max()) / n - 1.0                 # about half the rotations
+    dr, dc = np.divmod(flat, sw)
+    dr, dc = (dr - rows[0]) % sh + rows[0], (dc - cols[0]) % sw + cols[0]
+    keep = np.flatnonzero((dr <= rows[1]) & (dc <= cols[1]))
+    flat, dr, dc = flat[keep], dr[keep], dc[keep]
+    if not len(flat):
+        return float(corr.max()) / n - 1.0
+    if len(flat) > 3:
+        top = np.argpartition(corr[flat], -3)[-3:]
+        flat, dr, dc = flat[top], dr[top], dc[top]
+    best = float(corr[flat].max()) / n
+    cx, cy = c * centre[0] - s * centre[1], s * centre[0] + c * centre[1]
+    for f, r_, c_ in zip(flat, dr, dc):
+        # p_a = R (p_b - centre) + t': t' puts the raster cell centres on a's cell centres.
+        tx = ma.origin_x + int(c_) * res - qmin[0]
+        ty = ma.origin_y + int(r_) * res - qmin[1]
+        cands.append((float(corr[f] / n), (tx - cx, ty - cy, wrap_angle(th))))
+    return best
+
+
+def _climb(ths, score):
+    """Call ``score(r)`` on the rotations ``ths[r]`` worth it, climbing each run of consecutive grid
+    steps from its middle: a rotation's neighbour is tried only while the best correlation rises toward
+    it. Runs longer than CLIMB_RUN are climbed in pieces of that length (two orientation peaks side by
+    side). Returns the indices scored."""
+    n_grid = int(round(2.0 * math.pi / CORR_STEP_RAD))
+    steps = [int(round((th + math.pi) / CORR_STEP_RAD)) % n_grid for th in ths]
+    runs, cur = [], [0]
+    for r in range(1, len(steps)):
+        if steps[r] == steps[r - 1] + 1:
+            cur.append(r)
+        else:
+            runs.append(cur)
+            cur = [r]
+    if len(steps):
+        if runs and steps[0] == 0 and steps[-1] == n_grid - 1:
+            runs[0] = cur + runs[0]                        # the run across -pi
+        else:
+            runs.append(cur)
+    done = {}
+
+    def at(r):
+        if r not in done:
+            done[r] = score(r)
+        return done[r]
+
+    for run in runs:
+        for k in range(0, len(run), CLIMB_RUN):
+            piece = run[k:k + CLIMB_RUN]
+            m = len(piece) // 2
+            best = at(piece[m])
+            for step in (-1, 1):
+                j = m + step
+                here = best
+                while 0 <= j < len(piece):
+                    v = at(piece[j])
+                    if v <= here:
+                        break
+                    here = v
+                    j += step
+    return sorted(done)
 
 
 def _rotations(a: _MapData, b: _MapData):

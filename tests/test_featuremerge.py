@@ -237,7 +237,7 @@ def test_anchor_is_lowest_robot_with_a_map(world):
 # ------------------------------------------------------------------ incremental merging (issue 21)
 
 from bench.bench_featuremerge_scale import team_maps  # noqa: E402
-from central.featuremerge import MergeCache, _MapData, _rotations  # noqa: E402
+from central.featuremerge import CORR_STEP_RAD, MergeCache, _MapData, _climb, _rotations  # noqa: E402
 from mapcore.poses import wrap_angle  # noqa: E402
 
 
@@ -260,6 +260,48 @@ def test_rotation_candidates_hold_the_true_rotation(world, name):
         rots = _rotations(a, b)
         assert len(rots) <= 48
         assert min(abs(math.degrees(wrap_angle(r - th))) for r in rots) <= 1.0
+
+
+def _grid_angles(steps):
+    return np.array([-math.pi + k * CORR_STEP_RAD for k in steps])
+
+
+@pytest.mark.parametrize("peak", [0, 1, 2, 3, 4])
+def test_rotation_climb_finds_the_best_rotation_of_a_run(peak):
+    # One orientation peak's run of 5 grid steps, the correlation rising toward the true rotation: the
+    # climb scores the best one and skips at least one of the others where the peak is not at an end.
+    steps = [40, 41, 42, 43, 44]
+    scored = []
+
+    def score(r):
+        scored.append(r)
+        return -abs(r - peak)
+
+    got = _climb(_grid_angles(steps), score)
+    assert peak in got and got == sorted(set(scored))
+    assert len(scored) == len(set(scored))                 # no rotation scored twice
+    assert len(got) <= 4 if peak in (1, 2, 3) else len(got) <= 5
+
+
+def test_rotation_climb_joins_the_run_across_minus_pi_and_climbs_each_run():
+    n = int(round(2 * math.pi / CORR_STEP_RAD))
+    steps = [0, 1, 2, 90, 91, 92, 93, 94, n - 2, n - 1]     # runs: {n-2, n-1, 0, 1, 2} and {90..94}
+    ths = _grid_angles(steps)
+
+    def score(r):                                          # best at step 1 and at step 90
+        k = steps[r]
+        return -(k - 90) if 90 <= k <= 94 else -min((k - 1) % n, (1 - k) % n)
+
+    got = _climb(ths, score)
+    assert steps.index(1) in got and steps.index(90) in got
+    assert steps.index(94) not in got                      # the far side of the rise is never scored
+
+
+def test_rotation_climb_scores_every_piece_of_a_long_run():
+    # Two peaks side by side make a run of 10: each piece of CLIMB_RUN steps is climbed on its own.
+    steps = list(range(60, 70))
+    got = _climb(_grid_angles(steps), lambda r: -abs(r - 1) if r < 5 else -abs(r - 8))
+    assert 1 in got and 8 in got
 
 
 def test_incremental_equals_fresh_and_skips_unchanged(world):
