@@ -451,8 +451,9 @@ def _correlative(a: _MapData, b: _MapData):
     For each rotation tried (CORR_STEP_RAD apart, around the wall spectrum's peaks: ``_rotations``) b's
     coarse wall points are rasterised and cross-correlated with a's coarse field by FFT, which scores
     every translation at once (Olson 2009's correlative matching, on whole maps). The rotations around
-    a peak are climbed from its middle (``_climb``), not all correlated. Peaks closer than CORR_DISTINCT_M / CORR_DISTINCT_RAD to a better one are
-    the same hypothesis. Each is only a start: ``_estimate`` refines and verifies it like an ORB one.
+    a peak are climbed from its middle (``_climb``), not all correlated. Peaks closer than
+    CORR_DISTINCT_M / CORR_DISTINCT_RAD to a better one are the same hypothesis. Each is only a start:
+    ``_estimate`` refines and verifies it like an ORB one.
     """
     fa, ma, _ = a.coarse()
     _, _, pb = b.coarse()
