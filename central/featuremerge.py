@@ -528,14 +528,13 @@ def _score_rotation(raster, Fa, sh, sw, n, thr, centre, ma, cands):
     # score). The best 3 that can reach CORR_MIN_SCORE (the rest are dropped below), found among the
     # few shifts above it rather than by a partition of the whole array.
     flat = np.flatnonzero(corr >= thr)
+    if len(flat):
+        dr, dc = np.divmod(flat, sw)
+        dr, dc = (dr - rows[0]) % sh + rows[0], (dc - cols[0]) % sw + cols[0]
+        keep = np.flatnonzero((dr <= rows[1]) & (dc <= cols[1]))
+        flat, dr, dc = flat[keep], dr[keep], dc[keep]
     if not len(flat):
         return float(corr.max()) / n - 1.0                 # about half the rotations
-    dr, dc = np.divmod(flat, sw)
-    dr, dc = (dr - rows[0]) % sh + rows[0], (dc - cols[0]) % sw + cols[0]
-    keep = np.flatnonzero((dr <= rows[1]) & (dc <= cols[1]))
-    flat, dr, dc = flat[keep], dr[keep], dc[keep]
-    if not len(flat):
-        return float(corr.max()) / n - 1.0
     if len(flat) > 3:
         top = np.argpartition(corr[flat], -3)[-3:]
         flat, dr, dc = flat[top], dr[top], dc[top]
