@@ -771,7 +771,8 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
     features and pair results of maps seen before, by content, so only new or changed maps are matched.
     Pairs are matched only while they join two maps not yet connected by accepted pairs: a spanning
     tree needs n - 1 edges, not n (n - 1) / 2. Pairs with a prior (both maps in ``previous``) go first,
-    since a prior that still verifies needs no correlative search.
+    since a prior that still verifies needs no correlative search; then pairs whose ORB hypotheses
+    alone verify; then the rest.
     """
     ids = sorted(i for i, (g, m) in maps.items() if np.any(np.asarray(g) != UNKNOWN))
     if anchor is None:
@@ -840,9 +841,9 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
     # Each pair still to match is matched only while it would join two components. First the pairs
     # whose previous transforms make their maps overlap, most overlap first: a prior that verifies costs
     # an ICP and a check, while a prior of maps far apart fails and costs the full search. Then the rest
-    # in id order. (Ordering those by mutual ORB matches among 300 keypoints a map put overlapping pairs
-    # first, 30 of the first 30, but scoring 435 pairs cost 0.8 s and the last maps to join still went
-    # through many failed pairs: 138 matched instead of 95 on the bench's seed 1.)
+    # in id order, in two passes (below). (Ordering those by mutual ORB matches among 300 keypoints a
+    # map put overlapping pairs first, 30 of the first 30, but scoring 435 pairs cost 0.8 s and the last
+    # maps to join still went through many failed pairs: 138 matched instead of 95 on the bench's seed 1.)
     with_prior = []
     rest = []
     for i, j in todo:
@@ -857,9 +858,23 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
     for _, i, j, prior in sorted(with_prior):
         if root[i] != root[j]:
             match(i, j, prior)
+    # The rest in two passes. First, a pair is matched only if its ORB hypotheses alone (no correlative
+    # search) already give one verified placement: a cheap look (about a fifth of a full match) that
+    # pairs of maps that do not overlap, most of them, fail. Then the pairs that failed it, while they
+    # would still join two components: maps that ORB cannot place. Every accepted pair has had the full
+    # search either way; this only changes which pairs are tried first (office seed 2: 31 full matches
+    # instead of 127).
+    deferred = []
     for i, j in rest:
         if root[i] != root[j]:
             prior = compose(invert(previous[i]), previous[j]) if i in previous and j in previous else None
+            res = res_of[(i, j)]
+            if _estimate_from(data(i, res), data(j, res), prior, correlative=False) is not None:
+                match(i, j, prior)
+            else:
+                deferred.append((i, j, prior))
+    for i, j, prior in deferred:
+        if root[i] != root[j]:
             match(i, j, prior)
 
     # The anchor's component, in the anchor's frame: a spanning tree of accepted, consistent pairs.
