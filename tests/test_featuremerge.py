@@ -353,3 +353,41 @@ def test_team_of_crops_never_merges_wrongly(world, name, seed):
     for rid, t in T.items():
         e = error(t, truth[rid])
         assert e[0] <= TOL_M and e[1] <= TOL_DEG, f"{name} robot {rid}: {e[0]:.3f} m {e[1]:.2f} deg"
+
+
+def test_pairs_that_orb_places_spare_the_full_search(world):
+    # Twelve crops of the office: ORB's hypotheses alone place a joining pair for every map, so the
+    # full search (correlative hypotheses, rivals) runs on little more than the pairs that join.
+    wg, wm = world("office_map")
+    maps, poses = team_maps(wg, wm, 12, seed=3)
+    cache = MergeCache()
+    T = estimate_transforms(maps, cache=cache)
+    assert len(T) == 12
+    assert cache.matched <= len(T) + 1                     # 11 joins; matching every pair in id order: 24
+    truth = truth_of(poses)
+    for rid, t in T.items():
+        e = error(t, truth[rid])
+        assert e[0] <= TOL_M and e[1] <= TOL_DEG, f"robot {rid}: {e}"
+
+
+def test_pairs_that_orb_cannot_place_are_matched_in_full_after(world, monkeypatch):
+    # With the cheap look failing every pair (as for maps too plain for ORB), every pair that would
+    # join is still matched in full afterwards, and the same maps are placed.
+    from central import featuremerge
+    wg, wm = world("office_map")
+    maps, poses = team_maps(wg, wm, 12, seed=3)
+    usual = estimate_transforms(maps, cache=False)
+    full = featuremerge._estimate_from
+
+    def no_look(a, b, prior, correlative, features=True):
+        return None if features and not correlative else full(a, b, prior, correlative, features)
+
+    monkeypatch.setattr(featuremerge, "_estimate_from", no_look)
+    cache = MergeCache()
+    T = estimate_transforms(maps, cache=cache)
+    assert set(T) == set(usual)
+    assert cache.matched > len(T)                          # the pairs that fail went through in full
+    truth = truth_of(poses)
+    for rid, t in T.items():
+        e = error(t, truth[rid])
+        assert e[0] <= TOL_M and e[1] <= TOL_DEG, f"robot {rid}: {e}"
