@@ -1,14 +1,15 @@
 """Map merging without known start poses (``merge: features``): transforms estimated from the maps alone.
 
 As in multirobot_map_merge, each pair of maps is matched with image features (ORB, 2-NN both ways with
-a ratio test) and ``cv2.estimateAffinePartial2D`` with RANSAC; transforms are chained over a maximum
-spanning tree of accepted pairs and refined (each map re-aligned on the others' walls). Unlike it:
+a ratio test) and ``cv2.estimateAffinePartial2D`` with RANSAC; transforms are chained over a spanning tree of accepted
+pairs and refined (each map re-aligned on the others' walls). Unlike it:
 
 - keypoints are converted to metres in their map's own frame (resolution and origin) before any
   estimation, so every transform is in metres and radians and maps of different resolutions match;
 - the similarity from RANSAC must have scale 1 within ``SCALE_TOL`` and is made rigid;
-- small maps give ORB too few repeatable corners, so an exhaustive correlative search (every rotation,
-  FFT over translations) adds its best distinct peaks as hypotheses of their own;
+- small maps give ORB too few repeatable corners, so a correlative search (the rotations that line up
+  the two maps' wall orientations, FFT over every translation) adds its best distinct peaks as
+  hypotheses of their own;
 - each hypothesis is refined on occupied cells (Gauss-Newton on the other map's distance field, which
   slides along a corridor where point-to-point ICP creeps; one whose walls barely meet after the widest
   gate goes no further) and then verified geometrically: walls of one map must land on walls of the
@@ -16,9 +17,10 @@ spanning tree of accepted pairs and refined (each map re-aligned on the others' 
   rooms) is rejected as ambiguous rather than guessed;
 - a map connected to the anchor by no accepted pair is left out, never placed by a guess;
 - pairs are matched only while they join two groups of maps not yet connected (n - 1 accepted pairs
-  place n maps, against n (n - 1) / 2 matched before), and a pair that joins two groups must agree with
-  every map of both where they overlap (a crop of one office fits an identical one down the corridor);
-- the correlative search tries only the rotations that line up the two maps' wall orientations;
+  place n maps, against n (n - 1) / 2 matched before), the tree built in matching order: priors first,
+  then pairs whose ORB hypotheses alone verify, then the rest; a pair that joins two groups must agree
+  with every map of both where they overlap (a crop of one office fits an identical one down the
+  corridor);
 - incremental: features, pair results and whole results are cached by map content (MergeCache), so a
   re-merge matches only new or changed maps, and a pair whose prior still verifies skips the search.
 
@@ -446,7 +448,7 @@ def _passes(a, agreement, conflict, overlap, n_occ, blob):
 
 
 def _correlative(a: _MapData, b: _MapData):
-    """Distinct T_a_b hypotheses ``[(T, score)]``, best first, from an exhaustive correlative search.
+    """Distinct T_a_b hypotheses ``[(T, score)]``, best first, from a correlative search.
 
     For each rotation tried (CORR_STEP_RAD apart, around the wall spectrum's peaks: ``_rotations``) b's
     coarse wall points are rasterised and cross-correlated with a's coarse field by FFT, which scores
