@@ -18,12 +18,20 @@ seconds per sim second is steadier than wall time. One run at a time: the runs a
 
 The sampling misses at most one sampling period (0.5 s) of CPU at a process's end; runs of a minute of
 sim time or more keep that under a few per cent.
+
+A run stopped by Ctrl-C or SIGTERM (a campus run can take hours), or one that ends without result.json,
+still prints what was sampled up to then: CPU and RSS per kind, with sim time, iterations and coverage
+from its last progress line, and how it ended. The radio figures need result.json and are left out.
+The bench then stops (exit status 130 when interrupted, 1 when a run failed).
 """
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import os
+import re
+import signal
 import subprocess
 import sys
 import tempfile
@@ -99,7 +107,15 @@ class Sampler(threading.Thread):
             self.stop.wait(self.period_s)
 
 
+# ``relaymap run``'s plain progress line (relaymap/progress.py ``Progress.plain``), for a run that ends
+# without result.json: how far it got.
+PLAIN_PROGRESS = re.compile(r"progress: iteration (\d+) \| coverage\s+([\d.]+) % \| sim\s+([\d.]+)")
+
+
 def run_one(scenario: str, robots: int, range_m: float, seed: int, max_sim_time: float, out: Path) -> dict:
+    """One run's figures. A run stopped by Ctrl-C or SIGTERM, or one that ends without result.json, still
+    gives what was sampled up to then, with sim time, iteration and coverage from its last progress line
+    and ``ended`` saying why (radio figures need result.json: None)."""
     cmd = [sys.executable, "-c", "import sys; from relaymap.cli import main; sys.exit(main())", "run",
            "--scenario", scenario, "--robots", str(robots), "--range", str(range_m), "--seed", str(seed),
            "--max-sim-time", str(max_sim_time), "--out", str(out)]
@@ -108,15 +124,39 @@ def run_one(scenario: str, robots: int, range_m: float, seed: int, max_sim_time:
                             env=dict(os.environ, PYTHONPATH=str(ROOT)))
     sampler = Sampler(proc.pid)
     sampler.start()
-    text = proc.communicate()[0]
+    tail = collections.deque(maxlen=200)
+    last = None
+    ended = None
+    try:
+        for line in proc.stdout:
+            tail.append(line)
+            last = PLAIN_PROGRESS.match(line) or last
+        proc.wait()
+    except KeyboardInterrupt:
+        ended = "interrupted"
+        for sig in (signal.SIGINT, signal.SIGTERM):        # a second Ctrl-C must not cut the report short
+            signal.signal(sig, signal.SIG_IGN)
+        proc.terminate()                                   # relaymap run stops every process it started
+        try:
+            proc.wait(60.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
     sampler.stop.set()
     sampler.join()
     wall = time.monotonic() - t0
     path = out / "result.json"
-    if not path.exists():
-        raise SystemExit(f"bench_scale: {robots} robots: no result (exit {proc.returncode}):\n{text[-3000:]}")
-    r = json.loads(path.read_text())
-    sim = r["sim_time_s"]
+    if ended is None and not path.exists():
+        ended = f"no result (exit {proc.returncode})"
+    if ended is not None:
+        if last is None:
+            raise SystemExit(f"bench_scale: {robots} robots: {ended}, before any progress:\n{''.join(tail)[-3000:]}")
+        print("".join(tail)[-3000:], end="", file=sys.stderr)
+        r = {"sim_time_s": float(last.group(3)), "iterations": int(last.group(1)),
+             "completion_pct": float(last.group(2))}
+    else:
+        r = json.loads(path.read_text())
+    sim = max(r["sim_time_s"], 1e-9)
     cpu = {k: 0.0 for k in KINDS}
     rss = {k: 0 for k in KINDS}
     count = {k: 0 for k in KINDS}
@@ -124,28 +164,37 @@ def run_one(scenario: str, robots: int, range_m: float, seed: int, max_sim_time:
         cpu[kind] += cpu_s
         rss[kind] = max(rss[kind], peak)
         count[kind] += 1
-    radio_bytes = sum(r["bytes_by_type"].values())
-    beacon = r["bytes_by_type"].get("beacon", 0)
-    return {
-        "robots": robots, "sim_s": sim, "wall_s": round(wall, 1), "iterations": r["iterations"],
+    row = {
+        "robots": robots, "sim_s": r["sim_time_s"], "wall_s": round(wall, 1), "iterations": r["iterations"],
         "completion_pct": r["completion_pct"],
         "cpu_per_sim_s": round(sum(cpu.values()) / sim, 3),
         "cpu_per_sim_s_by_kind": {k: round(v / sim, 3) for k, v in cpu.items()},
         "agent_cpu_per_robot_per_sim_s": round(cpu["agents"] / sim / robots, 3),
         "peak_rss_mib": {k: round(v / 2 ** 20, 1) for k, v in rss.items()},
         "processes": count,
-        "deliveries_per_sim_s": round(r["radio"]["delivered"] / sim, 1),
-        "beacon_bytes_per_node_per_sim_s": round(beacon / sim / (robots + 1), 1),
-        "beacon_share": round(beacon / radio_bytes, 3) if radio_bytes else 0.0,
         "real_time_factor": round(sim / wall, 3),
     }
+    if ended is not None:
+        row.update(deliveries_per_sim_s=None, beacon_bytes_per_node_per_sim_s=None, beacon_share=None, ended=ended)
+        return row
+    radio_bytes = sum(r["bytes_by_type"].values())
+    beacon = r["bytes_by_type"].get("beacon", 0)
+    row.update(deliveries_per_sim_s=round(r["radio"]["delivered"] / sim, 1),
+               beacon_bytes_per_node_per_sim_s=round(beacon / sim / (robots + 1), 1),
+               beacon_share=round(beacon / radio_bytes, 3) if radio_bytes else 0.0)
+    return row
 
 
 def table(rows: list[dict]) -> str:
+    """The figures a row each, each against the first row as a ratio; a run that ended without result.json
+    has no radio figures ("-") and says how it ended."""
     base = rows[0]
 
     def ratio(a, b):
-        return f"{a / b:.2f}x" if b else "-"
+        return f"{a / b:.2f}x" if a is not None and b else "-"
+
+    def fig(a, fmt):
+        return "-" if a is None else format(a, fmt)
 
     head = ("robots | CPU-s/sim-s (world, central, agents) | agent CPU-s/robot/sim-s | peak RSS MiB world/central/agent"
             " | deliveries/sim-s | beacon B/node/sim-s | beacon share | RTF | iterations, completion")
@@ -153,16 +202,21 @@ def table(rows: list[dict]) -> str:
     for r in rows:
         k = r["cpu_per_sim_s_by_kind"]
         m = r["peak_rss_mib"]
+        share = None if r["beacon_share"] is None else 100 * r["beacon_share"]
         lines.append(
             f"{r['robots']:>6} | {r['cpu_per_sim_s']:.2f} ({k['world']:.2f}, {k['central']:.2f}, {k['agents']:.2f})"
             f" [{ratio(r['cpu_per_sim_s'], base['cpu_per_sim_s'])}]"
             f" | {r['agent_cpu_per_robot_per_sim_s']:.3f} [{ratio(r['agent_cpu_per_robot_per_sim_s'], base['agent_cpu_per_robot_per_sim_s'])}]"
             f" | {m['world']:.0f}/{m['central']:.0f}/{m['agents']:.0f}"
-            f" | {r['deliveries_per_sim_s']:.0f} [{ratio(r['deliveries_per_sim_s'], base['deliveries_per_sim_s'])}]"
-            f" | {r['beacon_bytes_per_node_per_sim_s']:.0f} [{ratio(r['beacon_bytes_per_node_per_sim_s'], base['beacon_bytes_per_node_per_sim_s'])}]"
-            f" | {100 * r['beacon_share']:.0f} % | {r['real_time_factor']:.2f}"
-            f" | {r['iterations']}, {r['completion_pct']:.1f} %")
+            f" | {fig(r['deliveries_per_sim_s'], '.0f')} [{ratio(r['deliveries_per_sim_s'], base['deliveries_per_sim_s'])}]"
+            f" | {fig(r['beacon_bytes_per_node_per_sim_s'], '.0f')} [{ratio(r['beacon_bytes_per_node_per_sim_s'], base['beacon_bytes_per_node_per_sim_s'])}]"
+            f" | {fig(share, '.0f')} % | {r['real_time_factor']:.2f}"
+            f" | {r['iterations']}, {r['completion_pct']:.1f} %" + (f" ({r['ended']})" if r.get("ended") else ""))
     return "\n".join(lines)
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
 
 
 def main(argv=None) -> int:
@@ -179,6 +233,7 @@ def main(argv=None) -> int:
         p.error("--robots: every team size must be at least 1")
     if a.max_sim_time <= 0:
         p.error("--max-sim-time must be positive")
+    signal.signal(signal.SIGTERM, _interrupt)              # as Ctrl-C: the run in progress is stopped and reported
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         base = a.keep or Path(tmp)
@@ -186,10 +241,13 @@ def main(argv=None) -> int:
             print(f"bench_scale: {a.scenario}, {n} robots at {a.range_m} m, {a.max_sim_time} s sim ...", flush=True)
             rows.append(run_one(a.scenario, n, a.range_m, a.seed, a.max_sim_time, base / f"n{n}"))
             print(json.dumps(rows[-1]), flush=True)
+            if rows[-1].get("ended"):
+                break                                      # the figures so far, then stop
     print(table(rows))
     if a.json:
         a.json.write_text(json.dumps(rows, indent=2) + "\n")
-    return 0
+    ended = rows[-1].get("ended")
+    return 0 if ended is None else 130 if ended == "interrupted" else 1
 
 
 if __name__ == "__main__":
