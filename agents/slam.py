@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 
 import numpy as np
 
@@ -35,6 +36,9 @@ __all__ = ["PoseTracker", "SlamConfig", "compose", "relative"]
 # The field window is rebuilt after a map insertion or when the prediction has moved this far from its
 # centre; it reaches this much beyond the lidar's range and the search window.
 RECENTRE_M = 0.4
+# Per-call timings kept for ``stats`` and the benches, the latest this many of each: a robot's process
+# may run for days, and at 5 scans a second this is over two hours of them.
+TIMES_KEPT = 50_000
 
 
 class PoseTracker:
@@ -57,8 +61,8 @@ class PoseTracker:
         self._field = None  # (levels, meta, centre, occupied cells, surfels) of the local window
         self.last_result: scanmatch.MatchResult | None = None
         self._counts: dict[str, int] = {}
-        self._times: dict[str, list[float]] = {k: [] for k in ("match_ms", "match_cpu_ms", "field_ms", "insert_ms",
-                                                               "update_ms")}
+        self._times: dict[str, deque[float]] = {k: deque(maxlen=TIMES_KEPT) for k in (
+            "match_ms", "match_cpu_ms", "field_ms", "insert_ms", "update_ms")}
         self.inserts = 0
         self.map_changes = 0  # insertions: the map the robot sends changed
         # Sub-cell wall model (docs/slam.md "Sub-cell finish"): per cell, the sum of the offsets of the end
@@ -77,6 +81,7 @@ class PoseTracker:
 
     def __setstate__(self, state):
         state["_hits"] = uncrop(state["_hits"], np.float32)
+        state["_times"] = {k: deque(v, maxlen=TIMES_KEPT) for k, v in state["_times"].items()}  # lists before
         self.__dict__.update(state)
 
     # ------------------------------------------------------------------ state
@@ -87,7 +92,7 @@ class PoseTracker:
     @property
     def stats(self) -> dict:
         """Gate outcome counts (``accepted``, ``partial``, and one key per rejection reason), insertions,
-        and the mean and median of each timing in ms."""
+        and the mean and median of each timing in ms (over the latest TIMES_KEPT calls)."""
         out: dict = dict(self._counts)
         out["inserts"] = self.inserts
         for k, v in self._times.items():
@@ -97,8 +102,9 @@ class PoseTracker:
         return out
 
     @property
-    def times(self) -> dict[str, list[float]]:
-        """Raw per-call timings in ms (match_ms only for calls that ran the matcher)."""
+    def times(self) -> dict[str, deque[float]]:
+        """Raw per-call timings in ms, the latest TIMES_KEPT of each (match_ms only for calls that ran the
+        matcher)."""
         return self._times
 
     @property

@@ -170,3 +170,20 @@ def test_the_robot_runs_the_default_configuration():
     robot = agents.robot.Robot(cfg)
     assert robot.tracker.config == SlamConfig(range_max=5.0, mate_fix=False)
     assert robot.teammate_fixes is False
+
+
+def test_the_tracker_keeps_only_its_latest_timings_and_they_survive_a_save():
+    # A robot's process may run for days: its per-call timings are bounded, saved and restored as such.
+    import pickle
+
+    import pytest
+
+    from agents.slam import TIMES_KEPT
+    tracker = PoseTracker(LogOddsGrid())
+    for k in range(TIMES_KEPT + 10):
+        tracker.times["match_ms"].append(float(k))
+    assert len(tracker.times["match_ms"]) == TIMES_KEPT and tracker.times["match_ms"][0] == 10.0
+    back = pickle.loads(pickle.dumps(tracker))
+    back.times["match_ms"].append(-1.0)
+    assert len(back.times["match_ms"]) == TIMES_KEPT and back.times["match_ms"][-1] == -1.0
+    assert back.stats["match_mean_ms"] == pytest.approx(sum(back.times["match_ms"]) / TIMES_KEPT)
