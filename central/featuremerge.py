@@ -1,8 +1,8 @@
 """Map merging without known start poses (``merge: features``): transforms estimated from the maps alone.
 
 As in multirobot_map_merge, each pair of maps is matched with image features (ORB, 2-NN both ways with
-a ratio test) and ``cv2.estimateAffinePartial2D`` with RANSAC; transforms are chained over a spanning tree of accepted
-pairs and refined (each map re-aligned on the others' walls). Unlike it:
+a ratio test) and ``cv2.estimateAffinePartial2D`` with RANSAC; transforms are chained over a spanning
+tree of accepted pairs and refined (each map re-aligned on the others' walls). Unlike it:
 
 - keypoints are converted to metres in their map's own frame (resolution and origin) before any
   estimation, so every transform is in metres and radians and maps of different resolutions match;
@@ -861,8 +861,8 @@ def estimate_transforms(maps, anchor: int | None = None, previous: dict | None =
         if root[i] != root[j]:
             match(i, j, prior)
     # The rest in two passes. First, a pair is matched only if its ORB hypotheses alone (no correlative
-    # search) already give one verified placement: a cheap look (about a fifth of a full match) that
-    # pairs of maps that do not overlap, most of them, fail. Then the pairs that failed it, while they
+    # search) already give one verified placement: a cheap look (about a fifth of a full match), so a
+    # pair that fails, most of those tried, costs only the look. Then the pairs that failed it, while they
     # would still join two components: maps that ORB cannot place. Every accepted pair has had the full
     # search either way; this only changes which pairs are tried first (office seed 2: 31 full matches
     # instead of 127).
