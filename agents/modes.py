@@ -21,7 +21,9 @@ Transitions, in the order ``before_nav`` checks them (at most one fires per tick
    of its own map near where it last had a route;
 5. LOCAL without a route for ``LOCAL_LINK_LOST_S``: RETURN to where it last had one;
 6. REGROUP and a route to central again: IDLE, where it stands, and that spot is its post from now on (the
-   post it had lies beyond the route; after yielding it goes back to where the route is).
+   post it had lies beyond the route; after yielding it goes back to where the route is). A regroup drive
+   that ends still without a route (at the start, or the start unreachable on its map) leaves it IDLE, and
+   transition 3 waits ``STRANDED_S`` from then before it regroups again.
 
 Then a GOAL past its deadline completes as failed, so that the iteration ends and central can drop the
 goal's frontier (docs/algorithms.md "Goals, and what a robot does between them"). ``after_nav``, when
@@ -106,6 +108,7 @@ class Modes:
         self.linked_at_yield = False  # it had a route to central when it last left its post to yield
         self.returning_to_linked_post = False  # in RETURN: back to a post it left with a route
         self.next_local_t = 0.0  # unplaced: when it may pick a local frontier again
+        self.regroup_again_at: Optional[float] = None  # a regroup ended still cut off: not again before this
         self._retarget = False
         self._goal: Optional[XY] = None
 
@@ -179,12 +182,19 @@ class Modes:
         if self.mode is Mode.RETURN and self.returning_to_linked_post and self.no_route_since is not None:
             self._enter(Mode.REGROUP, START)  # the post as reached is beyond the route (module docstring)
             return self._decide(Act.STOP)
+        if self.mode is Mode.REGROUP and self.no_route_since is not None:
+            # Back at the start (or it cannot get there) and still cut off: stand for STRANDED_S before
+            # the next regroup. Regrouping again at once replanned every tick (campus, 30 robots: up to
+            # 5600 regroups of one robot in 3450 s of sim time, each a plan over the whole map).
+            self.regroup_again_at = t + STRANDED_S
         self._enter(Mode.IDLE)  # a return, regroup or local drive is over, reached or not
         return self._decide(Act.STOP)
 
     def _cut_off(self, t: float) -> bool:
         """Transition 3: idle without a route for STRANDED_S, or VIEW_DWELL_S after a view without one."""
         if self.no_route_since is None:
+            return False
+        if self.regroup_again_at is not None and t <= self.regroup_again_at:
             return False
         return self.unlinked_for(t) > STRANDED_S or (self.turn_back_at is not None and t > self.turn_back_at)
 
@@ -197,6 +207,7 @@ class Modes:
             self.no_route_since = None
             self.last_linked = tick.xy
             self.turn_back_at = None  # in reach after the view: it stays, as at any post
+            self.regroup_again_at = None
         elif self.no_route_since is None:
             self.no_route_since = tick.t
 

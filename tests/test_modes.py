@@ -267,6 +267,31 @@ def test_regroup_ends_at_the_start_even_without_a_route():
     assert (d.mode, d.act, d.retarget) == (Mode.IDLE, Act.STOP, True)
 
 
+def test_a_regroup_ended_without_a_route_waits_before_the_next():
+    """At the start (or unable to reach it) and still cut off, the robot stands for STRANDED_S rather than
+    regroup again at once: before, it replanned every tick (campus, 30 robots: 5600 regroups of one robot)."""
+    m = Modes()
+    tick(m, 100.0, linked=False)
+    tick(m, 100.0 + STRANDED_S + 0.1, linked=False)
+    m.after_nav("failed", 160.0, (3.0, 3.0))  # the start is unreachable on its map
+    for t in (160.1, 161.0, 160.0 + STRANDED_S):
+        d = tick(m, t, linked=False)
+        assert (d.mode, d.act) == (Mode.IDLE, Act.STOP)
+    d = tick(m, 160.0 + STRANDED_S + 0.1, linked=False)
+    assert (d.mode, d.act, d.retarget, d.goal) == (Mode.REGROUP, Act.NAVIGATE, True, START)
+
+
+def test_a_route_found_after_a_regroup_resets_its_wait():
+    m = Modes()
+    tick(m, 100.0, linked=False)
+    tick(m, 100.0 + STRANDED_S + 0.1, linked=False)
+    m.after_nav("arrived", 160.0, START)
+    tick(m, 170.0)  # a route again: its post from now on
+    tick(m, 171.0, linked=False)  # and gone again
+    assert tick(m, 171.0 + STRANDED_S, linked=False).mode is Mode.IDLE
+    assert tick(m, 171.0 + STRANDED_S + 0.1, linked=False).mode is Mode.REGROUP
+
+
 def test_local_explore_when_unplaced():
     m = Modes()
     anchors = []
