@@ -151,3 +151,24 @@ def test_write_result_order_and_nan(tmp_path):
     assert list(json.loads(text)) == list(res)
     assert json.loads(text)["ate"] is None and json.loads(text)["robots"] == 3
     assert text.startswith('{\n  "scenario"')
+
+
+def test_write_trajectories_holds_the_rows_ate_summarises(tmp_path):
+    import csv
+    import gzip
+
+    from world.evaluate import TRAJECTORY_COLUMNS, ate, write_trajectories
+
+    truth = {1: {0: (0.0, 0.0, 0.0), 2: (0.1, 0.0, 0.01)}, 2: {0: (0.0, 0.0, 0.0)}}
+    est = {1: {2: (0.12, -0.01, 0.02), 0: (0.0, 0.0, 0.0)}, 2: {0: (0.01, 0.0, 0.0)}}
+    odom = {1: {0: (0.0, 0.0, 0.0), 2: (0.2, 0.0, 0.05)}, 2: {0: (0.0, 0.0, 0.0)}}
+    path = write_trajectories(tmp_path / "trajectories.csv.gz", 0.1, truth, est, odom)
+    with gzip.open(path, "rt") as f:
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0]) == TRAJECTORY_COLUMNS
+    assert [(r["robot"], r["t"]) for r in rows] == [("1", "0.00"), ("1", "0.20"), ("2", "0.00")]
+    got = [(float(r["est_x"]), float(r["est_y"]), float(r["est_th"])) for r in rows if r["robot"] == "1"]
+    ref = [(float(r["true_x"]), float(r["true_y"]), float(r["true_th"])) for r in rows if r["robot"] == "1"]
+    assert ate(got, ref) == ate([est[1][0], est[1][2]], [truth[1][0], truth[1][2]])
+    assert float(rows[1]["odom_x"]) == 0.2
+    assert not list(tmp_path.glob("*.tmp"))

@@ -123,6 +123,7 @@ def test_run_ends_with_a_result(corridor_run):
     assert result["iterations"] >= 1
     assert result["completion_pct"] > 30.0
     assert (out / "map.yaml").exists() and (out / "map.pgm").exists() and (out / "final.png").exists()
+    assert (out / "trajectories.csv.gz").exists()
     assert "results" in proc.stdout
 
 

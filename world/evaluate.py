@@ -4,6 +4,7 @@ Used only by the world process; agents and central never see the true map.
 """
 from __future__ import annotations
 
+import gzip
 import hashlib
 import json
 import math
@@ -124,6 +125,30 @@ def ate(estimates, truths) -> dict:
     return {"rmse_m": round(float(np.sqrt(np.mean(d ** 2))), 4), "max_m": round(float(d.max()), 4),
             "rmse_deg": round(float(np.sqrt(np.mean(a ** 2))), 3), "max_deg": round(float(a.max()), 3),
             "n": int(e.shape[0])}
+
+
+TRAJECTORY_COLUMNS = ("robot", "t", "true_x", "true_y", "true_th", "est_x", "est_y", "est_th",
+                      "odom_x", "odom_y", "odom_th")
+
+
+def write_trajectories(path, dt: float, truth: dict, estimate: dict, odom: dict) -> Path:
+    """Write every robot's matched poses as gzipped CSV (``TRAJECTORY_COLUMNS``), one row per lidar tick
+    at which the robot reported an estimate: the true pose, the estimate and raw odometry, all in the
+    robot's own frame (its start pose is the origin), ``t`` in sim seconds. These are the rows ``ate``
+    summarises, so a user can recompute ATE, RPE or drift over time with the tool of their choice.
+    Written atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
+    with gzip.open(tmp, "wt", encoding="utf-8", newline="") as f:
+        f.write(",".join(TRAJECTORY_COLUMNS) + "\n")
+        for r in sorted(estimate):
+            for k in sorted(estimate[r]):
+                g, e, o = truth[r][k], estimate[r][k], odom[r][k]
+                f.write(f"{r},{k * dt:.2f},{g[0]:.4f},{g[1]:.4f},{g[2]:.5f},{e[0]:.4f},{e[1]:.4f},{e[2]:.5f},"
+                        f"{o[0]:.4f},{o[1]:.4f},{o[2]:.5f}\n")
+    os.replace(tmp, path)
+    return path
 
 
 def path_length(poses) -> float:

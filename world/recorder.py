@@ -182,6 +182,8 @@ class Recorder:
         out_dir.mkdir(parents=True, exist_ok=True)
         res = self.result(wall_time_s)
         evaluate.write_result(out_dir / "result.json", res)
+        evaluate.write_trajectories(out_dir / "trajectories.csv.gz", self.world.dt, self.truth, self.estimate,
+                                    self.odom)
         if self.last_map is not None:
             grid, meta = self.last_map
         else:
