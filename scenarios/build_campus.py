@@ -1,14 +1,17 @@
-"""Build relaymap's campus: scenarios/campus_map.{pgm,yaml}, a site of four buildings.
+"""Build relaymap's campus: scenarios/campus_map.{pgm,yaml}, four wings of offices under one roof.
 
-A 56 x 44 m walled site (0.2 m perimeter wall) holds four office blocks, 22 x 14 m each, two to the south
-and two to the north of a courtyard, with 2 m paths between them and the perimeter. Each block has
-0.15 m outer walls, a 1.8 m corridor along x whose two ends are open entrances, and rooms to its north
-and south behind 0.1 m walls, each with a 0.9 m door onto the corridor; the blocks differ in how many
-rooms they have. The courtyard holds a few planters. Outside the perimeter is unknown (solid). The
-source stands in the middle of the courtyard, so a relay chain can reach every building.
+A 56 x 44 m walled site (0.2 m perimeter wall) holds four office wings, 24.5 x 18.5 m each, two to the
+south and two to the north of a 3 m concourse, with a 3 m hall between the west and east wings and 2 m
+halls between the wings and the perimeter. Each wing has 0.15 m outer walls, a 1.8 m corridor along x
+whose two ends are open entrances, and rooms to its north and south behind 0.1 m walls, each with a
+0.9 m door onto the corridor; the wings differ in how many rooms they have. Outside the perimeter is
+unknown (solid). The source stands where the concourse crosses the hall between the wings, so a relay
+chain can reach every wing.
 
 It exists so that a run can be tried at campus size (about 1140 x 900 cells at 0.05 m): the slow parts
 of a world's start-up scale with the map, and the house and the office are too small to show them.
+Every place on it has a wall within the lidar's 3.5 m. An earlier layout had an open courtyard, 12 m
+across, with a few planters: there the robots' SLAM lost its heading (docs/slam.md, "Limits").
 
 Run: python -m scenarios.build_campus [--out DIR]
 """
@@ -31,14 +34,11 @@ PERIMETER = 0.2
 OUTER = 0.15
 INNER = 0.1
 DOOR = 0.9
-B_W, B_H = 22.0, 14.0          # a building's outline
-CORRIDOR = (6.1, 7.9)          # clear y range of a building's corridor, relative to its outline
-SOURCE = (28.0, 22.0)          # courtyard centre
-# Buildings: (x0, y0 of the outline, rooms north, rooms south); the outlines leave 2 m paths all round.
-BUILDINGS = [(2.0, 2.0, 6, 5), (32.0, 2.0, 5, 4), (2.0, 28.0, 4, 6), (32.0, 28.0, 6, 6)]
-# Courtyard planters (x0, y0, x1, y1), each leaving >= 2 m passages.
-PLANTERS = [(25.5, 18.5, 26.5, 19.5), (29.5, 18.5, 30.5, 19.5), (25.5, 24.5, 26.5, 25.5),
-            (29.5, 24.5, 30.5, 25.5), (12.0, 21.0, 14.0, 23.0), (42.0, 21.0, 44.0, 23.0)]
+B_W, B_H = 24.5, 18.5          # a wing's outline
+CORRIDOR = (8.35, 10.15)       # clear y range of a wing's corridor, relative to its outline
+SOURCE = (28.0, 22.0)          # where the concourse crosses the hall between the wings
+# Wings: (x0, y0 of the outline, rooms north, rooms south); 2 m halls to the perimeter, 3 m between wings.
+BUILDINGS = [(2.0, 2.0, 6, 5), (29.5, 2.0, 5, 4), (2.0, 23.5, 4, 6), (29.5, 23.5, 6, 6)]
 
 
 def _partitions(n: int) -> list[float]:
@@ -84,8 +84,6 @@ def build():
     fill(grid, meta, PERIMETER, PERIMETER, WIDTH - PERIMETER, HEIGHT - PERIMETER, FREE)
     for b in BUILDINGS:
         _building(grid, meta, *b)
-    for rect in PLANTERS:
-        fill(grid, meta, *rect, OCCUPIED)
     check(grid, meta)
     return grid, meta
 
@@ -101,7 +99,7 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     grid, meta = build()
     comment = "\n".join([
-        "relaymap campus: 56 x 44 m walled site, four 22 x 14 m office blocks around a courtyard,",
+        "relaymap campus: 56 x 44 m walled site, four 24.5 x 18.5 m office wings on 2 to 3 m halls,",
         f"{len(rooms())} rooms with 0.9 m doors. Built by scenarios/build_campus.py; outside is unknown (solid).",
     ])
     out = save_map(Path(args.out) / "campus_map.yaml", grid, meta, comment=comment)

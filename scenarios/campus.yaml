@@ -1,8 +1,8 @@
-# relaymap campus (issue 21): a 56 x 44 m site, four office blocks around a courtyard, built by build_campus.py.
+# relaymap campus (issue 21): a 56 x 44 m site, four office wings on 2 to 3 m halls, built by build_campus.py.
 name: campus
 map: campus_map.yaml         # map_server yaml, path relative to this file
 unknown_is_solid: true
-source: [28.0, 22.0]         # courtyard centre, so relay chains can reach every building
+source: [28.0, 22.0]         # where the concourse crosses the hall between the wings: relay chains reach every wing
 robots:
   count: 30
   placement: near_source

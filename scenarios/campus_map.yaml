@@ -1,4 +1,4 @@
-# relaymap campus: 56 x 44 m walled site, four 22 x 14 m office blocks around a courtyard,
+# relaymap campus: 56 x 44 m walled site, four 24.5 x 18.5 m office wings on 2 to 3 m halls,
 # 42 rooms with 0.9 m doors. Built by scenarios/build_campus.py; outside is unknown (solid).
 image: campus_map.pgm
 resolution: 0.05
