@@ -5,16 +5,15 @@ import heapq
 import math
 
 import numpy as np
-from scipy import ndimage
 
 from agents.costmap import coarse_costs_with_grid
 from mapcore.grid import OCCUPIED, UNKNOWN, GridMeta, cell_to_world, world_to_cell
+from mapcore.traversability import components8
 
 __all__ = ["astar", "plan"]
 
 _SQRT2 = math.sqrt(2.0)
 _OCTILE = _SQRT2 - 1.0
-_EIGHT = np.ones((3, 3), dtype=bool)
 
 
 def astar(cost: np.ndarray, start, goal):
@@ -195,7 +194,7 @@ def plan(
 
     # Connected components of traversable space (8-connectivity is a superset of the A* moves, since
     # A* forbids corner cutting), so an enclosed goal is rejected without a full A* search.
-    labels, _ = ndimage.label(np.isfinite(cost), structure=_EIGHT)
+    labels = components8(np.isfinite(cost))
     start_label = labels[s]
 
     g = world_to_cell(cmeta, gx, gy)

@@ -10,10 +10,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import ndimage
 
 from mapcore.grid import FREE, GridMeta, cell_to_world, world_to_cell
-from mapcore.traversability import inflate
+from mapcore.traversability import components8, inflate
 
 CONFLICT_M = 0.6  # standing this close to a teammate's upcoming path blocks it
 REFUGE_CLEAR_M = 0.75  # a refuge keeps at least this far from every upcoming path
@@ -97,7 +96,7 @@ def refuge(grid: np.ndarray, meta: GridMeta, xy, mates: list[Mate], robot_radius
     body = 2 * robot_radius + 0.05
     ok &= ~within(wx_all, wy_all, [(m.x, m.y) for m in mates], body, res, inclusive=True)
     ok[r - r0, c - c0] = True  # the robot stands here, even if the map says it is tight
-    labels, _ = ndimage.label(ok, structure=np.ones((3, 3), bool))
+    labels = components8(ok)
     reach = labels == labels[r - r0, c - c0]
     rows, cols = np.nonzero(reach)
     if rows.size == 0:

@@ -15,16 +15,26 @@ import math
 
 import cv2
 import numpy as np
-from scipy import ndimage
 
 from mapcore.grid import FREE, UNKNOWN, GridMeta, world_to_cell
 
-__all__ = ["obstacle_mask", "distance_to", "obstacle_distance", "inflate", "traversable", "solid_mask",
+__all__ = ["components8", "obstacle_mask", "distance_to", "obstacle_distance", "inflate", "traversable", "solid_mask",
            "clearance_m", "reachable_free"]
 
 # "exactly r away" counts as touching, whatever the float rounding of the transform
 _SLACK_M = 1e-6
-_EIGHT = np.ones((3, 3), dtype=bool)
+
+
+def components8(mask: np.ndarray) -> np.ndarray:
+    """8-connected components of ``mask``: int32 labels, 0 off the mask, 1.. on it (numbered as OpenCV
+    finds them; callers compare labels, never rely on their order). OpenCV's labelling rather than
+    scipy.ndimage's: a robot process would import scipy.ndimage (24 MiB of RSS) for this alone."""
+    mask = np.asarray(mask, dtype=bool)
+    if mask.size == 0:
+        return np.zeros(mask.shape, dtype=np.int32)
+    _, labels = cv2.connectedComponents(np.ascontiguousarray(mask).view(np.uint8), connectivity=8,
+                                        ltype=cv2.CV_32S)
+    return labels
 
 
 def obstacle_mask(grid: np.ndarray) -> np.ndarray:
@@ -88,7 +98,7 @@ def reachable_free(grid: np.ndarray, meta: GridMeta, source_xy, robot_radius: fl
     h, w = clear.shape
     if not (0 <= r < h and 0 <= c < w):
         return np.zeros_like(clear)
-    lab, _ = ndimage.label(clear, structure=_EIGHT)
+    lab = components8(clear)
     if clear[r, c]:
         return lab == lab[r, c]
     k = int(math.ceil(robot_radius / meta.resolution)) + 1
