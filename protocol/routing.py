@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 from protocol.codec import FrameError, decode, encode
 from protocol.messages import BROADCAST, KIND_BEACON, KIND_DATA, Ack, BeaconVector, Frame
+from protocol.replay_window import ReplayWindow
 
 PTYPE_ACK = "ack"
 PTYPE_BEACON = "beacon"
@@ -89,8 +90,7 @@ class Router:
         self._out: list[Frame] = []
         self._held: list[tuple[float, Frame]] = []
         self._forwarded: dict[tuple[int, int], float] = {}
-        self._seen: dict[int, set[int]] = {}
-        self._seen_floor: dict[int, int] = {}
+        self._delivered: dict[int, ReplayWindow] = {}  # origin -> which of its numbers were delivered here
         # the application's own beacon contents: ``beacon_payload`` for the neighbours, ``beacon_brief``
         # (smaller) for the whole team. What the others said is kept as origin -> (payload, sim time its
         # newest sequence number was learned): a neighbour's payload, else the brief that came along
@@ -309,17 +309,25 @@ class Router:
         self.stats["forwarded"] += 1
 
     def _is_duplicate(self, origin: int, seq: int) -> bool:
-        """Exact duplicate check over a sliding window of 8192 sequence numbers per origin."""
-        seen = self._seen.setdefault(origin, set())
-        floor = self._seen_floor.get(origin, 0)
-        if seq <= floor or seq in seen:
-            return True
-        seen.add(seq)
-        if len(seen) > 8192:
-            new_floor = sorted(seen)[len(seen) - 8192]
-            self._seen[origin] = {s for s in seen if s > new_floor}
-            self._seen_floor[origin] = new_floor
-        return False
+        """Exact duplicate check over a sliding window of WINDOW sequence numbers per origin."""
+        window = self._delivered.get(origin)
+        if window is None:
+            window = self._delivered[origin] = ReplayWindow()
+        return not window.fresh(seq)
+
+    def __setstate__(self, state):
+        # A snapshot from before the replay window kept the numbers seen as a set per origin.
+        # Everything at or below an origin's floor counted as delivered, and still does.
+        if "_seen" in state:
+            floors = state.pop("_seen_floor", {})
+            state["_delivered"] = {}
+            for origin, seen in state.pop("_seen").items():
+                w = state["_delivered"][origin] = ReplayWindow()
+                floor = floors.get(origin, 0)
+                top = max(seen, default=floor)
+                for seq in [*range(max(1, top - w.size + 1), floor + 1), *sorted(seen)]:
+                    w.fresh(seq)
+        self.__dict__.update(state)
 
 
 def _count(table: dict, key) -> None:
