@@ -158,17 +158,34 @@ def test_write_trajectories_holds_the_rows_ate_summarises(tmp_path):
     import gzip
 
     from world.evaluate import TRAJECTORY_COLUMNS, ate, write_trajectories
+    from world.trajectory_log import TrajectoryLog
 
-    truth = {1: {0: (0.0, 0.0, 0.0), 2: (0.1, 0.0, 0.01)}, 2: {0: (0.0, 0.0, 0.0)}}
-    est = {1: {2: (0.12, -0.01, 0.02), 0: (0.0, 0.0, 0.0)}, 2: {0: (0.01, 0.0, 0.0)}}
-    odom = {1: {0: (0.0, 0.0, 0.0), 2: (0.2, 0.0, 0.05)}, 2: {0: (0.0, 0.0, 0.0)}}
-    path = write_trajectories(tmp_path / "trajectories.csv.gz", 0.1, truth, est, odom)
+    logs = {1: TrajectoryLog(capacity=1), 2: TrajectoryLog()}
+    logs[1].add(0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    logs[1].add(2, (0.1, 0.0, 0.01), (0.2, 0.0, 0.05))  # past the capacity: the arrays grow
+    logs[1].add(4, (0.2, 0.0, 0.02), (0.4, 0.0, 0.1))  # never estimated: left out
+    logs[2].add(0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    assert logs[1].set_estimate(2, (0.12, -0.01, 0.02)) and logs[1].set_estimate(0, (0.0, 0.0, 0.0))
+    assert logs[2].set_estimate(0, (0.01, 0.0, 0.0))
+    assert not logs[2].set_estimate(1, (9.0, 9.0, 9.0))  # a tick the world never logged
+    path = write_trajectories(tmp_path / "trajectories.csv.gz", 0.1, {i: g.matched() for i, g in logs.items()})
     with gzip.open(path, "rt") as f:
         rows = list(csv.DictReader(f))
     assert tuple(rows[0]) == TRAJECTORY_COLUMNS
     assert [(r["robot"], r["t"]) for r in rows] == [("1", "0.00"), ("1", "0.20"), ("2", "0.00")]
     got = [(float(r["est_x"]), float(r["est_y"]), float(r["est_th"])) for r in rows if r["robot"] == "1"]
     ref = [(float(r["true_x"]), float(r["true_y"]), float(r["true_th"])) for r in rows if r["robot"] == "1"]
-    assert ate(got, ref) == ate([est[1][0], est[1][2]], [truth[1][0], truth[1][2]])
+    _, truth, est, _ = logs[1].matched()
+    assert ate(got, ref) == ate(est, truth)
     assert float(rows[1]["odom_x"]) == 0.2
     assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_a_trajectory_log_refuses_a_tick_out_of_order():
+    from world.trajectory_log import TrajectoryLog
+
+    log = TrajectoryLog()
+    log.add(5, (0, 0, 0), (0, 0, 0))
+    with pytest.raises(ValueError, match="not after"):
+        log.add(5, (0, 0, 0), (0, 0, 0))
+    assert log.has(5) and not log.has(4)

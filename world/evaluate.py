@@ -131,20 +131,22 @@ TRAJECTORY_COLUMNS = ("robot", "t", "true_x", "true_y", "true_th", "est_x", "est
                       "odom_x", "odom_y", "odom_th")
 
 
-def write_trajectories(path, dt: float, truth: dict, estimate: dict, odom: dict) -> Path:
+def write_trajectories(path, dt: float, rows: dict) -> Path:
     """Write every robot's matched poses as gzipped CSV (``TRAJECTORY_COLUMNS``), one row per lidar tick
     at which the robot reported an estimate: the true pose, the estimate and raw odometry, all in the
-    robot's own frame (its start pose is the origin), ``t`` in sim seconds. These are the rows ``ate``
-    summarises, so a user can recompute ATE, RPE or drift over time with the tool of their choice.
-    Written atomically."""
+    robot's own frame (its start pose is the origin), ``t`` in sim seconds. ``rows``: robot -> (ticks,
+    truth, estimate, odometry), as ``world.trajectory_log.TrajectoryLog.matched`` gives them. These are
+    the rows ``ate`` summarises, so a user can recompute ATE, RPE or drift over time with the tool of
+    their choice. Written atomically."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
     with gzip.open(tmp, "wt", encoding="utf-8", newline="") as f:
         f.write(",".join(TRAJECTORY_COLUMNS) + "\n")
-        for r in sorted(estimate):
-            for k in sorted(estimate[r]):
-                g, e, o = truth[r][k], estimate[r][k], odom[r][k]
+        for r in sorted(rows):
+            ticks, truth, est, odom = rows[r]
+            for k, g, e, o in zip(np.asarray(ticks).tolist(), np.asarray(truth).tolist(), np.asarray(est).tolist(),
+                                  np.asarray(odom).tolist()):
                 f.write(f"{r},{k * dt:.2f},{g[0]:.4f},{g[1]:.4f},{g[2]:.5f},{e[0]:.4f},{e[1]:.4f},{e[2]:.5f},"
                         f"{o[0]:.4f},{o[1]:.4f},{o[2]:.5f}\n")
     os.replace(tmp, path)

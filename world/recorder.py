@@ -18,6 +18,7 @@ from world import evaluate
 from world.configs import max_map_side_m
 from world.delivery import delivery
 from world.fault_log import FaultLog
+from world.trajectory_log import TrajectoryLog
 
 log = logging.getLogger("world.recorder")
 
@@ -45,9 +46,7 @@ class Recorder:
         self.choices: list[dict] = []
         # per robot, per lidar tick: true pose and odometry in the robot's own frame, and its estimate
         self.start = {i: r.pose for i, r in world.robots.items()}
-        self.truth: dict[int, dict[int, tuple]] = {i: {} for i in world.robots}
-        self.odom: dict[int, dict[int, tuple]] = {i: {} for i in world.robots}
-        self.estimate: dict[int, dict[int, tuple]] = {i: {} for i in world.robots}
+        self.poses: dict[int, TrajectoryLog] = {i: TrajectoryLog() for i in world.robots}
         self.merge: dict[int, dict] = {}
         self.faults = FaultLog()
         self.operator = {"commands": [], "home_at_s": None, "paused_wall_s": 0.0}  # world/operator.py
@@ -56,8 +55,7 @@ class Recorder:
         """Before tick ``tick``'s inputs go out: what the robots' estimates will be compared with."""
         if tick % self.world.lidar_every == 0:
             for i, r in self.world.robots.items():
-                self.truth[i][tick] = relative(self.start[i], r.pose)
-                self.odom[i][tick] = r.odom
+                self.poses[i].add(tick, relative(self.start[i], r.pose), r.odom)
 
     def on_placement(self, msg) -> None:
         """Central's transforms against the truth: each robot frame is its true start pose (world frame)."""
@@ -73,8 +71,8 @@ class Recorder:
             m["final_err_m"], m["final_err_deg"] = round(err_m, 4), round(err_deg, 3)
 
     def on_estimate(self, msg) -> None:
-        if msg.robot in self.estimate and msg.tick in self.truth[msg.robot]:
-            self.estimate[msg.robot][msg.tick] = tuple(msg.pose)
+        if msg.robot in self.poses:
+            self.poses[msg.robot].set_estimate(msg.tick, msg.pose)
 
     def on_tick(self) -> None:
         if self.world.tick % 5 == 0:
@@ -121,10 +119,9 @@ class Recorder:
         bytes_by_type.update(counts.get("bytes_by_type", {}))
         ate, ate_odom = {}, {}
         for i in sorted(self.world.robots):
-            ticks = sorted(self.estimate[i])
-            truth = [self.truth[i][k] for k in ticks]
-            ate[str(i)] = evaluate.ate([self.estimate[i][k] for k in ticks], truth)
-            ate_odom[str(i)] = evaluate.ate([self.odom[i][k] for k in ticks], truth)
+            _, truth, est, odom = self.poses[i].matched()
+            ate[str(i)] = evaluate.ate(est, truth)
+            ate_odom[str(i)] = evaluate.ate(odom, truth)
         quality = ({"occupied_precision": None, "free_precision": None} if self.last_map is None else
                    evaluate.map_quality(self.last_map[0], self.last_map[1], self.scenario.grid, self.scenario.meta))
         return {
@@ -182,8 +179,8 @@ class Recorder:
         out_dir.mkdir(parents=True, exist_ok=True)
         res = self.result(wall_time_s)
         evaluate.write_result(out_dir / "result.json", res)
-        evaluate.write_trajectories(out_dir / "trajectories.csv.gz", self.world.dt, self.truth, self.estimate,
-                                    self.odom)
+        evaluate.write_trajectories(out_dir / "trajectories.csv.gz", self.world.dt,
+                                    {i: log.matched() for i, log in self.poses.items()})
         if self.last_map is not None:
             grid, meta = self.last_map
         else:
