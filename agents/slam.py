@@ -28,7 +28,7 @@ import numpy as np
 from agents import scanmatch
 from agents.mapping import LogOddsGrid
 from agents.slam_config import SlamConfig
-from mapcore.grid import GridMeta, crop_box, uncrop
+from mapcore.grid import GridMeta, sparse_cells, uncrop, unsparse_cells
 from mapcore.poses import compose, relative, wrap_angle
 
 __all__ = ["PoseTracker", "SlamConfig", "compose", "relative"]
@@ -75,12 +75,13 @@ class PoseTracker:
 
     def __getstate__(self):  # saved with the robot (protocol/snapshot.py): the hits' observed window, no cache
         state = dict(self.__dict__)
-        state["_hits"] = crop_box(self._hits, self.grid._touched)  # hits end beams: inside
+        state["_hits"] = sparse_cells(self._hits, self.grid._touched)  # hits end beams: inside
         state["_field"] = None
         return state
 
     def __setstate__(self, state):
-        state["_hits"] = uncrop(state["_hits"], np.float32)
+        hits = state["_hits"]  # sparse_cells' 4 items; crop_box's 3 in snapshots before it
+        state["_hits"] = uncrop(hits, np.float32) if len(hits) == 3 else unsparse_cells(hits, np.float32)
         state["_times"] = {k: deque(v, maxlen=TIMES_KEPT) for k, v in state["_times"].items()}  # lists before
         self.__dict__.update(state)
 

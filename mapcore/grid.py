@@ -77,3 +77,27 @@ def uncrop(cropped, dtype) -> np.ndarray:
     a = np.zeros(shape, dtype=dtype)
     a[..., r0:r0 + window.shape[-2], c0:c0 + window.shape[-1]] = window
     return a
+
+
+def sparse_cells(a: np.ndarray, box):
+    """A sparse array (..., H, W) as (shape, rows, cols, values): the cells within ``box`` (r0, r1, c0, c1
+    inclusive, or None for none) that are non-zero in any plane, and their values (..., n). For saving
+    a robot's sub-cell hits, which are non-zero only where a beam ended: a few per cent of its map's
+    window, so this is several times smaller than ``crop_box`` and copies no window."""
+    if box is None:
+        rows = cols = np.zeros(0, dtype=np.int32)
+    else:
+        r0, r1, c0, c1 = box
+        win = a[..., r0:r1 + 1, c0:c1 + 1]
+        nz = (win != 0).reshape(-1, *win.shape[-2:]).any(axis=0)
+        rows, cols = np.nonzero(nz)
+        rows, cols = (rows + r0).astype(np.int32), (cols + c0).astype(np.int32)
+    return a.shape, rows, cols, a[..., rows, cols].copy()
+
+
+def unsparse_cells(saved, dtype) -> np.ndarray:
+    """The array ``sparse_cells`` saved."""
+    shape, rows, cols, values = saved
+    a = np.zeros(shape, dtype=dtype)
+    a[..., rows, cols] = values
+    return a

@@ -187,3 +187,28 @@ def test_the_tracker_keeps_only_its_latest_timings_and_they_survive_a_save():
     back.times["match_ms"].append(-1.0)
     assert len(back.times["match_ms"]) == TIMES_KEPT and back.times["match_ms"][-1] == -1.0
     assert back.stats["match_mean_ms"] == pytest.approx(sum(back.times["match_ms"]) / TIMES_KEPT)
+
+
+def test_a_saved_tracker_restores_its_sub_cell_hits_exactly_and_saves_only_the_hit_cells():
+    import pickle
+
+    from mapcore.grid import crop_box
+
+    tracker = PoseTracker(LogOddsGrid())
+    pose = (0.0, 0.0, 0.0)
+    for k in range(6):
+        odom = (0.05 * k, 0.0, 0.0)
+        pose = tracker.update(odom, room_scan(odom, 3.0))
+    assert tracker._hits[2].sum() > 0
+    blob = pickle.dumps(tracker)
+    back = pickle.loads(blob)
+    assert np.array_equal(back._hits, tracker._hits) and back.pose == tracker.pose
+    # the dense window it replaced, for scale: the room's walls are a small part of it
+    dense = len(pickle.dumps(crop_box(tracker._hits, tracker.grid._touched)))
+    assert len(pickle.dumps(back.__getstate__()["_hits"])) * 4 < dense
+    # a snapshot from before (the dense window) still loads
+    old = tracker.__getstate__()
+    old["_hits"] = crop_box(tracker._hits, tracker.grid._touched)
+    again = PoseTracker.__new__(PoseTracker)
+    again.__setstate__(old)
+    assert np.array_equal(again._hits, tracker._hits)
