@@ -186,6 +186,10 @@ def test_a_trajectory_log_refuses_a_tick_out_of_order():
 
     log = TrajectoryLog()
     log.add(5, (0, 0, 0), (0, 0, 0))
-    with pytest.raises(ValueError, match="not after"):
-        log.add(5, (0, 0, 0), (0, 0, 0))
+    log.add(5, (1, 2, 3), (4, 5, 6))  # the same tick's inputs again: its row, replaced
+    assert log.set_estimate(5, (7, 8, 9))
+    ticks, truth, est, odom = log.matched()
+    assert ticks.tolist() == [5] and truth.tolist() == [[1, 2, 3]] and odom.tolist() == [[4, 5, 6]]
+    with pytest.raises(ValueError, match="before the last"):
+        log.add(4, (0, 0, 0), (0, 0, 0))
     assert log.has(5) and not log.has(4)

@@ -17,9 +17,13 @@ class TrajectoryLog:
         self.n = 0
 
     def add(self, tick: int, truth, odom) -> None:
-        """The true pose and odometry at lidar tick ``tick`` (ticks only grow)."""
-        if self.n and tick <= self._ticks[self.n - 1]:
-            raise ValueError(f"tick {tick} is not after the last one logged ({self._ticks[self.n - 1]})")
+        """The true pose and odometry at lidar tick ``tick``. Ticks only grow; the same tick again (its
+        inputs sent once more) replaces its row."""
+        if self.n and tick == self._ticks[self.n - 1]:
+            self._poses[self.n - 1, :6] = (*truth[:3], *odom[:3])
+            return
+        if self.n and tick < self._ticks[self.n - 1]:
+            raise ValueError(f"tick {tick} is before the last one logged ({self._ticks[self.n - 1]})")
         if self.n == len(self._ticks):
             self._ticks = np.concatenate([self._ticks, np.zeros_like(self._ticks)])
             self._poses = np.concatenate([self._poses, np.full_like(self._poses, np.nan)])
