@@ -82,9 +82,11 @@ def test_a_client_receives_a_map_and_a_pose_during_a_run(tmp_path):
     th.start()
     proc = subprocess.run(
         [sys.executable, "-m", "relaymap.cli", "run", "--scenario", str(scenario), "--robots", "2", "--range", "3",
-         # paced at 3x real time, as one would watch a run: 20 s of wall time for the client to connect and
-         # subscribe, however busy the machine (a lockstep corridor run can be over in a few seconds)
-         "--seed", "3", "--max-sim-time", "60", "--rtf", "3", "--live", str(port), "--out", str(tmp_path / "out")],
+         # paced at 3x real time, as one would watch a run: 40 s of wall time for the client to connect and
+         # subscribe, however busy the machine (a lockstep corridor run can be over in a few seconds). Paced,
+         # the nodes do not hold the clock: beside a 30-robot run, 60 s of sim time once ended before
+         # central's first merged map was out.
+         "--seed", "3", "--max-sim-time", "120", "--rtf", "3", "--live", str(port), "--out", str(tmp_path / "out")],
         cwd=ROOT, capture_output=True, text=True, timeout=600)
     th.join(30)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
