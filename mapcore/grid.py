@@ -83,7 +83,7 @@ def sparse_cells(a: np.ndarray, box):
     """A sparse array (..., H, W) as (shape, rows, cols, values): the cells within ``box`` (r0, r1, c0, c1
     inclusive, or None for none) that are non-zero in any plane, and their values (..., n). For saving
     a robot's sub-cell hits, which are non-zero only where a beam ended: a few per cent of its map's
-    window, so this is several times smaller than ``crop_box`` and copies no window."""
+    window, so this is several times smaller than ``crop_box`` and copies no float window."""
     if box is None:
         rows = cols = np.zeros(0, dtype=np.int32)
     else:
