@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from array import array
 
 import numpy as np
 
@@ -38,14 +39,14 @@ def astar(cost: np.ndarray, start, goal):
     # A lethal border means neighbour indices never leave the array, so the inner loop needs no bounds
     # checks; flat Python lists index far faster than numpy scalars.
     w2 = w + 2
-    padded = np.full((h + 2, w2), np.inf)
-    padded[1:-1, 1:-1] = cost
-    # A costmap holds a few distinct values, so every cell of the list points at one of a few shared floats
-    # rather than a float of its own: a quarter of the memory (a plan across the campus peaked at 21 MiB,
-    # 8 of them this list).
-    values, which = np.unique(padded.ravel(), return_inverse=True)
-    table = values.tolist()
-    c = [table[k] for k in which.tolist()]
+    # A costmap holds a few distinct values (13 on the campus), so every cell of the list points at one
+    # of a few shared floats rather than a float of its own, and the codes are made from the float32
+    # costmap without a padded float copy: a plan across the campus peaked at 21 MiB, 8 of them this list.
+    values = np.unique(cost)
+    codes = np.full((h + 2, w2), len(values), dtype=np.intp)   # the border: one past the last value
+    codes[1:-1, 1:-1] = np.searchsorted(values, cost)
+    c = np.array(values.tolist() + [math.inf], dtype=object)[codes.ravel()].tolist()
+    del codes
     finite = np.isfinite(cost)
     hmin = float(cost[finite].min()) if finite.any() else 1.0
     hmin = max(hmin, 1e-9)
@@ -64,9 +65,13 @@ def astar(cost: np.ndarray, start, goal):
     )
     inf = math.inf
     isfinite = math.isfinite
-    g = {start_i: 0.0}
-    parent = {start_i: -1}
-    closed = bytearray(len(c))
+    # Flat arrays rather than dicts: 12 bytes a cell at most, where a search over the whole map would
+    # hold a dict entry and a float object per visited cell (about 100 bytes).
+    n = len(c)
+    g = array("d", [inf]) * n
+    g[start_i] = 0.0
+    parent = array("i", [-1]) * n
+    closed = bytearray(n)
     heap = [(0.0, 0.0, start_i)]
     push, pop = heapq.heappush, heapq.heappop
 
@@ -89,7 +94,7 @@ def astar(cost: np.ndarray, start, goal):
             if closed[j] or not isfinite(cj):
                 continue
             ng = gi + 0.5 * (ci + cj) * length
-            if ng < g.get(j, inf):
+            if ng < g[j]:
                 g[j] = ng
                 parent[j] = i
                 push(heap, (ng + heur(j), ng, j))
@@ -99,7 +104,7 @@ def astar(cost: np.ndarray, start, goal):
             if closed[j] or not isfinite(cj) or not isfinite(c[i + o1]) or not isfinite(c[i + o2]):
                 continue
             ng = gi + 0.5 * (ci + cj) * length
-            if ng < g.get(j, inf):
+            if ng < g[j]:
                 g[j] = ng
                 parent[j] = i
                 push(heap, (ng + heur(j), ng, j))
