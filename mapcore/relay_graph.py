@@ -138,6 +138,49 @@ class Hops:
         return out
 
 
+def _adjacency(tree: cKDTree, xy: np.ndarray, source, range_m: float, linked: Linked, chunk: int = 512):
+    """The links as a symmetric CSR matrix over the nodes and the source (node ``len(xy)``), with each row's
+    neighbours in ascending order, and the nodes the source links (sorted).
+
+    Built a block of rows at a time, so only the matrix itself is ever held whole: on the campus's merged
+    map (33 000 nodes, 21.8 million links) building it from every pair at once peaked at 1.26 GiB. Each
+    pair is tested once per direction as ``linked(lower node, higher node)``, the order a pair list would
+    test it in."""
+    n = len(xy)
+    near = np.asarray(tree.query_ball_point(source, range_m), dtype=np.int64)
+    if near.size:
+        near = near[linked(np.repeat(source[None], len(near), axis=0), xy[near])]
+    near = np.sort(near)
+    hears_source = np.zeros(n, dtype=bool)
+    hears_source[near] = True
+    blocks, counts = [], np.zeros(n + 1, dtype=np.int64)
+    for s in range(0, n, chunk):
+        e = min(s + chunk, n)
+        found = cKDTree(xy[s:e]).sparse_distance_matrix(tree, range_m, output_type="ndarray")
+        i = found["i"].astype(np.int64) + s
+        j = found["j"].astype(np.int64)
+        del found
+        other = i != j
+        i, j = i[other], j[other]
+        lo, hi = np.minimum(i, j), np.maximum(i, j)
+        ok = _linked_chunked(linked, xy, lo, hi)
+        i, j = i[ok], j[ok]
+        mine = np.flatnonzero(hears_source[s:e]) + s  # the source, node n, ends their rows
+        i = np.concatenate([i, mine])
+        j = np.concatenate([j, np.full(len(mine), n, dtype=np.int64)])
+        order = np.lexsort((j, i))
+        blocks.append(j[order].astype(np.int32))
+        counts[s:e] = np.bincount(i - s, minlength=e - s)
+    counts[n] = len(near)
+    blocks.append(near.astype(np.int32))
+    indptr = np.zeros(n + 2, dtype=np.int64)
+    np.cumsum(counts, out=indptr[1:])
+    indices = np.concatenate(blocks)
+    del blocks
+    # weights of 1 stored as float64, the dtype the search works in: it then copies nothing per search
+    return csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n + 1, n + 1)), near
+
+
 class RelayGraph:
     """Nodes where a robot can stand (world coordinates ``xy``) and the radio links between them; node
     ``len(xy)`` is the source."""
@@ -147,22 +190,12 @@ class RelayGraph:
         self.source = np.asarray(source_xy, dtype=np.float64)
         self.range_m = float(range_m)
         n = len(self.xy)
-        self._tree = cKDTree(self.xy) if n else None
-        a = b = np.zeros(0, dtype=np.int64)
-        self.source_links = np.zeros(0, dtype=np.int64)
         if n:
-            pairs = self._tree.query_pairs(self.range_m, output_type="ndarray")  # i < j, each pair once
-            good = _linked_chunked(linked, self.xy, pairs[:, 0], pairs[:, 1])
-            a = np.concatenate([pairs[good, 0], pairs[good, 1]])
-            b = np.concatenate([pairs[good, 1], pairs[good, 0]])
-            near = np.asarray(self._tree.query_ball_point(self.source, self.range_m), dtype=np.int64)
-            if near.size:
-                near = near[linked(np.repeat(self.source[None], len(near), axis=0), self.xy[near])]
-            self.source_links = np.sort(near)
-        s = np.full(len(self.source_links), n, dtype=np.int64)
-        rows = np.concatenate([a, s, self.source_links])
-        cols = np.concatenate([b, self.source_links, s])
-        self.adjacency = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n + 1, n + 1))
+            self.adjacency, self.source_links = _adjacency(cKDTree(self.xy), self.xy, self.source, self.range_m,
+                                                           linked)
+        else:
+            self.adjacency = csr_matrix((1, 1))
+            self.source_links = np.zeros(0, dtype=np.int64)
 
     def __len__(self) -> int:
         return len(self.xy)
@@ -173,7 +206,9 @@ class RelayGraph:
         n = len(self.xy)
         start = np.asarray(sorted({n, *(int(s) for s in seeds)}), dtype=np.int64)
         # the adjacency is symmetric: as directed it is searched as it is, without a transposed copy
-        dist, pred, _ = dijkstra(self.adjacency, directed=True, indices=start, unweighted=True,
+        # every weight is 1: a weighted search is the hop count, without the copy of the weights that
+        # unweighted=True makes (174 MB on the campus)
+        dist, pred, _ = dijkstra(self.adjacency, directed=True, indices=start,
                                  return_predecessors=True, min_only=True)
         hops = np.where(np.isfinite(dist[:n]), dist[:n], -1).astype(np.int64)
         parent = pred[:n].astype(np.int64)

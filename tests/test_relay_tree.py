@@ -6,11 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from central import greedy_policy
 from central.tree_policy import UNSEEN_TRIES, TreePolicy
 from mapcore.grid import FREE, OCCUPIED, UNKNOWN, GridMeta
-from mapcore.relay_graph import RelayGraph, disk, hop_levels, line_of_sight
+from mapcore.relay_graph import RelayGraph, _adjacency, disk, hop_levels, line_of_sight
 from mapcore.relay_tree import HOLD, RELAY, VIEW, assign, choose_posts, plan
 from mapcore.viewpoints import score, visible_unknown
 from protocol.hierarchy import handed_to
@@ -54,6 +55,23 @@ def test_hops_equal_brute_force(seed):
         last = xy[chain[-1]]
         assert (math.dist(last, (0, 0)) <= 2.5 + 1e-9
                 or any(math.dist(last, xy[s]) <= 2.5 + 1e-9 for s in seeds))
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 512])
+def test_adjacency_is_every_link_once_per_direction_in_order(chunk):
+    # built a block of rows at a time: the blocks' seams must not drop, repeat or reorder a link
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(0, 8, size=(60, 2))
+    src = np.array([0.5, 0.5])
+    adj, near = _adjacency(cKDTree(xy), xy, src, 2.0, disk(2.0), chunk=chunk)
+    n = len(xy)
+    d = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1))
+    for r in range(n):
+        want = [j for j in range(n) if j != r and d[r, j] <= 2.0] + ([n] if math.dist(xy[r], src) <= 2.0 else [])
+        assert adj.indices[adj.indptr[r]:adj.indptr[r + 1]].tolist() == want
+    assert near.tolist() == [j for j in range(n) if math.dist(xy[j], src) <= 2.0]
+    assert adj.indices[adj.indptr[n]:].tolist() == near.tolist()
+    assert (adj != adj.T).nnz == 0
 
 
 def test_hop_levels_match_the_graph():
