@@ -60,19 +60,51 @@ def complete_mask_cached(scenario_key: str, grid: np.ndarray, meta: GridMeta, so
     return mask
 
 
+# A point this close to a cell boundary (in cells) lies on it. Where one grid's cell centres sit on
+# the other's boundaries (the house's true map is half a cell off the merged map's lattice), floor()
+# alone picks a side by rounding noise, column by column: one house run's occupied precision read
+# 0.950, and 0.913 or 0.9996 with the true map moved a micrometre one way or the other.
+_ON_BOUNDARY = 1e-6
+
+
+def _touching(coords, origin: float, resolution: float) -> list:
+    """Along one axis: the distinct arrays of cell indices whose closed interval holds each coordinate
+    (one array when every coordinate is well inside a cell, two when some lie on a boundary)."""
+    u = (np.asarray(coords, dtype=float) - origin) / resolution
+    lo = np.floor(u - _ON_BOUNDARY).astype(np.int64)
+    hi = np.floor(u + _ON_BOUNDARY).astype(np.int64)
+    return [lo] if np.array_equal(lo, hi) else [lo, hi]
+
+
+def cells_touching(meta: GridMeta, x, y) -> list:
+    """The grid cells whose closed square holds each point (x, y): one for a point inside a cell, two on
+    an edge, four on a corner, as (rows, cols) index arrays, one pair for each side a point may take
+    (a single pair when every point is well inside a cell)."""
+    cols = _touching(x, meta.origin_x, meta.resolution)
+    rows = _touching(y, meta.origin_y, meta.resolution)
+    return [(r, c) for r in rows for c in cols]
+
+
 def known_on_true_grid(merged_grid: np.ndarray, merged_meta: GridMeta, true_shape, true_meta: GridMeta) -> np.ndarray:
-    """For each true-grid cell, whether its centre falls in a known cell of the merged map."""
+    """For each true-grid cell, the share of the merged cells its centre touches that are known: 0 or 1,
+    or a half (a quarter) for a centre on a merged cell's edge (corner) with known and unknown sides
+    (``cells_touching``)."""
     h, w = true_shape
     xs = true_meta.origin_x + (np.arange(w) + 0.5) * true_meta.resolution
     ys = true_meta.origin_y + (np.arange(h) + 0.5) * true_meta.resolution
-    _, cols = world_to_cell(merged_meta, xs, np.zeros_like(xs))
-    rows, _ = world_to_cell(merged_meta, np.zeros_like(ys), ys)
     mg = np.asarray(merged_grid)
     mh, mw = mg.shape
-    rin = (rows >= 0) & (rows < mh)
-    cin = (cols >= 0) & (cols < mw)
-    sub = mg[np.clip(rows, 0, mh - 1)][:, np.clip(cols, 0, mw - 1)]
-    return (sub != UNKNOWN) & rin[:, None] & cin[None, :]
+    # the lattice is separable: columns come from x alone, rows from y alone
+    row_sides = _touching(ys, merged_meta.origin_y, merged_meta.resolution)
+    col_sides = _touching(xs, merged_meta.origin_x, merged_meta.resolution)
+    known = np.zeros((h, w), dtype=np.float64)
+    for rows in row_sides:
+        for cols in col_sides:
+            rin = (rows >= 0) & (rows < mh)
+            cin = (cols >= 0) & (cols < mw)
+            sub = mg[np.clip(rows, 0, mh - 1)][:, np.clip(cols, 0, mw - 1)]
+            known += (sub != UNKNOWN) & rin[:, None] & cin[None, :]
+    return known / (len(row_sides) * len(col_sides))
 
 
 def completion_pct(merged_grid: np.ndarray, merged_meta: GridMeta, complete_mask: np.ndarray,
@@ -82,7 +114,7 @@ def completion_pct(merged_grid: np.ndarray, merged_meta: GridMeta, complete_mask
     if total == 0:
         return 0.0
     known = known_on_true_grid(merged_grid, merged_meta, complete_mask.shape, true_meta)
-    return 100.0 * int(np.count_nonzero(known & complete_mask)) / total
+    return 100.0 * float(known[complete_mask].sum()) / total
 
 
 def map_quality(merged_grid: np.ndarray, merged_meta: GridMeta, true_grid: np.ndarray, true_meta: GridMeta) -> dict:
@@ -90,21 +122,28 @@ def map_quality(merged_grid: np.ndarray, merged_meta: GridMeta, true_grid: np.nd
 
     occupied_precision: share of cells the merged map calls occupied that lie within one cell of a true
     wall (anything solid, or outside the true map). free_precision: share of cells it calls free that
-    are truly free.
+    are truly free. A merged cell is judged against each true cell its centre touches
+    (``cells_touching``) and scores the share of them that make it right: a centre on a true cell's
+    edge is half on each side, so the figure does not hang on which way the two lattices' rounding falls.
     """
     mg = np.asarray(merged_grid)
     rows, cols = np.nonzero(mg != UNKNOWN)
     if rows.size == 0:
         return {"occupied_precision": None, "free_precision": None}
     x, y = cell_to_world(merged_meta, rows, cols)
-    tr, tc = world_to_cell(true_meta, x, y)
     h, w = true_grid.shape
-    inside = (tr >= 0) & (tr < h) & (tc >= 0) & (tc < w)
     solid = np.asarray(true_grid) != FREE
     near_wall = ndimage.binary_dilation(solid, structure=np.ones((3, 3), bool))
-    trc, tcc = np.clip(tr, 0, h - 1), np.clip(tc, 0, w - 1)
-    is_wall = ~inside | near_wall[trc, tcc]
-    is_free = inside & ~solid[trc, tcc]
+    sides = cells_touching(true_meta, x, y)
+    is_wall = np.zeros(rows.size, dtype=np.float64)
+    is_free = np.zeros(rows.size, dtype=np.float64)
+    for tr, tc in sides:
+        inside = (tr >= 0) & (tr < h) & (tc >= 0) & (tc < w)
+        trc, tcc = np.clip(tr, 0, h - 1), np.clip(tc, 0, w - 1)
+        is_wall += ~inside | near_wall[trc, tcc]
+        is_free += inside & ~solid[trc, tcc]
+    is_wall /= len(sides)
+    is_free /= len(sides)
     occ = mg[rows, cols] == OCCUPIED
     free = mg[rows, cols] == FREE
     out = {}
@@ -175,7 +214,7 @@ def render_final(path_png, merged_grid, merged_meta: GridMeta, true_grid, true_m
     tg = np.asarray(true_grid)
     h, w = tg.shape
     scale = max(1, int(math.ceil(800 / w)))
-    known = known_on_true_grid(merged_grid, merged_meta, tg.shape, true_meta)
+    known = known_on_true_grid(merged_grid, merged_meta, tg.shape, true_meta) > 0
     # Merged values sampled at true cell centres, so both layers share one raster.
     xs = true_meta.origin_x + (np.arange(w) + 0.5) * true_meta.resolution
     ys = true_meta.origin_y + (np.arange(h) + 0.5) * true_meta.resolution
